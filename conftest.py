@@ -1,0 +1,2 @@
+"""Repository-root conftest: makes the top-level packages importable when the
+project is run from a checkout without installation."""
