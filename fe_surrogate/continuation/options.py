@@ -1,0 +1,85 @@
+"""Options of the continuation engine (frozen, checked; override with `dataclasses.replace`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from fe_surrogate.newton import NewtonOptions
+
+__all__ = ["ContinuationOptions"]
+
+
+def _corrector_defaults() -> NewtonOptions:
+    return NewtonOptions(atol=1e-10, rtol=0.0, xtol=1e-9, max_iter=12, max_backtracks=4)
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """Pseudo-arclength continuation settings.
+
+    Arclength is measured in the weighted norm ``|dz|^2 = sum_i w_i dx_i^2 +
+    theta * dlam^2`` (w: the problem's ``inner_weights``, default 1), in
+    units of that norm; lam is the problem's parameter (its own units).
+
+    ds: initial step (> 0 or < 0); its sign chooses the initial direction of lam.
+    ds_min, ds_max: bounds on |ds|; a step that fails at |ds| < ds_min ends the branch.
+    max_steps: maximum number of accepted continuation steps.
+    theta: weight of lam in the arclength norm (> 0).
+    lam_min, lam_max: the branch ends exactly on these values of lam.
+    targets: values of lam to land on exactly (recorded as special points "target").
+    detect: detect, pinpoint and classify folds and bifurcation points.
+    pinpoint_tol: pinpointing stops when the arclength bracket is narrower than
+        pinpoint_tol times the step that contained the point.
+    pinpoint_max_iter: maximum Illinois iterations per point.
+    max_step_angle_deg: a step whose tangent or secant turns by more than this
+        angle from the previous tangent is rejected and cut back (catches
+        branch jumping); 180 disables the check.
+    grow, shrink: step-size factors after a fast corrector / a rejected step.
+    fast_iterations: a corrector converging in at most this many iterations grows ds.
+    newton: options of the corrector (on the augmented variable z = (x, lam)).
+    """
+
+    ds: float = 0.01
+    ds_min: float = 1e-8
+    ds_max: float = 0.1
+    max_steps: int = 1000
+    theta: float = 1.0
+    lam_min: float = -math.inf
+    lam_max: float = math.inf
+    targets: tuple[float, ...] = ()
+    detect: bool = True
+    pinpoint_tol: float = 1e-10
+    pinpoint_max_iter: int = 60
+    max_step_angle_deg: float = 30.0
+    grow: float = 1.5
+    shrink: float = 0.5
+    fast_iterations: int = 3
+    newton: NewtonOptions = field(default_factory=_corrector_defaults)
+
+    def __post_init__(self):
+        if not (math.isfinite(self.ds) and self.ds != 0):
+            raise ValueError(f"ds must be finite and nonzero, got {self.ds}")
+        if not 0 < self.ds_min <= abs(self.ds) <= self.ds_max < math.inf:
+            raise ValueError(f"need 0 < ds_min <= |ds| <= ds_max < inf, got {self.ds_min}, {self.ds}, {self.ds_max}")
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            raise ValueError(f"max_steps must be an int >= 1, got {self.max_steps}")
+        if not (math.isfinite(self.theta) and self.theta > 0):
+            raise ValueError(f"theta must be finite and > 0, got {self.theta}")
+        if not self.lam_min < self.lam_max:
+            raise ValueError(f"need lam_min < lam_max, got {self.lam_min}, {self.lam_max}")
+        object.__setattr__(self, "targets", tuple(float(t) for t in self.targets))
+        if not all(math.isfinite(t) for t in self.targets):
+            raise ValueError(f"targets must be finite, got {self.targets}")
+        if not 0 < self.pinpoint_tol < 1:
+            raise ValueError(f"pinpoint_tol must be in (0, 1), got {self.pinpoint_tol}")
+        if not (isinstance(self.pinpoint_max_iter, int) and self.pinpoint_max_iter >= 1):
+            raise ValueError(f"pinpoint_max_iter must be an int >= 1, got {self.pinpoint_max_iter}")
+        if not 0 < self.max_step_angle_deg <= 180:
+            raise ValueError(f"max_step_angle_deg must be in (0, 180], got {self.max_step_angle_deg}")
+        if not (self.grow >= 1 and 0 < self.shrink < 1):
+            raise ValueError(f"need grow >= 1 and 0 < shrink < 1, got {self.grow}, {self.shrink}")
+        if not (isinstance(self.fast_iterations, int) and self.fast_iterations >= 1):
+            raise ValueError(f"fast_iterations must be an int >= 1, got {self.fast_iterations}")
+        if not isinstance(self.newton, NewtonOptions):
+            raise ValueError(f"newton must be a NewtonOptions, got {type(self.newton).__name__}")
