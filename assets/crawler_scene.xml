@@ -1,0 +1,29 @@
+<mujoco model="crawler_scene">
+  <!--
+    Crawler scene: the robot on a flat worktop. Only the pad-worktop contact
+    pairs exist (every geom has contype = conaffinity = 0). crawler.mjcf sets
+    the options, the pairs' friction and softness, nuserdata (the in-step energy
+    ledger) and the "home" keyframe from crawler.params. Units: m, kg, s, N.
+  -->
+  <include file="crawler_robot.xml"/>
+
+  <option timestep="0.001" integrator="Euler" gravity="0 0 -9.81"/>
+  <size nuserdata="1"/>
+
+  <default>
+    <default class="worktop">
+      <geom type="plane" contype="0" conaffinity="0" group="0" rgba="0.8 0.8 0.75 1"/>
+    </default>
+  </default>
+
+  <worldbody>
+    <geom name="worktop" class="worktop" size="1 1 0.01"/>
+  </worldbody>
+
+  <contact>
+    <pair name="pad_bottom" geom1="pad_bottom" geom2="worktop" condim="3"
+          friction="0.8 0.8 0.005 0.0001 0.0001" solref="0.002 1" solimp="0.99 0.99 0.001 0.5 2"/>
+    <pair name="pad_top" geom1="pad_top" geom2="worktop" condim="3"
+          friction="0.8 0.8 0.005 0.0001 0.0001" solref="0.002 1" solimp="0.99 0.99 0.001 0.5 2"/>
+  </contact>
+</mujoco>

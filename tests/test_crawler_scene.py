@@ -1,0 +1,110 @@
+"""Scenes compile, step cleanly, hold only what their gait needs, and read state by name."""
+
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from crawler.params import SceneParams
+from crawler.scene import CrawlerScene
+from crawler.testing import AnalyticTestLaw
+
+LAW = AnalyticTestLaw()
+
+
+@pytest.fixture(scope="module", params=["local", "global"])
+def scene(request):
+    return CrawlerScene(SceneParams(gait=request.param), LAW.lattice_law())
+
+
+def _controls(scene, t):
+    """Deterministic commands: pads alternate, the drive oscillates (no switching)."""
+    ctrl = np.zeros(scene.model.nu)
+    ctrl[scene.actuators["pad_top"]] = 1.0 if t < 1.0 else 0.0
+    ctrl[scene.actuators["pad_bottom"]] = 0.0 if t < 1.0 else 1.0
+    if "bellow" in scene.actuators:
+        ctrl[scene.actuators["bellow"]] = 2.0 * np.sin(2 * np.pi * t)
+    else:
+        ctrl[scene.actuators["compress"]] = 1e-3 * np.sin(2 * np.pi * t)
+    return ctrl
+
+
+def test_scene_steps_with_zero_warnings(scene):
+    data = scene.make_data()
+    with scene.lattice():
+        for k in range(2000):
+            data.ctrl[:] = _controls(scene, k * scene.model.opt.timestep)
+            mujoco.mj_step(scene.model, data)
+    assert scene.warnings(data) == {}
+    assert np.all(np.isfinite(data.qpos))
+    assert scene.ledger(data).outside_evaluations == 0
+
+
+def test_scene_holds_only_what_its_gait_needs(scene):
+    joints, actuators = set(scene.joints), set(scene.actuators)
+    common = {"glide_top", "glide_bottom", "pad_top", "pad_bottom", "delta"}
+    if scene.params.gait == "local":
+        assert joints == common and actuators == {"pad_top", "pad_bottom", "bellow"}
+    else:
+        assert joints == common | {"compress"} and actuators == {"pad_top", "pad_bottom", "compress"}
+    model = scene.model
+    assert model.nsensor == 0 and model.nlight == 0 and model.ntex == 0
+    assert np.all(model.geom_contype == 0) and np.all(model.geom_conaffinity == 0)
+    pairs = {frozenset((model.geom(model.pair_geom1[i]).name, model.geom(model.pair_geom2[i]).name)) for i in range(model.npair)}
+    assert pairs == {frozenset(("pad_top", "worktop")), frozenset(("pad_bottom", "worktop"))}
+
+
+def test_home_keyframe_is_the_law_rest_state(scene):
+    data = scene.make_data()
+    lattice = scene.params.robot.lattice
+    eps, gamma, dbar = scene.reduced(data)
+    assert (eps, gamma, dbar) == pytest.approx((lattice.compression, 0.0, -LAW.c_a * lattice.compression), abs=1e-12)
+    assert data.joint("delta").qpos[0] == pytest.approx(dbar * 2 * lattice.hole_radius)
+    assert scene.home.pad_top < 0.0 and scene.home.pad_bottom < 0.0  # pressed into the soft contact
+    assert data.ctrl[scene.actuators["pad_top"]] == 1.0 and data.act[scene.actuators["pad_top"]] == 1.0
+    # the fixtures' lattice edges are H (1 - eps) apart
+    top, bottom = scene.model.body("top"), scene.model.body("bottom")
+    mujoco.mj_forward(scene.model, data)
+    gap = data.xpos[top.id][1] - data.xpos[bottom.id][1] - scene.params.robot.fixture_width
+    assert gap == pytest.approx(lattice.compressed_height, rel=1e-12)
+
+
+def test_masses_by_name(scene):
+    robot = scene.params.robot
+    data = scene.make_data()
+    mujoco.mj_forward(scene.model, data)
+    full = np.zeros((scene.model.nv, scene.model.nv))
+    mujoco.mj_fullM(scene.model, data, full)
+    glide = robot.fixture_body_mass + robot.pad.mass
+    assert full[scene.joints["glide_bottom"].dof, scene.joints["glide_bottom"].dof] == pytest.approx(glide)
+    assert full[scene.joints["pad_top"].dof, scene.joints["pad_top"].dof] == pytest.approx(robot.pad.mass)
+    assert full[scene.joints["delta"].dof, scene.joints["delta"].dof] == pytest.approx(robot.lattice.delta_mass)
+    if "compress" in scene.joints:
+        j = scene.joints["compress"].dof
+        assert full[j, j] == pytest.approx(robot.compression_drive.rail_mass + glide)
+
+
+def test_lattice_force_is_minus_the_energy_gradient(scene):
+    """Generalized force from the coupling equals -dW/dq by central differences."""
+    data = scene.make_data()
+    data.qpos[scene.joints["glide_top"].qpos] = 0.01
+    data.qpos[scene.joints["delta"].qpos] += 0.002
+    r = scene.reduced(data)
+    _, *grad, _ = LAW.evaluate(*r)
+    elastic, _ = scene.coupling.generalized_force(np.array(grad, dtype=float), np.zeros(scene.model.nv))
+    for name, index in scene.joints.items():
+        step = 1e-7
+        data.qpos[index.qpos] += step
+        up = scene.elastic_energy(data)
+        data.qpos[index.qpos] -= 2 * step
+        down = scene.elastic_energy(data)
+        data.qpos[index.qpos] += step
+        assert elastic[index.dof] == pytest.approx(-(up - down) / (2 * step), rel=1e-6, abs=1e-8), name
+
+
+def test_importing_crawler_is_light():
+    code = "import sys, crawler; bad = [m for m in ('mujoco', 'numba', 'fe_surrogate') if m in sys.modules]; print(bad)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
