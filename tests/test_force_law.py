@@ -278,7 +278,7 @@ def test_bad_files_raise_format_errors_naming_the_file(spline_law, tmp_path):
 
 def test_named_laws_resolve_to_assets(spline_law, tmp_path, monkeypatch):
     monkeypatch.setattr(force_law, "ASSETS_DIR", tmp_path)
-    with pytest.raises(FileNotFoundError, match="fit-force-law --design baseline"):
+    with pytest.raises(FileNotFoundError, match="fe_surrogate fit --design baseline"):
         ForceLaw.load("baseline")
     spline_law.save(tmp_path / "force_law_robot.json")
     assert np.array_equal(ForceLaw.load("robot").coefficients, spline_law.coefficients)
