@@ -90,16 +90,24 @@ class MeshOptions:
             raise ValueError(f"MeshOptions.radial_grading must be a finite positive number, got {g!r}")
 
     @classmethod
-    def refinement(cls, level: int, order: int = 3, radial_grading: float = 1.0) -> "MeshOptions":
+    def refinement(cls, level: int, order: int = 3, radial_grading: float = 1.0,
+                   arc_factor: int = 2) -> "MeshOptions":
         """Uniformly refined family for convergence studies: element size ~ 1/level.
 
-        n_arc = 2 level, n_radial = level, n_strip = level (strip elements
-        are square). At order 3 the baseline lattice has 2.4k, 8.8k, 19.3k,
-        33.8k, 52.3k DOFs for levels 1..5 (order 2: 1.1k to 23.7k).
+        n_arc = arc_factor level, n_radial = level, n_strip = level. With
+        arc_factor 2 (ring elements about 2:1 along the wall at the
+        ligaments) the baseline lattice has 2.4k, 8.8k, 19.3k, 33.8k, 52.3k
+        DOFs at order 3 for levels 1..5 (order 2: 1.1k to 23.7k); arc_factor
+        3 resolves the ligaments' bending along the wall better at the same
+        number of radial layers (13.2k DOFs at order 3, level 2).
         """
         if not _is_count(level) or level < 1:
             raise ValueError(f"refinement level must be a positive integer, got {level!r}")
-        return cls(order=order, n_arc=2 * level, n_radial=level, n_strip=level, radial_grading=radial_grading)
+        if not _is_count(arc_factor) or arc_factor < 1 or (arc_factor * level) % 2:
+            raise ValueError(f"arc_factor must be a positive integer with arc_factor * level even, "
+                             f"got arc_factor={arc_factor!r}, level={level!r}")
+        return cls(order=order, n_arc=arc_factor * level, n_radial=level, n_strip=level,
+                   radial_grading=radial_grading)
 
     def radial_fractions(self) -> np.ndarray:
         """Element-layer boundaries 0 = t_0 < ... < t_n = 1 from wall to cell side."""

@@ -1,0 +1,72 @@
+"""Command line of the FE layer: ``python -m fe_surrogate <command>``.
+
+Commands
+--------
+landscape   the bifurcation landscape of a lattice (SPEC section 1)
+bench       mesh-convergence and timing table of the critical strain B1
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _add_model_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--order", type=int, default=None,
+                   help="element order (2: 9-node, 3: 16-node); default from the mesh study")
+    p.add_argument("--level", type=int, default=None,
+                   help="mesh refinement level (MeshOptions.refinement); default from the mesh study")
+    p.add_argument("--arc-factor", type=int, default=None,
+                   help="elements along each quarter hole wall per level; default from the mesh study")
+
+
+def _landscape(args: argparse.Namespace) -> int:
+    from .landscape import LandscapeOptions, run_landscape
+    from .model import ModelSpec
+
+    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+    result = run_landscape(spec, LandscapeOptions(), out=Path(args.out), log=print)
+    print(f"wrote {args.out}/landscape.json, branches.npz and figures "
+          f"({result['wall_time_s']:.1f} s)")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .bench import mesh_study, profile_landscape
+    from .model import ModelSpec
+
+    mesh_study(bc=args.bc, log=print, json_path=Path(args.json) if args.json else None,
+               quick=args.quick)
+    if not args.no_profile:
+        print()
+        profile_landscape(ModelSpec.default(bc=args.bc), log=print)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m fe_surrogate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("landscape", help="trace the bifurcation landscape of the baseline lattice")
+    p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    _add_model_arguments(p)
+    p.set_defaults(run=_landscape)
+
+    p = sub.add_parser("bench", help="mesh table: elements, DOFs, eps_B1, sigma_B1, error, time")
+    p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
+    p.add_argument("--quick", action="store_true",
+                   help="only the meshes up to 20k DOFs (reference then: the finest of those)")
+    p.add_argument("--json", default=None, help="also save the table as JSON")
+    p.add_argument("--no-profile", action="store_true",
+                   help="skip the timing breakdown of a whole landscape on the default mesh")
+    p.set_defaults(run=_bench)
+
+    args = parser.parse_args(argv)
+    return args.run(args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,428 @@
+"""The bifurcation landscape of a lattice under compression (SPEC section 1).
+
+Procedure (`run_landscape`):
+
+1. fundamental path: compression u_a from 0 to eps_max H inside the
+   mirror-symmetric subspace (so it cannot drift onto a sheared branch), with
+   the stability (inertia) of the full tangent; its first critical point is
+   B1, classified by the symmetry of its critical mode;
+2. both half-branches born at B1 (branch switching), traced to eps_max or
+   contact;
+3. the isolated symmetric branch, by homotopy (SPEC section 4): a closing
+   force pair on the central hole is applied, the lattice compressed to
+   eps_h, the pair released; if that lands back on the fundamental path the
+   pair is made stronger, and deflated Newton from the fundamental state is
+   the last resort. The branch is traced from there both ways; its change of
+   stability is B2.
+
+Every point is an equilibrium of the full FE model; sample values at the
+requested strains are landed on exactly by the continuation (targets).
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .continuation import Branch, ContinuationOptions, continuation, find_solutions, switch_branch
+from .figures import bifurcation_diagram, deformed_shapes
+from .lattice_problem import LatticeProblem, LatticeState
+from .model import LatticeModel, ModelSpec
+from .newton import NewtonOptions
+
+Log = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class LandscapeOptions:
+    """What to compute and how finely.
+
+    eps_max: end of every path (compression u_a/H).
+    sheared_samples, symmetric_samples: strains at which branch values are reported.
+    homotopy_eps: compression at which the homotopy's closing pair is released.
+    homotopy_pairs: closing-pair magnitudes tried in turn, as F_n/(mu L).
+    ds, ds_max: arclength steps, as RMS nodal displacement (mm) per step.
+    newton_rtol: corrector residual tolerance relative to the force scale mu L (N/mm).
+    max_steps: per branch.
+    """
+
+    eps_max: float = 0.1
+    sheared_samples: tuple[float, ...] = (0.06, 0.08, 0.0814, 0.1)
+    symmetric_samples: tuple[float, ...] = (0.0502, 0.0814, 0.1)
+    homotopy_eps: float = 0.08
+    homotopy_pairs: tuple[float, ...] = (0.02, 0.05, 0.1, 0.2)
+    ds: float = 0.1
+    ds_max: float = 0.4
+    newton_rtol: float = 1e-9
+    max_steps: int = 300
+
+    def __post_init__(self):
+        if not 0 < self.eps_max < 0.5:
+            raise ValueError(f"eps_max must be in (0, 0.5), got {self.eps_max}")
+        for name in ("sheared_samples", "symmetric_samples"):
+            vals = getattr(self, name)
+            if any(not 0 < v <= self.eps_max for v in vals):
+                raise ValueError(f"{name} must lie in (0, eps_max], got {vals}")
+        if not 0 < self.homotopy_eps <= self.eps_max:
+            raise ValueError(f"homotopy_eps must lie in (0, eps_max], got {self.homotopy_eps}")
+        if not self.homotopy_pairs or any(p <= 0 for p in self.homotopy_pairs):
+            raise ValueError(f"homotopy_pairs must be positive, got {self.homotopy_pairs}")
+        if not 0 < self.ds <= self.ds_max:
+            raise ValueError(f"need 0 < ds <= ds_max, got {self.ds}, {self.ds_max}")
+
+
+class Tracer:
+    """Continuation of one model with shared options, progress and bookkeeping."""
+
+    def __init__(self, model: LatticeModel, options: LandscapeOptions, log: Log):
+        self.model = model
+        self.options = options
+        self.log = log
+        H = model.height
+        force_scale = model.spec.material.mu * model.width
+        self.base = ContinuationOptions(
+            ds=options.ds, ds_min=1e-6, ds_max=options.ds_max, max_steps=options.max_steps,
+            lam_min=0.0, lam_max=options.eps_max * H,
+            newton=NewtonOptions(atol=options.newton_rtol * force_scale, rtol=0.0, xtol=1e-9,
+                                 max_iter=12, max_backtracks=4))
+
+    def options_for(self, **kw) -> ContinuationOptions:
+        return replace(self.base, **kw)
+
+    def trace(self, name: str, problem: LatticeProblem, x0: np.ndarray, lam0: float,
+              options: ContinuationOptions) -> Branch:
+        t0 = time.perf_counter()
+        branch = continuation(problem, x0, lam0, options, callback=self._progress(name, problem))
+        self._done(name, branch, t0)
+        return branch
+
+    def switch(self, name: str, problem: LatticeProblem, point, options) -> tuple[Branch, Branch]:
+        t0 = time.perf_counter()
+        a, b = switch_branch(problem, point, options, callback=self._progress(name, problem))
+        self._done(name, a, t0)
+        return a, b
+
+    def _progress(self, name: str, problem: LatticeProblem):
+        def callback(info):
+            m = info["monitor"]
+            self.log(f"  [{name}] step {info['step']:3d}  eps={m.get('eps', np.nan):.5f}  "
+                     f"{problem.parameter}={info['lam']:+.5g}  unstable modes={info['n_negative']}  "
+                     f"newton={info['iterations']}")
+        return callback
+
+    def _done(self, name: str, branch: Branch, t0: float) -> None:
+        self.log(f"[{name}] {len(branch)} points, stopped: {branch.stop_reason} "
+                 f"({time.perf_counter() - t0:.1f} s)")
+
+
+# -- read-outs ---------------------------------------------------------------------------
+
+COLUMNS = ("eps", "sigma", "gamma", "energy", "delta", "hole_closure_mm", "F_n", "contact_gap")
+
+
+def branch_table(branch: Branch) -> dict[str, np.ndarray]:
+    """Column arrays of a branch: monitor read-outs plus lam, n_negative, stable."""
+    table = {k: np.asarray(branch.monitor[k]) for k in COLUMNS}
+    table.update(lam=branch.lam, n_negative=branch.n_negative, stable=branch.stable)
+    return table
+
+
+def point_record(problem: LatticeProblem, x: np.ndarray, lam: float, n_negative: int) -> dict:
+    r = problem.readouts(x, lam)
+    return {**{k: float(r[k]) for k in ("eps", "sigma", "gamma", "hole_closure_mm", "energy")},
+            "n_negative": int(n_negative), "stable": bool(n_negative == 0)}
+
+
+def samples_at(branch: Branch, problem: LatticeProblem, eps_values, height: float,
+               rows: slice | None = None) -> dict[str, dict]:
+    """Target points of the branch at the requested strains (first hit within rows)."""
+    out = {}
+    lo, hi = (0, len(branch)) if rows is None else (rows.start or 0, rows.stop or len(branch))
+    for eps in eps_values:
+        hits = [p for p in branch.points("target")
+                if lo <= p.index < hi and abs(p.lam - eps * height) <= 1e-9 * height]
+        if hits:
+            p = hits[0]
+            out[f"{eps:g}"] = point_record(problem, p.x, p.lam, branch.n_negative[p.index])
+    return out
+
+
+def contact_eps(branch: Branch) -> float | None:
+    """Strain at which hole walls would touch (linear in the gap), None if they do not."""
+    if branch.stop_reason != "contact":
+        return None
+    g, e = branch.monitor["contact_gap"], branch.monitor["eps"]
+    k = int(np.argmax(g <= 0.0)) if np.any(g <= 0.0) else len(g) - 1
+    if k == 0:
+        return float(e[0])
+    return float(e[k - 1] + (e[k] - e[k - 1]) * g[k - 1] / (g[k - 1] - g[k]))
+
+
+def work_energy_mismatch(branch: Branch, force_column: np.ndarray) -> float | None:
+    """|int F du - Delta E| / max|E| along a branch monotonic in its parameter (SPEC 4)."""
+    lam, energy = branch.lam, branch.monitor["energy"]
+    order = np.argsort(lam)
+    lam, f, energy = lam[order], force_column[order], energy[order]
+    if len(lam) < 4 or np.any(np.diff(lam) <= 0):
+        return None
+    work = CubicSpline(lam, f).integrate(lam[0], lam[-1])
+    return float(abs(work - (energy[-1] - energy[0])) / max(np.abs(energy).max(), 1e-300))
+
+
+# -- the three stages ----------------------------------------------------------------------
+
+def trace_fundamental(tracer: Tracer) -> tuple[Branch, LatticeProblem]:
+    model, opts = tracer.model, tracer.options
+    H = model.height
+    targets = sorted(set(opts.sheared_samples) | set(opts.symmetric_samples) | {opts.homotopy_eps})
+    problem = model.problem("u_a", LatticeState({"u_a": 0.0}), symmetric=True)
+    branch = tracer.trace("fundamental", problem, model.zero_state(), 0.0,
+                          tracer.options_for(targets=tuple(e * H for e in targets)))
+    return branch, problem
+
+
+def first_critical_point(branch: Branch):
+    crit = [p for p in branch.special_points if p.kind in ("bp", "fold")]
+    if not crit:
+        raise RuntimeError(
+            f"no critical point on the fundamental path up to eps = {branch.monitor['eps'][-1]:.4f} "
+            f"(stopped: {branch.stop_reason})")
+    return crit[0]
+
+
+def trace_sheared(tracer: Tracer, problem: LatticeProblem, b1) -> dict[str, Branch]:
+    H = tracer.model.height
+    free = problem.with_parameter("u_a", problem.state, symmetric=False)
+    opts = tracer.options_for(targets=tuple(e * H for e in tracer.options.sheared_samples))
+    a, b = tracer.switch("sheared", free, b1, opts)
+    # name the halves by the sign of their shear
+    if np.nanmean(a.monitor["gamma"][1:]) < 0:
+        a, b = b, a
+    return {"sheared_pos": a, "sheared_neg": b}
+
+
+def _released_state(tracer: Tracer, load_problem: LatticeProblem, pair: float) -> np.ndarray | None:
+    """Homotopy: closing pair at eps = 0, compress to homotopy_eps, release. None on failure."""
+    model, opts = tracer.model, tracer.options
+    H, u_h = model.height, opts.homotopy_eps * model.height
+    F = pair * model.spec.material.mu * model.width  # N/mm
+    wide = dict(lam_min=-np.inf, lam_max=np.inf, targets=())
+    try:
+        close = tracer.trace(f"homotopy {pair:g}: close", load_problem.with_parameter(
+            "F_n", LatticeState({"u_a": 0.0}, {"F_n": 0.0})), model.zero_state(), 0.0,
+            tracer.options_for(**{**wide, "lam_min": -F}, ds=-tracer.options.ds))
+        if close.lam[-1] != -F:
+            return None
+        comp = tracer.trace(f"homotopy {pair:g}: compress", load_problem.with_parameter(
+            "u_a", LatticeState({"u_a": 0.0}, {"F_n": -F})), close.x[-1], 0.0,
+            tracer.options_for(lam_min=-np.inf, lam_max=u_h))
+        if comp.lam[-1] != u_h:
+            return None
+        release = tracer.trace(f"homotopy {pair:g}: release", load_problem.with_parameter(
+            "F_n", LatticeState({"u_a": u_h}, {"F_n": 0.0})), comp.x[-1], -F,
+            tracer.options_for(**{**wide, "lam_max": 0.0}))
+        if release.lam[-1] != 0.0:
+            return None
+    except RuntimeError as exc:
+        tracer.log(f"homotopy with pair {pair:g} failed: {exc}")
+        return None
+    return release.x[-1]
+
+
+def find_symmetric_state(tracer: Tracer, fundamental: Branch, load_problem: LatticeProblem
+                         ) -> tuple[np.ndarray, str]:
+    """A symmetric-mode equilibrium at homotopy_eps, off the fundamental path."""
+    u_h = tracer.options.homotopy_eps * tracer.model.height
+    base = [p for p in fundamental.points("target") if abs(p.lam - u_h) <= 1e-9 * u_h]
+    if not base:
+        raise RuntimeError("the fundamental path did not reach the homotopy strain")
+    q_fund = base[0].x
+    scale = np.linalg.norm(q_fund)
+    for pair in tracer.options.homotopy_pairs:
+        q = _released_state(tracer, load_problem, pair)
+        if q is not None and np.linalg.norm(q - q_fund) > 1e-3 * scale:
+            return q, f"homotopy (closing pair F_n/(mu L) = {pair:g}, released at eps = {tracer.options.homotopy_eps:g})"
+        tracer.log(f"homotopy with pair {pair:g} returned to the fundamental path")
+    problem = load_problem.with_parameter("u_a", LatticeState({"u_a": u_h}, {"F_n": 0.0}))
+    found = find_solutions(problem, q_fund, u_h, max_solutions=4)
+    others = [q for q in found if np.linalg.norm(q - q_fund) > 1e-3 * scale]
+    if not others:
+        raise RuntimeError("neither homotopy nor deflation found a symmetric state off the fundamental path")
+    closure = [problem.readouts(q, u_h)["hole_closure_mm"] for q in others]
+    return others[int(np.argmin(closure))], "deflated Newton from the fundamental state"
+
+
+def trace_symmetric(tracer: Tracer, fundamental: Branch) -> tuple[Branch, int, str, LatticeProblem]:
+    """The isolated symmetric branch through the homotopy state, both ways.
+
+    Returns the branch (ordered by traversal from its lower end), the number
+    of leading rows that belong to the part below the homotopy point up to
+    its first fold (with the rest, the principal half), how it was found, and
+    its problem.
+    """
+    model, opts = tracer.model, tracer.options
+    H, u_h = model.height, opts.homotopy_eps * model.height
+    load_bc = model.boundary(opening="point", opening_mode="load")
+    load_problem = model.problem("u_a", LatticeState({"u_a": 0.0}, {"F_n": 0.0}), bc=load_bc,
+                                 symmetric=True)
+    q0, how = find_symmetric_state(tracer, fundamental, load_problem)
+    tracer.log(f"symmetric state found by {how}")
+    problem = load_problem.with_parameter("u_a", LatticeState({"u_a": u_h}, {"F_n": 0.0}))
+    targets = tuple(e * H for e in opts.symmetric_samples)
+    up = tracer.trace("symmetric up", problem, q0, u_h, tracer.options_for(targets=targets))
+    down = tracer.trace("symmetric down", problem, q0, u_h,
+                        tracer.options_for(targets=targets, ds=-opts.ds))
+    folds = [p.index for p in down.points("fold")]
+    principal_down = folds[0] if folds else len(down)
+    merged = _join(down.reversed(), up)
+    return merged, len(down) - principal_down, how, problem
+
+
+def _join(first: Branch, second: Branch) -> Branch:
+    """Concatenate two branches that share their junction point (first[-1] == second[0])."""
+    m = len(first) - 1
+    sps = list(first.special_points) + [replace(p, index=p.index + m, s=p.s + first.s[-1])
+                                        for p in second.special_points]
+    cat = lambda a, b: np.concatenate([a, b[1:]])  # noqa: E731
+    return Branch(cat(first.lam, second.lam), np.concatenate([first.x, second.x[1:]]),
+                  cat(first.s, second.s + first.s[-1]), cat(first.n_negative, second.n_negative),
+                  cat(first.step_size, second.step_size),
+                  cat(first.newton_iterations, second.newton_iterations),
+                  {k: cat(first.monitor[k], second.monitor[k]) for k in first.monitor},
+                  sps, f"{first.stop_reason} / {second.stop_reason}")
+
+
+def stability_change(branch: Branch, rows: slice) -> dict | None:
+    """The critical point where the branch (within rows) becomes stable: B2."""
+    lo, hi = rows.start or 0, rows.stop or len(branch)
+    for p in branch.special_points:
+        if p.kind == "bp" and lo < p.index < hi and 0 in (p.n_negative_before, p.n_negative_after):
+            return p
+    return None
+
+
+# -- the whole procedure ----------------------------------------------------------------
+
+def run_landscape(spec: ModelSpec, options: LandscapeOptions = LandscapeOptions(), *,
+                  out: Path | None = None, log: Log = lambda s: None) -> dict:
+    """Compute the landscape; write landscape.json, branches.npz, states.npz and figures to out."""
+    t_start = time.perf_counter()
+    model = LatticeModel(spec)
+    H = model.height
+    log(f"lattice {spec.bc}: {model.mesh.n_elements} elements of order {model.mesh.order}, "
+        f"{model.mesh.n_dofs} DOFs")
+    tracer = Tracer(model, options, log)
+
+    fundamental, fproblem = trace_fundamental(tracer)
+    b1 = first_critical_point(fundamental)
+    b1_rec = point_record(fproblem, b1.x, b1.lam, b1.n_negative_after)
+    b1_rec.update(kind=b1.kind, mode=("sheared" if fproblem.symmetry_of(b1.null_vector) == "antisymmetric"
+                                       else "symmetric"), bracket_eps=[v / H for v in b1.bracket_lam],
+                  pinpoint_precision=b1.precision)
+    log(f"B1 ({b1_rec['kind']}, {b1_rec['mode']} mode) at eps = {b1_rec['eps']:.6f}, "
+        f"sigma = {b1_rec['sigma']:.6f}")
+
+    branches: dict[str, Branch] = {"fundamental": fundamental}
+    problems: dict[str, LatticeProblem] = {"fundamental": fproblem}
+    if b1.kind == "bp":
+        sheared = trace_sheared(tracer, fproblem, b1)
+        branches.update(sheared)
+        problems.update({k: fproblem.with_parameter("u_a", fproblem.state, symmetric=False)
+                         for k in sheared})
+    symmetric, n_lower, how, sproblem = trace_symmetric(tracer, fundamental)
+    branches["symmetric"] = symmetric
+    problems["symmetric"] = sproblem
+    principal = slice(n_lower, len(symmetric))
+    b2 = stability_change(symmetric, principal)
+
+    result = {
+        **model.describe(),
+        "B1": b1_rec,
+        "sheared": {
+            "samples": _samples_or_empty(branches, problems, "sheared_pos", options.sheared_samples, H),
+            "mirror_branch_samples": _samples_or_empty(branches, problems, "sheared_neg",
+                                                       options.sheared_samples, H),
+        },
+        "symmetric": {
+            "found_by": how,
+            "stable_from_eps": None if b2 is None else b2.lam / H,
+            "B2": None if b2 is None else point_record(sproblem, b2.x, b2.lam, 0) | {"kind": b2.kind},
+            "samples": samples_at(symmetric, sproblem, options.symmetric_samples, H, principal),
+            "lowest_eps": float(symmetric.monitor["eps"].min()),
+        },
+        "contact_eps": {k: contact_eps(b) for k, b in branches.items()},
+        "checks": {
+            "work_energy_rel_mismatch": {
+                k: work_energy_mismatch(b, b.monitor["sigma"] * model.width * spec.material.mu)
+                for k, b in branches.items() if k != "symmetric"},
+            "sheared_mirror_gamma_sum": _mirror_check(branches, options, H, problems),
+        },
+        "options": asdict(options),
+    }
+    result["wall_time_s"] = time.perf_counter() - t_start
+    if out is not None:
+        write_outputs(Path(out), model, result, branches, problems, b1)
+    log(f"landscape done in {result['wall_time_s']:.1f} s")
+    return result
+
+
+def _samples_or_empty(branches, problems, name, eps_values, H) -> dict:
+    return samples_at(branches[name], problems[name], eps_values, H) if name in branches else {}
+
+
+def _mirror_check(branches, options, H, problems) -> float | None:
+    """max |gamma_+ + gamma_-| over the sheared samples (0 for exact mirror images)."""
+    if "sheared_pos" not in branches:
+        return None
+    pos, neg = (_samples_or_empty(branches, problems, k, options.sheared_samples, H)
+                for k in ("sheared_pos", "sheared_neg"))
+    common = set(pos) & set(neg)
+    return max((abs(pos[k]["gamma"] + neg[k]["gamma"]) for k in common), default=None)
+
+
+def write_outputs(out: Path, model: LatticeModel, result: dict, branches: dict[str, Branch],
+                  problems: dict[str, LatticeProblem], b1) -> None:
+    """landscape.json, branches.npz (columns per branch), states.npz (nodal u), figures."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "landscape.json").write_text(json.dumps(result, indent=1, default=_json_default))
+    tables = {k: branch_table(b) for k, b in branches.items()}
+    np.savez_compressed(out / "branches.npz", **{f"{k}/{c}": v for k, t in tables.items()
+                                                 for c, v in t.items()})
+    H = model.height
+    states = {"B1": problems["fundamental"].displacement(b1.x, b1.lam),
+              "B1_mode": _mode_displacement(problems["fundamental"], b1.null_vector),
+              "nodes": model.mesh.nodes, "elements": model.mesh.elements}
+    shapes = {}
+    for name, branch in branches.items():
+        for p in branch.points("target"):
+            key = f"{name}@eps={p.lam / H:.4g}"
+            states[key] = problems[name].displacement(p.x, p.lam)
+            if abs(p.lam - model.spec.geometry.height * result["options"]["eps_max"]) < 1e-9 * H \
+                    and branch.n_negative[p.index] == 0:
+                shapes[f"{name} (stable), eps = {p.lam / H:.3g}"] = states[key]
+    np.savez_compressed(out / "states.npz", **states)
+    points = {"B1": {k: result["B1"][k] for k in ("eps", "sigma", "gamma")}}
+    if result["symmetric"]["B2"] is not None:
+        points["B2"] = {k: result["symmetric"]["B2"][k] for k in ("eps", "sigma", "gamma")}
+    bifurcation_diagram(out / "bifurcation.png", tables, points,
+                        f"{model.spec.bc} BCs, order {model.mesh.order}, {model.mesh.n_dofs} DOFs")
+    if shapes:
+        deformed_shapes(out / "shapes_stable.png", model.mesh, shapes, "stable modes")
+
+
+def _mode_displacement(problem: LatticeProblem, null_vector: np.ndarray) -> np.ndarray:
+    """Nodal field of a critical mode (reduced null vector mapped by T, controls fixed)."""
+    return problem.space.T @ null_vector
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
