@@ -1,0 +1,505 @@
+"""`Crawler-v0`: the buckling-lattice crawler robot (SPEC section 2) as a gymnasium environment."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import weakref
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces, utils
+
+from crawler.callback import lattice_callback
+from crawler.ledger import USERDATA
+from crawler.params import RobotParams, SceneParams
+from crawler.scene import CrawlerScene
+
+from envs import lease
+from envs.laws import resolve_law
+from envs.modes import ModeThresholds
+from envs.options import EnvOptions, RewardWeights
+from envs.rendering import OffscreenRenderer, WindowRenderer
+from envs.scenes import shared_scene
+from envs.sketch import capsule_frames, lattice_segments
+from envs.snapshot import LedgerSnapshot
+
+OFFSCREEN_MODES = ("rgb_array", "depth_array")
+OFFSCREEN_GL = "egl"  # MUJOCO_GL default for offscreen rendering (EGL works headless here; OSMesa did not)
+DEFAULT_SIZE = 480  # (pixels)
+LATTICE_LINE_RADIUS = 1.0e-3  # radius of the capsules drawing the lattice outline (m)
+LATTICE_RGBA = np.array([0.85, 0.35, 0.2, 1.0])
+OBSERVATION_NAMES = (
+    "x_top",
+    "x_bottom",
+    "v_top",
+    "v_bottom",
+    "gamma",
+    "gamma_rate",
+    "delta_bar",
+    "delta_bar_rate",
+    "eps",
+    "eps_rate",
+    "pad_top_inflation",
+    "pad_bottom_inflation",
+    "pad_top_height",
+    "pad_bottom_height",
+    "bellow_force",
+)
+
+
+class CrawlerEnv(gym.Env, utils.EzPickle):
+    r"""
+    ## Description
+    A soft crawling robot whose muscle is a multistable buckling lattice
+    (Shen et al., Phys. Rev. B 107, 214103 (2023); SPEC section 2). The
+    lattice lies flat on a worktop between two rigid fixtures (`top`,
+    `bottom`), each on a glide along x (the lattice's shear direction). A
+    pneumatic bellow under each fixture presses a friction pad on the worktop
+    (holding that fixture); a bellow in the lattice's central hole pushes it
+    open or pulls it shut. Switching the lattice between its symmetric and
+    sheared states while swapping the pads makes the robot crawl along x. The
+    lattice acts through its reduced force law w(eps, gamma, delta_bar),
+    evaluated inside every physics step (crawler.callback).
+
+    Two gait families: `gait="local"` (active nudging: central bellow and pads)
+    and `gait="global"` (the central bellow is absent; a servo changes the
+    compression eps between the unbuckled and the sheared state).
+
+    Units: SI (m, s, N, J, W). Reduced coordinates: eps = u_a/H (compression),
+    gamma = u_s/H = (x_top - x_bottom)/H (shear), delta_bar = delta/(2r)
+    (opening of the central hole), H = L = 125.5 mm and r = 13.65 mm at the
+    default scale 2.5.
+
+    ## Action Space
+    `Box(low, high, (3,), float32)`, in physical units (as the MuJoCo v5 envs;
+    wrap with `gymnasium.wrappers.RescaleAction` for [-1, 1]):
+
+    | Num | Action | Min | Max | Actuator | Unit |
+    |-----|--------|-----|-----|----------|------|
+    | 0 | local: central bellow force demand; + opens the hole, - closes it (vacuum). The applied force follows it with the pneumatic time constant (default 0.05 s) | -close_force (-10) | open_force (10) | `bellow` | N |
+    | 0 | global: target compression eps of the compression servo | min_compression (0.001) | max_compression (0.12) | `compress` | 1 |
+    | 1 | top pad bellow inflation command: 0 deflated (pad lifted `stroke` = 3 mm, fixture free), 1 inflated (pad pressed with `press_force` = 10 N, fixture held by friction); in between, the bellow's free extension stroke (1 - 2c) moves linearly, so the pad touches down at c = 0.5 and the pressing force rises from 0 at c = 0.5 to press_force at c = 1 | 0 | 1 | `pad_top` | 1 |
+    | 2 | bottom pad bellow inflation command, as action 1 | 0 | 1 | `pad_bottom` | 1 |
+
+    Invalid actions (wrong shape, NaN or inf, not numeric) raise ValueError.
+    Finite actions outside the bounds are clipped to them (what MuJoCo's
+    `ctrllimited` does for the MuJoCo v5 envs; here explicitly, so that
+    `data.ctrl` holds what acts) and `info["action_clipped"]` is True.
+
+    ## Observation Space
+    `Box(-inf, inf, (15,), float64)`, affine in the MuJoCo state:
+
+    | Num | Observation | Unit |
+    |-----|-------------|------|
+    | 0 | x position of the top fixture (glide_top) | m |
+    | 1 | x position of the bottom fixture (glide_bottom) | m |
+    | 2 | x velocity of the top fixture | m/s |
+    | 3 | x velocity of the bottom fixture | m/s |
+    | 4 | shear gamma = (x_top - x_bottom)/H | 1 |
+    | 5 | d gamma/dt | 1/s |
+    | 6 | hole opening delta_bar = delta/(2r) | 1 |
+    | 7 | d delta_bar/dt | 1/s |
+    | 8 | compression eps (constant in the local gait) | 1 |
+    | 9 | d eps/dt (0 in the local gait) | 1/s |
+    | 10 | top pad bellow inflation state p in [0, 1] (filtered command) | 1 |
+    | 11 | bottom pad bellow inflation state p | 1 |
+    | 12 | top pad height above its pressed rest (slide position; about -penetration when pressed, ~stroke when lifted) | m |
+    | 13 | bottom pad height | m |
+    | 14 | central bellow force on the hole, + opening (0 in the global gait) | N |
+
+    Observations are always finite: if the simulation produced non-finite
+    numbers, the last finite observation is returned and the episode terminates.
+
+    ## Rewards
+    reward = reward_forward + reward_drive_energy + reward_pad_energy, per step of dt = frame_skip * timestep:
+
+    - reward_forward = w_forward * direction * (x_c(t + dt) - x_c(t)) / dt, x_c = (x_top + x_bottom)/2 (m), direction = forward_direction (+1: towards +x);
+    - reward_drive_energy = -w_drive * E_drive / dt, E_drive the positive work (J) of the switching drive (central bellow or compression servo) over the step;
+    - reward_pad_energy = -w_pad * E_pads / dt, E_pads the positive work of the two pad bellows.
+
+    Positive work is what a pump must supply: the ledger sums, per physics
+    substep, only the substeps in which the actuator did positive work
+    (crawler.ledger; exact per substep for the Euler integrator). Each term is
+    in `info` and they sum exactly (in that order) to the reward.
+
+    ## Info
+    `x_position` (x_c, m), `x_velocity` (m/s), the three reward terms,
+    `drive_energy` and `pad_energy` (J, this step), `ledger` (a
+    `LedgerSnapshot`: the full energy ledger since reset, crawler.ledger.EnergyLedger
+    attributes, exact at the current state), `lattice_mode` (`LatticeMode`:
+    unbuckled, symmetric, sheared_left, sheared_right; envs.modes),
+    `law_outside_domain` (the force law was evaluated outside its validity
+    domain during the step; at reset: at the reset state), `action_clipped`,
+    `instability` ("" when stable, else the reason). Reset info has the same
+    keys without the reward and energy terms.
+
+    ## Starting State
+    The scene's `home` keyframe: both pads pressed, central bellow off, the
+    lattice at rest in its unloaded equilibrium at the compression eps (the
+    symmetric state for the nudged robot design), fixtures centred at x = 0.
+    `reset_noise_scale` > 0 adds U(-s, s) (m) to the two glide positions and
+    delta, drawn from the env's `np_random` (seeded by `reset(seed=...)`).
+
+    ## Episode End
+    Termination: an instability, i.e. a MuJoCo warning (e.g. bad qacc), a joint
+    speed above `max_speed`, non-finite numbers or a non-finite force-law
+    value; `info["instability"]` says which. Truncation: by the TimeLimit
+    wrapper of `gymnasium.make` (default 3000 steps, 60 s at the default dt).
+
+    ## Arguments
+    | Parameter | Type | Default | Description |
+    |-----------|------|---------|-------------|
+    | `law` | str, Path, LatticeLaw or object with `lattice_law()` | `"robot"` | the lattice design's force law (envs.laws); `"robot"` needs `assets/force_law_robot.json` |
+    | `gait` | str | `"local"` | `"local"` (central bellow) or `"global"` (compression servo) |
+    | `compression` | float | `0.06` | eps set by the glide spacing (the global gait's servo starts there) |
+    | `robot` | RobotParams or None | None | robot design (masses, pads, bellows, lattice damping); None: defaults; `compression` overrides its lattice compression |
+    | `timestep` | float | `1e-3` | physics time step (s) |
+    | `integrator` | str | `"Euler"` | `"Euler"` (ledger exact) or `"implicitfast"` |
+    | `frame_skip` | int | `20` | physics steps per env step |
+    | `forward_direction` | int | `1` | +1 rewards motion towards +x, -1 towards -x |
+    | `forward_reward_weight` | float | `1e3` | w_forward (s/m) |
+    | `drive_energy_cost_weight` | float | `1e3` | w_drive (1/W) |
+    | `pad_energy_cost_weight` | float | `1e3` | w_pad (1/W) |
+    | `reset_noise_scale` | float | `0.0` | reset noise half width (m) |
+    | `max_speed` | float | `10.0` | joint speed treated as an instability (m/s) |
+    | `mode_thresholds` | ModeThresholds | defaults | lattice mode classification |
+    | `render_mode` | str or None | None | `"rgb_array"`, `"depth_array"` (offscreen; MUJOCO_GL defaults to egl) or `"human"` (window) |
+    | `width`, `height` | int | `480` | image size (pixels) |
+    | `default_camera_config` | dict or None | top view | mjvCamera attributes (lookat, distance, elevation, azimuth) |
+
+    The picture shows the lattice in its current state as a kinematic sketch
+    from (eps, gamma, delta_bar) (envs.sketch: exact mean deformation and
+    central-hole opening, checkerboard hole pattern), drawn on the fixtures.
+
+    ## Multiple environments
+    MuJoCo's passive callback is global to the process; envs lease it
+    (envs.lease): any number of envs of one law share one compiled callback,
+    envs of different laws in one process (e.g. a SyncVectorEnv) work
+    sequentially, and `close()` releases it. Envs of equal options and law
+    share one compiled MjModel (envs.scenes), each with its own MjData.
+
+    ## Version History
+    * v0: initial version: local and global gaits, energy-ledger rewards,
+      lattice modes, instability termination, lattice sketch rendering.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        law: Any = "robot",
+        gait: str = "local",
+        compression: float = 0.06,
+        robot: RobotParams | None = None,
+        timestep: float = 1e-3,
+        integrator: str = "Euler",
+        frame_skip: int = 20,
+        forward_direction: int = 1,
+        forward_reward_weight: float = 1e3,
+        drive_energy_cost_weight: float = 1e3,
+        pad_energy_cost_weight: float = 1e3,
+        reset_noise_scale: float = 0.0,
+        max_speed: float = 10.0,
+        mode_thresholds: ModeThresholds | None = None,
+        render_mode: str | None = None,
+        width: int = DEFAULT_SIZE,
+        height: int = DEFAULT_SIZE,
+        default_camera_config: dict[str, Any] | None = None,
+    ) -> None:
+        utils.EzPickle.__init__(
+            self, law, gait, compression, robot, timestep, integrator, frame_skip, forward_direction,
+            forward_reward_weight, drive_energy_cost_weight, pad_energy_cost_weight, reset_noise_scale,
+            max_speed, mode_thresholds, render_mode, width, height, default_camera_config,
+        )  # fmt: skip
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        robot = robot if robot is not None else RobotParams()
+        robot = dataclasses.replace(robot, lattice=dataclasses.replace(robot.lattice, compression=compression))
+        self.options = EnvOptions(
+            scene=SceneParams(robot=robot, gait=gait, timestep=timestep, integrator=integrator),
+            frame_skip=frame_skip,
+            forward_direction=forward_direction,
+            reward=RewardWeights(forward_reward_weight, drive_energy_cost_weight, pad_energy_cost_weight),
+            reset_noise_scale=reset_noise_scale,
+            max_speed=max_speed,
+            modes=mode_thresholds if mode_thresholds is not None else ModeThresholds(),
+        )
+        self.scene: CrawlerScene = shared_scene(self.options.scene, resolve_law(law))
+        self.model = self.scene.model
+        self.data = self.scene.make_data()
+        self.frame_skip = frame_skip
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+        self._callback = lattice_callback(self.scene.law.kernel, self.model)
+        self._pointer = self._callback.pointer
+        lease.acquire(self._callback)
+        self._release = weakref.finalize(self, lease.release, self._callback)
+        self._setup_indices()
+        self._setup_spaces()
+        self.render_mode = render_mode
+        self._setup_renderer(width, height, default_camera_config)
+
+    # -- construction ------------------------------------------------------------------
+    def _setup_indices(self) -> None:
+        """Resolve every name the step loop needs to indices, and cache the MjData views, once.
+
+        The step loop works on Python floats (`tolist()` of a few arrays): on
+        vectors this small one numpy call costs as much as dozens of float operations.
+        """
+        scene, model, data = self.scene, self.model, self.data
+        gait = self.options.scene.gait
+        lattice = self.options.scene.robot.lattice
+        self._drive = "bellow" if gait == "local" else "compress"
+        actuators = (self._drive, "pad_top", "pad_bottom")
+        self._ctrl_index = [scene.actuators[name] for name in actuators]
+        self._ctrl_scale = [1.0 if gait == "local" else lattice.length, 1.0, 1.0]
+        self._ctrl_offset = [0.0 if gait == "local" else -lattice.compression * lattice.length, 0.0, 0.0]
+        # views into mjData, valid for the life of self.data
+        self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
+        self._userdata, self._qfrc_passive = data.userdata, data.qfrc_passive
+        self._warnings = data.warning.number
+        matrix, offset = self._observation_map()
+        self._obs_matrix = np.concatenate((matrix, offset[:, None]), axis=1)  # acts on [state, 1]
+        self._state = np.ones(self._obs_matrix.shape[1])
+        self._state_head = self._state[:-1]
+        self._state_parts = (data.qpos, data.qvel, data.act, data.actuator_force)
+        self._i_top, self._i_bottom = scene.joints["glide_top"].qpos, scene.joints["glide_bottom"].qpos
+        self._noise_qpos = np.array([scene.joints[j].qpos for j in ("glide_top", "glide_bottom", "delta")])
+        positive = USERDATA["actuator_work_positive"]
+        self._u_drive = positive + scene.actuators[self._drive]
+        self._u_pad_top = positive + scene.actuators["pad_top"]
+        self._u_pad_bottom = positive + scene.actuators["pad_bottom"]
+        self._u_outside = USERDATA["outside_evaluations"]
+        self._u_outside_now = USERDATA["outside_now"]
+        self._u_nonfinite = USERDATA["nonfinite_evaluations"]
+        self._saved_passive = np.empty(model.nv)
+        self._model_address, self._data_address = model._address, data._address
+        self._dt = self.dt
+        weights, direction = self.options.reward, self.options.forward_direction
+        self._w_forward = weights.forward * direction / self._dt
+        self._w_drive, self._w_pads = weights.drive_energy / self._dt, weights.pad_energy / self._dt
+
+    def _observation_map(self) -> tuple[np.ndarray, np.ndarray]:
+        """(M, b) with observation = M @ [qpos, qvel, act, actuator_force] + b (see the class docstring)."""
+        scene, model = self.scene, self.model
+        nq, nv, na = model.nq, model.nv, model.na
+        M = np.zeros((len(OBSERVATION_NAMES), nq + nv + na + model.nu))
+        b = np.zeros(len(OBSERVATION_NAMES))
+        row = {name: k for k, name in enumerate(OBSERVATION_NAMES)}
+        for k, joint in ((0, "glide_top"), (1, "glide_bottom")):
+            M[k, scene.joints[joint].qpos] = 1.0
+            M[k + 2, nq + scene.joints[joint].dof] = 1.0
+        A, r0 = scene.coupling.jacobian, scene.coupling.offset  # nq == nv: slide joints only
+        for reduced, name in ((1, "gamma"), (2, "delta_bar"), (0, "eps")):
+            M[row[name], :nq] = A[reduced]
+            M[row[name] + 1, nq : nq + nv] = A[reduced]
+            b[row[name]] = r0[reduced]
+        for side in ("top", "bottom"):
+            actuator = scene.actuators[f"pad_{side}"]
+            M[row[f"pad_{side}_inflation"], nq + nv + model.actuator_actadr[actuator]] = 1.0
+            M[row[f"pad_{side}_height"], scene.joints[f"pad_{side}"].qpos] = 1.0
+        if "bellow" in scene.actuators:
+            M[row["bellow_force"], nq + nv + na + scene.actuators["bellow"]] = 1.0
+        return M, b
+
+    def _setup_spaces(self) -> None:
+        scene, robot = self.options.scene, self.options.scene.robot
+        if scene.gait == "local":
+            drive = (-robot.bellow.close_force, robot.bellow.open_force)
+        else:
+            drive = (robot.compression_drive.min_compression, robot.compression_drive.max_compression)
+        self.action_space = spaces.Box(
+            low=np.array([drive[0], 0.0, 0.0], dtype=np.float32),
+            high=np.array([drive[1], 1.0, 1.0], dtype=np.float32),
+            dtype=np.float32,
+        )
+        self._action_low = self.action_space.low.tolist()  # clip to the float32 bounds the space samples in
+        self._action_high = self.action_space.high.tolist()
+        self.observation_space = spaces.Box(-np.inf, np.inf, (len(OBSERVATION_NAMES),), dtype=np.float64)
+
+    def _setup_renderer(self, width: int, height: int, camera: dict[str, Any] | None) -> None:
+        self._renderer = None
+        self._render_size = (width, height)
+        lattice = self.options.scene.robot.lattice
+        z = self.model.body("bottom").pos[2]
+        self._camera = camera if camera is not None else {
+            "lookat": np.array([0.0, 0.5 * lattice.compressed_height, z]), "distance": 2.5 * lattice.length,
+            "elevation": -90.0, "azimuth": 90.0,
+        }  # fmt: skip
+        if self.render_mode in OFFSCREEN_MODES:
+            os.environ.setdefault("MUJOCO_GL", OFFSCREEN_GL)  # read when the first offscreen renderer is made
+
+    # -- gymnasium API -----------------------------------------------------------------
+    @property
+    def dt(self) -> float:
+        """Duration of one env step (s)."""
+        return self.model.opt.timestep * self.frame_skip
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.scene.reset(self.data)
+        scale = self.options.reset_noise_scale
+        if scale > 0.0:
+            self._qpos[self._noise_qpos] += self.np_random.uniform(-scale, scale, len(self._noise_qpos))
+        mujoco.mj_forward(self.model, self.data)
+        self._book()
+        observation, obs, ud, finite = self._read()
+        self._last_observation, self._last_ledger = observation, ud
+        self._drive_work, self._pad_work, self._outside = self._works(ud)
+        info = {
+            "x_position": 0.5 * (obs[0] + obs[1]),
+            "ledger": LedgerSnapshot(ud, self.scene.actuator_names),
+            "lattice_mode": self.options.modes.classify(obs[4], obs[6]),
+            "law_outside_domain": bool(ud[self._u_outside_now]),
+            "instability": self._instability(finite, ud),
+        }
+        if self.render_mode == "human":
+            self.render()
+        return observation, info
+
+    def step(self, action):
+        clipped = self._apply(action)
+        x_before = 0.5 * (self._qpos.item(self._i_top) + self._qpos.item(self._i_bottom))
+        displaced = lease.claim(self._callback)
+        try:
+            mujoco.mj_step(self.model, self.data, self.frame_skip)
+        finally:
+            if displaced is not None:
+                lease.restore(displaced)
+        self._book()
+        observation, obs, ud, finite = self._read()
+        instability = self._instability(finite, ud)
+        drive_work, pad_work, outside = self._works(ud)
+        x_after = 0.5 * (obs[0] + obs[1])
+        drive_energy, pad_energy = drive_work - self._drive_work, pad_work - self._pad_work
+        law_outside = outside > self._outside
+        self._drive_work, self._pad_work, self._outside = drive_work, pad_work, outside
+        reward_forward = self._w_forward * (x_after - x_before)
+        reward_drive = -self._w_drive * drive_energy
+        reward_pads = -self._w_pads * pad_energy
+        reward = reward_forward + reward_drive + reward_pads
+        if not (finite and math.isfinite(reward)):  # never hand out non-finite numbers
+            observation, ud = self._last_observation, self._last_ledger
+            obs, x_after = observation.tolist(), x_before
+            reward_forward = reward_drive = reward_pads = drive_energy = pad_energy = 0.0
+            reward = reward_forward + reward_drive + reward_pads
+        self._last_observation, self._last_ledger = observation, ud
+        info = {
+            "x_position": x_after,
+            "x_velocity": (x_after - x_before) / self._dt,
+            "reward_forward": reward_forward,
+            "reward_drive_energy": reward_drive,
+            "reward_pad_energy": reward_pads,
+            "drive_energy": drive_energy,
+            "pad_energy": pad_energy,
+            "ledger": LedgerSnapshot(ud, self.scene.actuator_names),
+            "lattice_mode": self.options.modes.classify(obs[4], obs[6]),
+            "law_outside_domain": law_outside,
+            "action_clipped": clipped,
+            "instability": instability,
+        }
+        if self.render_mode == "human":
+            self.render()
+        # truncation is left to the TimeLimit wrapper of gymnasium.make
+        return observation, reward, bool(instability), False, info
+
+    def render(self):
+        """The current frame: an image for "rgb_array"/"depth_array", a window update for "human"."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to the constructor")
+            return None
+        if self._renderer is None:
+            if self.render_mode == "human":
+                self._renderer = WindowRenderer(self.model, self.data, self._camera)
+            else:
+                self._renderer = OffscreenRenderer(self.model, self.data, *self._render_size, self._camera)
+        return self._renderer.render(self.render_mode, self._lattice_capsules(), LATTICE_LINE_RADIUS, LATTICE_RGBA)
+
+    def close(self) -> None:
+        """Release the passive callback lease and the rendering contexts (idempotent)."""
+        self._release()
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- helpers -----------------------------------------------------------------------
+    def _apply(self, action) -> bool:
+        """Validate `action`, clip it to the action space, write the actuator controls
+        (see "Action Space"); True if it was clipped."""
+        values = action.tolist() if isinstance(action, np.ndarray) and action.shape == (3,) else None
+        if values is None:
+            try:
+                array = np.asarray(action, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"action must be numeric, got {action!r}") from exc
+            if array.shape != (3,):
+                raise ValueError(f"action must have shape (3,), got {array.shape}")
+            values = array.tolist()
+        clipped = False
+        for i, value in enumerate(values):
+            try:
+                finite = math.isfinite(value)
+            except TypeError as exc:
+                raise ValueError(f"action must be numeric, got {action!r}") from exc
+            if not finite:
+                raise ValueError(f"action must be finite, got {action!r}")
+            inside = min(max(value, self._action_low[i]), self._action_high[i])
+            clipped = clipped or inside != value
+            self._ctrl[self._ctrl_index[i]] = inside * self._ctrl_scale[i] + self._ctrl_offset[i]
+        return clipped
+
+    def _book(self) -> None:
+        """Run the compiled lattice callback once at the current state.
+
+        It books the last physics substep into the energy ledger (which the
+        next step's first callback, at the same time, then leaves alone), so
+        the ledger in `data.userdata` is exact at the current state.
+        `qfrc_passive`, to which the callback adds, is restored.
+        """
+        self._saved_passive[:] = self._qfrc_passive
+        self._pointer(self._model_address, self._data_address)
+        self._qfrc_passive[:] = self._saved_passive
+
+    def _read(self) -> tuple[np.ndarray, list[float], np.ndarray, bool]:
+        """(observation, observation as floats, a copy of the ledger vector, all finite).
+
+        Finite means the observation, the ledger and the joint speeds are
+        finite (sums of finite values overflowing to inf count as not finite:
+        such values have exploded anyway).
+        """
+        np.concatenate(self._state_parts, out=self._state_head)
+        observation = self._obs_matrix @ self._state
+        obs = observation.tolist()
+        ud = self._userdata.copy()
+        finite = math.isfinite(sum(obs) + sum(ud.tolist()))
+        return observation, obs, ud, finite
+
+    def _works(self, ud: np.ndarray) -> tuple[float, float, float]:
+        """(drive positive work, pad positive work, outside evaluations) of a ledger vector."""
+        return ud.item(self._u_drive), ud.item(self._u_pad_top) + ud.item(self._u_pad_bottom), ud.item(self._u_outside)
+
+    def _instability(self, finite: bool, ud: np.ndarray) -> str:
+        """Why the current state is unstable, or "" when it is not."""
+        if any(self._warnings.tolist()):
+            return f"MuJoCo warnings {self.scene.warnings(self.data)}"
+        speed = max(map(abs, self._qvel.tolist()))
+        if not speed <= self.options.max_speed:
+            return f"joint speed {speed:.3g} m/s above max_speed {self.options.max_speed} m/s"
+        if ud.item(self._u_nonfinite) > 0.0:
+            return f"force law {self.scene.law.name!r} returned non-finite values"
+        if not finite:
+            return "non-finite observation or energy ledger"
+        return ""
+
+    def _lattice_capsules(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Capsules (centre, mat, half length) drawing the lattice sketch on top of the fixtures."""
+        lattice = self.options.scene.robot.lattice
+        eps, gamma, delta_bar = self.scene.reduced(self.data)
+        segments = lattice_segments(lattice, eps, gamma, delta_bar)
+        bottom = self.data.body("bottom").xpos
+        origin = np.array([bottom[0] - 0.5 * lattice.length, bottom[1] + 0.5 * self.options.scene.robot.fixture_width])
+        top_face = bottom[2] + 0.5 * lattice.depth + LATTICE_LINE_RADIUS
+        return capsule_frames(segments + origin, top_face)

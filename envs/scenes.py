@@ -1,0 +1,35 @@
+"""One compiled scene per (scene options, force law), shared by the envs that use them.
+
+Building a `crawler.scene.CrawlerScene` compiles the MJCF and settles the
+pads (about 0.1 s; the first scene of a law also compiles its callback).
+Envs with equal `SceneParams` and the same law (kernel) share the scene, hence one
+MjModel registered once with the law's callback, each with its own MjData.
+The cache holds scenes weakly: a scene no env uses is freed (and unregistered
+from its callback, crawler.scene).
+"""
+
+from __future__ import annotations
+
+import weakref
+
+from crawler.law import LatticeLaw
+from crawler.params import SceneParams
+from crawler.scene import CrawlerScene
+
+from envs import lease
+
+_SCENES: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
+def shared_scene(params: SceneParams, law: LatticeLaw) -> CrawlerScene:
+    """The scene of `params` driven by `law`, built on first use.
+
+    Do not modify the returned scene's model: other envs may share it.
+    """
+    key = (params, law.kernel)  # one kernel, one law: e.g. repeated AnalyticTestLaw().lattice_law()
+    scene = _SCENES.get(key)
+    if scene is None:
+        with lease.suspended():  # scenes are built with no passive callback installed
+            scene = CrawlerScene(params, law)
+        _SCENES[key] = scene
+    return scene
