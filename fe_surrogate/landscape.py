@@ -33,6 +33,7 @@ from .continuation import Branch, ContinuationOptions, continuation, find_soluti
 from .figures import bifurcation_diagram, deformed_shapes
 from .lattice_problem import LatticeProblem, LatticeState
 from .model import LatticeModel, ModelSpec
+from .linalg import factorize
 from .newton import NewtonOptions
 
 Log = Callable[[str], None]
@@ -90,6 +91,7 @@ class Tracer:
             lam_min=0.0, lam_max=options.eps_max * H,
             newton=NewtonOptions(atol=options.newton_rtol * force_scale, rtol=0.0, xtol=1e-9,
                                  max_iter=12, max_backtracks=4))
+
 
     def options_for(self, **kw) -> ContinuationOptions:
         return replace(self.base, **kw)
@@ -249,12 +251,35 @@ def find_symmetric_state(tracer: Tracer, fundamental: Branch, load_problem: Latt
             return q, f"homotopy (closing pair F_n/(mu L) = {pair:g}, released at eps = {tracer.options.homotopy_eps:g})"
         tracer.log(f"homotopy with pair {pair:g} returned to the fundamental path")
     problem = load_problem.with_parameter("u_a", LatticeState({"u_a": u_h}, {"F_n": 0.0}))
-    found = find_solutions(problem, q_fund, u_h, max_solutions=4)
-    others = [q for q in found if np.linalg.norm(q - q_fund) > 1e-3 * scale]
+    others = deflated_symmetric_states(problem, q_fund, u_h, tracer.base.newton)
     if not others:
         raise RuntimeError("neither homotopy nor deflation found a symmetric state off the fundamental path")
     closure = [problem.readouts(q, u_h)["hole_closure_mm"] for q in others]
     return others[int(np.argmin(closure))], "deflated Newton from the fundamental state"
+
+
+def deflated_symmetric_states(problem: LatticeProblem, q_fund: np.ndarray, u_a: float,
+                              newton: NewtonOptions, closings_mm=(0.25, 0.5, 1.0, 2.0),
+                              max_solutions: int = 4) -> list[np.ndarray]:
+    """Symmetric equilibria other than q_fund at compression u_a, by deflation.
+
+    Deflated Newton solves start from q_fund moved along the linear response
+    to a closing force pair, scaled to close the central hole by each of
+    `closings_mm` in turn; q_fund and every solution found so far are
+    deflated. `newton` gives the tolerances (pure Newton is used:
+    residual-based cut-back would fight the deflation).
+    """
+    _, J, _ = problem.linearize(q_fund, u_a)
+    dq = problem.project(factorize(J).solve(-problem.space.reduce(problem.bc.loads["F_n"])))
+    dq /= abs(problem.bc.central_hole_distance_change(problem.space.T @ dq))
+    pure = replace(newton, max_iter=80, max_backtracks=0, divergence_factor=1e12)
+    found: list[np.ndarray] = []
+    for closing in closings_mm:
+        found += find_solutions(problem, q_fund + closing * dq, u_a, max_solutions=max_solutions - len(found),
+                                known=[q_fund, *found], options=pure)
+        if len(found) >= max_solutions:
+            break
+    return found
 
 
 def trace_symmetric(tracer: Tracer, fundamental: Branch) -> tuple[Branch, int, str, LatticeProblem]:

@@ -194,3 +194,25 @@ def test_bonded_landscape_has_the_same_structure(tmp_path):
     pos, neg = result["sheared"]["samples"], result["sheared"]["mirror_branch_samples"]
     for key in pos:
         assert neg[key]["gamma"] == pytest.approx(-pos[key]["gamma"], abs=1e-9)
+
+
+def test_deflation_finds_symmetric_states_off_the_fundamental_path():
+    """Deflated Newton from the fundamental state finds other symmetric equilibria
+    at fixed compression: each a converged, mirror-symmetric, distinct solution."""
+    from fe_surrogate.landscape import deflated_symmetric_states
+
+    model = LatticeModel(COARSE)
+    opts = LandscapeOptions()
+    tracer = Tracer(model, opts, lambda s: None)
+    fundamental, _ = trace_fundamental(tracer)
+    u_h = opts.homotopy_eps * model.height
+    q_fund = next(p.x for p in fundamental.points("target") if abs(p.lam - u_h) < 1e-9)
+    bc = model.boundary(opening="point", opening_mode="load")
+    problem = model.problem("u_a", LatticeState({"u_a": u_h}, {"F_n": 0.0}), bc=bc, symmetric=True)
+    found = deflated_symmetric_states(problem, q_fund, u_h, tracer.base.newton)
+    assert found
+    scale = 1e-9 * model.spec.material.mu * model.width
+    for q in found:
+        assert np.linalg.norm(problem.residual(q, u_h)) < 10 * scale
+        assert np.linalg.norm(q - problem.mirror(q)) < 1e-8 * np.linalg.norm(q)
+        assert np.linalg.norm(q - q_fund) > 1e-3 * np.linalg.norm(q_fund)
