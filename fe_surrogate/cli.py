@@ -3,6 +3,8 @@
 Commands
 --------
 landscape   the bifurcation landscape of a lattice (SPEC section 1)
+active      active nudging by a force pair in the central hole at fixed compression
+energy      actuation energy: local (active nudging) against global (compression)
 bench       mesh-convergence and timing table of the critical strain B1
 """
 from __future__ import annotations
@@ -32,6 +34,26 @@ def _landscape(args: argparse.Namespace) -> int:
     return 0
 
 
+def _active(args: argparse.Namespace) -> int:
+    from .active import ActiveOptions, run_active
+    from .model import ModelSpec
+
+    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+    run_active(spec, ActiveOptions(eps=args.eps), Path(args.out), log=print)
+    print(f"wrote {args.out}/active.json and figures")
+    return 0
+
+
+def _energy(args: argparse.Namespace) -> int:
+    from .actuation_energy import EnergyOptions, run_energy
+    from .model import ModelSpec
+
+    spec = ModelSpec.default(bc="sliding", order=args.order, level=args.level, arc_factor=args.arc_factor)
+    run_energy(spec, EnergyOptions(), Path(args.out), log=print)
+    print(f"wrote {args.out}/energy.json and energy.png")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from .bench import mesh_study, profile_landscape
     from .model import ModelSpec
@@ -54,6 +76,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="output folder (created)")
     _add_model_arguments(p)
     p.set_defaults(run=_landscape)
+
+    p = sub.add_parser("active", help="F_n against delta from the symmetric state EP1 (SPEC: active nudging)")
+    p.add_argument("--eps", type=float, default=0.0814, help="fixed compression u_a/H")
+    p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    _add_model_arguments(p)
+    p.set_defaults(run=_active)
+
+    p = sub.add_parser("energy", help="local against global actuation energy (sliding BCs, u_s/L = 0.2)")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    _add_model_arguments(p)
+    p.set_defaults(run=_energy)
 
     p = sub.add_parser("bench", help="mesh table: elements, DOFs, eps_B1, sigma_B1, error, time")
     p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
