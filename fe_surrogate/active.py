@@ -41,7 +41,6 @@ force does no work on the hole-closure coordinate and cannot select it.
 """
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -59,7 +58,8 @@ from .continuation import Branch, ContinuationOptions, SpecialPoint  # noqa: E40
 from .continuation.arclength import start_point  # noqa: E402
 from .continuation.problem import resolve  # noqa: E402
 from .figures import STABLE_COLOUR, UNSTABLE_COLOUR, deformed_shapes, plot_branches  # noqa: E402
-from .landscape import LandscapeOptions, Tracer, _json_default, find_symmetric_state, trace_fundamental  # noqa: E402
+from .jsonio import write_json
+from .landscape import LandscapeOptions, Tracer, find_symmetric_state, trace_fundamental  # noqa: E402
 from .lattice_problem import LatticeProblem, LatticeState  # noqa: E402
 from .linalg import SingularMatrixError, factorize  # noqa: E402
 from .model import LatticeModel, ModelSpec  # noqa: E402
@@ -618,7 +618,7 @@ def run_active(spec: ModelSpec, options: ActiveOptions = ActiveOptions(), out: P
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "active.json").write_text(json.dumps(result, indent=1, default=_json_default))
+        write_json(out / "active.json", result)
         np.savez_compressed(out / "active_paths.npz", **{f"{o}/{b}/{c}": v for o, p in paths.items()
                                                          for b, t in p.columns.items() for c, v in t.items()})
         for o, p in paths.items():

@@ -24,7 +24,6 @@ halved continuation steps (relative change reported and checked against
 """
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -41,7 +40,8 @@ from .active import OPENINGS, ActiveOptions, ActivePath, symmetric_state, trace_
 from .continuation import Branch  # noqa: E402
 from .continuation.arclength import start_point  # noqa: E402
 from .continuation.problem import resolve  # noqa: E402
-from .landscape import (LandscapeOptions, Tracer, _json_default, first_critical_point,  # noqa: E402
+from .jsonio import write_json
+from .landscape import (LandscapeOptions, Tracer, first_critical_point,  # noqa: E402
                         trace_fundamental, trace_sheared)
 from .lattice_problem import LatticeProblem  # noqa: E402
 from .model import LatticeModel, ModelSpec  # noqa: E402
@@ -290,7 +290,7 @@ def run_energy(spec: ModelSpec, options: EnergyOptions = EnergyOptions(), out: P
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "energy.json").write_text(json.dumps(result, indent=1, default=_json_default))
+        write_json(out / "energy.json", result)
         energy_figure(out / "energy.png", g["segment"], loc["forward"], loc["return"], result)
     log(f"energy done in {result['wall_time_s']['total']:.1f} s")
     return result

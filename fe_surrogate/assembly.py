@@ -14,6 +14,8 @@ DOF numbering is interleaved: u[2 i] = u_x, u[2 i + 1] = u_y of node i.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -50,9 +52,36 @@ class Assembler:
         self.n_dofs = 2 * nodes.shape[0]
         self.n_elements, self.n_element_nodes = conn.shape
         self.n_gauss = n_gauss**2
+        self._n_gauss_1d = n_gauss
 
-        points, weights = gauss_legendre_square(n_gauss)
-        dN_ref = np.asarray(LagrangeQuad(order).grad(points))  # (g, a, K): dN_a/dxi_K
+        self._set_reference(nodes, conn)
+
+        edofs = np.empty((self.n_elements, n_en, 2), dtype=np.int64)
+        edofs[..., 0] = 2 * conn
+        edofs[..., 1] = 2 * conn + 1
+        self._edofs = edofs.reshape(self.n_elements, 2 * n_en)  # local index 2 a + i
+        self._build_pattern(edofs)
+
+    def with_mesh(self, mesh) -> "Assembler":
+        """The same assembler on a mesh of the same topology with moved nodes.
+
+        Reuses the sparsity pattern and scatter maps (the costly part of
+        ``__init__``) and recomputes only the reference geometry: for
+        imperfect geometries x0 + eta u_bar at many amplitudes eta.
+        Raises ValueError if the mesh's elements or order differ.
+        """
+        if int(mesh.order) != int(self.mesh.order) or not np.array_equal(mesh.elements, self.mesh.elements):
+            raise ValueError("Assembler.with_mesh: the mesh must have the same elements and order")
+        other = copy.copy(self)
+        other.mesh = mesh
+        other._set_reference(np.asarray(mesh.nodes, dtype=float), np.asarray(mesh.elements, dtype=np.int64))
+        return other
+
+    def _set_reference(self, nodes: np.ndarray, conn: np.ndarray) -> None:
+        """Reference-geometry quantities at the Gauss points (everything that depends on the nodes)."""
+        n_en = self.n_element_nodes
+        points, weights = gauss_legendre_square(self._n_gauss_1d)
+        dN_ref = np.asarray(LagrangeQuad(self.mesh.order).grad(points))  # (g, a, K): dN_a/dxi_K
         X = nodes[conn]  # (E, a, I)
         jac = np.einsum("eaI,gaK->egIK", X, dN_ref)  # dX_I/dxi_K
         det = jac[..., 0, 0] * jac[..., 1, 1] - jac[..., 0, 1] * jac[..., 1, 0]
@@ -74,13 +103,8 @@ class Assembler:
         self._B_gJa = np.ascontiguousarray(dNdX.reshape(self.n_elements, 2 * self.n_gauss, n_en))
         self._B_agJ = np.ascontiguousarray(self._B_gJa.transpose(0, 2, 1))
         self._Bw_g_La = np.ascontiguousarray(dNdX * self.weights[:, :, None, None])  # (E, g, L, b)
-        self.quadrature_points = np.einsum("eaI,ga->egI", X, np.asarray(LagrangeQuad(order).shape(points)))
-
-        edofs = np.empty((self.n_elements, n_en, 2), dtype=np.int64)
-        edofs[..., 0] = 2 * conn
-        edofs[..., 1] = 2 * conn + 1
-        self._edofs = edofs.reshape(self.n_elements, 2 * n_en)  # local index 2 a + i
-        self._build_pattern(edofs)
+        shape = np.asarray(LagrangeQuad(self.mesh.order).shape(points))
+        self.quadrature_points = np.einsum("eaI,ga->egI", X, shape)
 
     # ------------------------------------------------------------------ setup
     def _build_pattern(self, edofs: np.ndarray) -> None:

@@ -3,6 +3,7 @@
 Commands
 --------
 landscape   the bifurcation landscape of a lattice (SPEC section 1)
+cusp        locus of B1 against a symmetric-mode nudge, and its cusp
 active      active nudging by a force pair in the central hole at fixed compression
 energy      actuation energy: local (active nudging) against global (compression)
 bench       mesh-convergence and timing table of the critical strain B1
@@ -31,6 +32,16 @@ def _landscape(args: argparse.Namespace) -> int:
     result = run_landscape(spec, LandscapeOptions(), out=Path(args.out), log=print)
     print(f"wrote {args.out}/landscape.json, branches.npz and figures "
           f"({result['wall_time_s']:.1f} s)")
+    return 0
+
+
+def _cusp(args: argparse.Namespace) -> int:
+    from .cusp import CuspOptions, run_cusp
+    from .model import ModelSpec
+
+    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+    run_cusp(spec, CuspOptions(), out=Path(args.out), log=print)
+    print(f"wrote {args.out}/cusp.json and cusp.png")
     return 0
 
 
@@ -76,6 +87,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="output folder (created)")
     _add_model_arguments(p)
     p.set_defaults(run=_landscape)
+
+    p = sub.add_parser("cusp", help="B1 locus against the symmetric-mode nudge amplitude; cusp.json")
+    p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    _add_model_arguments(p)
+    p.set_defaults(run=_cusp)
 
     p = sub.add_parser("active", help="F_n against delta from the symmetric state EP1 (SPEC: active nudging)")
     p.add_argument("--eps", type=float, default=0.0814, help="fixed compression u_a/H")

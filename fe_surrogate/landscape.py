@@ -20,7 +20,6 @@ requested strains are landed on exactly by the continuation (targets).
 """
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -33,6 +32,7 @@ from .continuation import Branch, ContinuationOptions, continuation, find_soluti
 from .figures import bifurcation_diagram, deformed_shapes
 from .lattice_problem import LatticeProblem, LatticeState
 from .model import LatticeModel, ModelSpec
+from .jsonio import write_json
 from .linalg import factorize
 from .newton import NewtonOptions
 
@@ -414,7 +414,7 @@ def write_outputs(out: Path, model: LatticeModel, result: dict, branches: dict[s
                   problems: dict[str, LatticeProblem], b1) -> None:
     """landscape.json, branches.npz (columns per branch), states.npz (nodal u), figures."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "landscape.json").write_text(json.dumps(result, indent=1, default=_json_default))
+    write_json(out / "landscape.json", result)
     tables = {k: branch_table(b) for k, b in branches.items()}
     np.savez_compressed(out / "branches.npz", **{f"{k}/{c}": v for k, t in tables.items()
                                                  for c, v in t.items()})
@@ -444,10 +444,3 @@ def _mode_displacement(problem: LatticeProblem, null_vector: np.ndarray) -> np.n
     """Nodal field of a critical mode (reduced null vector mapped by T, controls fixed)."""
     return problem.space.T @ null_vector
 
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
