@@ -168,10 +168,11 @@ def test_b1_converges_under_mesh_refinement():
     assert abs(default / eps[2] - 1) < 0.005  # the default mesh is within 0.5 % of a finer one
 
 
-# Golden numbers of the default mesh (order 3, level 2: 8816 DOFs), recorded by
-# `python -m fe_surrogate landscape --bc sliding --out out/landscape` on 2026-12-13.
-GOLDEN_SLIDING = {"B1_eps": 0.0418656699, "B1_sigma": 0.0465325097, "gamma_0.08": 0.1902441574,
-                  "B2_eps": 0.0498664447, "closure_0.0502": -2.5322770335}
+# Golden numbers of the default mesh (order 3, level 2, arc_factor 3: 13184 DOFs),
+# recorded by `python -m fe_surrogate landscape --bc sliding --out out/landscape`
+# on 2026-12-13.
+GOLDEN_SLIDING = {"B1_eps": 0.0416930565, "B1_sigma": 0.0463194984, "gamma_0.08": 0.1901895819,
+                  "B2_eps": 0.0497268329, "closure_0.0502": -2.5765413047}
 
 
 @pytest.mark.slow
