@@ -28,12 +28,16 @@ GAITS = ("local", "global")
 INTEGRATORS = ("Euler", "implicitfast")
 
 
-def _require_positive(obj) -> None:
-    """Raise ValueError for any non-positive or non-finite float field."""
+def _require_positive(obj, non_negative: tuple[str, ...] = ()) -> None:
+    """Raise ValueError for any non-finite or non-positive number field (fields in
+    `non_negative`, e.g. dampings, may also be 0)."""
     for f in fields(obj):
         value = getattr(obj, f.name)
         if isinstance(value, float | int) and not isinstance(value, bool):
-            if not math.isfinite(value) or value <= 0.0:
+            if f.name in non_negative:
+                if not math.isfinite(value) or value < 0.0:
+                    raise ValueError(f"{type(obj).__name__}.{f.name} must be a finite number >= 0, got {value!r}")
+            elif not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{type(obj).__name__}.{f.name} must be a positive finite number, got {value!r}")
 
 
@@ -48,9 +52,10 @@ class LatticeParams:
         density: elastomer density (kg/m^3), silicone elastomers are 1050-1200.
         compression: eps = u_a/H applied once by the glide spacing (dimensionless).
         shear_damping: viscous damping on the shear displacement u_s = x_top - x_bottom
-            (N s/m); the lattice's own (material) damping, not a tuning knob.
-        delta_damping: viscous damping on the hole opening delta (N s/m).
-        compression_damping: viscous damping on the compressive displacement u_a (N s/m).
+            (N s/m, >= 0; 0 gives an undamped, energy-conserving lattice); the lattice's
+            own (material) damping, not a tuning knob.
+        delta_damping: viscous damping on the hole opening delta (N s/m, >= 0).
+        compression_damping: viscous damping on the compressive displacement u_a (N s/m, >= 0).
         delta_mass_fraction: effective (modal) mass of the delta coordinate as a
             fraction of the lattice mass, so that 1/2 m_delta (d delta/dt)^2 is the
             kinetic energy of the hole-opening mode. Default 0.02: the solid in the
@@ -69,7 +74,7 @@ class LatticeParams:
     delta_mass_fraction: float = 0.02
 
     def __post_init__(self) -> None:
-        _require_positive(self)
+        _require_positive(self, non_negative=("shear_damping", "delta_damping", "compression_damping"))
         if self.compression >= 0.5:
             raise ValueError(f"LatticeParams.compression must be below 0.5, got {self.compression}")
         if self.delta_mass_fraction >= 1.0:
@@ -224,7 +229,7 @@ class RobotParams:
         fixture_mass: mass of each rigid fixture bonded to a lattice edge (kg).
         carriage_mass: mass of each glide carriage (kg).
         fixture_width: fixture bar size along y (m), visual only.
-        glide_damping: viscous damping of each glide along x (N s/m).
+        glide_damping: viscous damping of each glide along x (N s/m, >= 0).
     Each fixture's carriage also carries half the lattice mass (lumped rigid
     translation); the delta coordinate carries LatticeParams.delta_mass.
     """
@@ -239,7 +244,7 @@ class RobotParams:
     glide_damping: float = 0.5
 
     def __post_init__(self) -> None:
-        _require_positive(self)
+        _require_positive(self, non_negative=("glide_damping",))
         eps = self.lattice.compression
         drive = self.compression_drive
         if not drive.min_compression <= eps <= drive.max_compression:

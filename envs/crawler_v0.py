@@ -432,7 +432,10 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         values = action.tolist() if isinstance(action, np.ndarray) and action.shape == (3,) else None
         if values is None:
             try:
-                array = np.asarray(action, dtype=np.float64)
+                raw = np.asarray(action)
+                if np.iscomplexobj(raw):  # casting would silently drop the imaginary part
+                    raise TypeError("complex action")
+                array = raw.astype(np.float64)
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"action must be numeric, got {action!r}") from exc
             if array.shape != (3,):

@@ -134,10 +134,19 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def _number(v: Any, kind: type) -> float | int:
+    """``kind(v)`` for a real number v (not a string or bool); ints must be integral."""
+    if isinstance(v, (str, bytes, bool, np.bool_)):
+        raise TypeError(f"{v!r} is not a number")
+    if kind is int and float(v) != math.floor(float(v)):
+        raise ValueError(f"{v!r} is not an integer")
+    return kind(v)
+
+
 def _triple(value: Any, name: str, kind: type = float) -> tuple:
     try:
-        items = tuple(kind(v) for v in value)
-    except (TypeError, ValueError) as exc:
+        items = tuple(_number(v, kind) for v in value)
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"{name} must be a sequence of three numbers, got {value!r}") from exc
     if len(items) != 3:
         raise ValueError(f"{name} must have three entries (eps, gamma, delta_bar), got {len(items)}")
@@ -479,6 +488,14 @@ def _as_points(eps, gamma, delta_bar) -> tuple[np.ndarray, tuple]:
     return points, arrays[0].shape
 
 
+def _require_finite(points: np.ndarray, finite: np.ndarray) -> None:
+    """Raise ValueError where a finite state gave a non-finite result: so far outside the
+    box (|d| ~ 1e150 box widths) that the extension's quadratic well overflows float64."""
+    if not finite.all():
+        bad = points[~finite][0].tolist()
+        raise ValueError(f"force law evaluated so far outside its domain that its extension overflows, at {bad}")
+
+
 @dataclass(frozen=True, eq=False)
 class ForceLaw:
     """A fitted reduced potential w(eps, gamma, delta_bar) with its validity domain.
@@ -540,7 +557,8 @@ class ForceLaw:
     def evaluate(self, eps, gamma, delta_bar) -> LawValue:
         """w and its gradient at states broadcast from the three inputs.
 
-        Raises ValueError for NaN/inf input. Outside the box the C1 extension
+        Raises ValueError for NaN/inf input and for states so far outside the box
+        (~1e150 box widths) that the extension overflows float64. Outside the box the C1 extension
         of the module docstring is returned; ``outside`` flags every state not
         inside the domain, and the first such call warns once per law.
         """
@@ -549,7 +567,9 @@ class ForceLaw:
             if scalar is not None:
                 return scalar
         points, shape = _as_points(eps, gamma, delta_bar)
-        w, grad = self._value_and_gradient(points)
+        with np.errstate(over="ignore"):
+            w, grad = self._value_and_gradient(points)
+        _require_finite(points, np.isfinite(w) & np.isfinite(grad).all(axis=1))
         outside = ~self.domain.contains(points)
         self._warn_if_outside(outside)
         if shape == ():
@@ -580,7 +600,8 @@ class ForceLaw:
         """
         points, shape = _as_points(eps, gamma, delta_bar)
         p = self.domain.project(points)
-        phi, dphi, ddphi = self._saturation(points - p)
+        with np.errstate(over="ignore"):
+            phi, dphi, ddphi = self._saturation(points - p)
         jet = self._jet(p, 2)
         weights = [np.stack([np.ones(len(p)), phi[:, a]], axis=1) for a in range(3)]
         hess = np.empty((len(points), 3, 3))
@@ -600,6 +621,7 @@ class ForceLaw:
                 others = [weights[a][crossed] for a in range(3) if a != i]
                 first = _contract(jet[crossed][(slice(None), *index)], others)
                 hess[crossed, i, i] = ddphi[crossed, i] * first + self.outside_stiffness[i]
+        _require_finite(points, np.isfinite(hess).all(axis=(1, 2)))
         self._warn_if_outside(~self.domain.contains(points))
         return hess.reshape(shape + (3, 3))
 
@@ -693,7 +715,8 @@ class ForceLaw:
         if not isinstance(data, dict) or data.get("format") != FORMAT_TAG:
             tag = data.get("format") if isinstance(data, dict) else type(data).__name__
             raise ForceLawFormatError(f"{source}: not a crawler force-law file (format tag {tag!r}, expected {FORMAT_TAG!r})")
-        if data.get("version") != FORMAT_VERSION:
+        version = data.get("version")
+        if type(version) is not int or version != FORMAT_VERSION:  # not True, 1.0 or "1"
             raise ForceLawFormatError(
                 f"{source}: unsupported force-law version {data.get('version')!r}; this reader supports "
                 f"version {FORMAT_VERSION}"
@@ -740,6 +763,6 @@ class ForceLaw:
                 raise FileNotFoundError(f"force-law file {path} does not exist (named laws: {NAMED_LAWS})")
         try:
             data = json.loads(path.read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:  # RecursionError: absurd nesting
             raise ForceLawFormatError(f"{path}: corrupt or truncated force-law file ({exc})") from exc
         return cls.from_json(data, source=str(path))

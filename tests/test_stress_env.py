@@ -1,0 +1,324 @@
+"""Stress tests of Crawler-v0 and its scene (issue 7), all with the analytic TEST law
+(crawler.testing.AnalyticTestLaw; the fitted robot law does not exist yet).
+
+* seeded fuzzing with random and adversarial action sequences (1e5 env steps by
+  default, at frame_skip 1 to keep it cheap; 1e6 at the default frame_skip under
+  `slow`): observations, rewards and the energy ledger stay finite, rewards are the
+  sum of their terms, out-of-range actions are clipped exactly as documented;
+* invalid input of any shape and dtype raises ValueError, never half-applies;
+* long holds at the actuator limits (bellow fully open or closed, both pads on or
+  both off): finite, stable, and at the analytic static equilibrium;
+* a time step too large for the lattice's stiffness: the instability is detected,
+  reported in info and terminates, with finite outputs;
+* an unactuated, undamped lattice conserves its mechanical energy (symplectic
+  Euler: a bounded O(h omega) oscillation, no drift).
+"""
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from crawler.params import LatticeParams, RobotParams, SceneParams
+from crawler.scene import CrawlerScene
+from crawler.testing import AnalyticTestLaw
+from envs import lease
+from envs.crawler_v0 import CrawlerEnv
+
+LAW = AnalyticTestLaw()
+DEFAULT_STEPS = 100_000  # env steps of the default fuzzing run (issue 7)
+SLOW_STEPS = 1_000_000
+
+
+def _actions(kind: str, n: int, low: np.ndarray, high: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """n actions of one adversarial family (float64, shape (n, 3))."""
+    span = high - low
+    if kind == "uniform":
+        return rng.uniform(low, high, (n, 3))
+    if kind == "out_of_range":  # up to one span beyond either bound, and a few astronomically far
+        a = rng.uniform(low - span, high + span, (n, 3))
+        far = rng.random(n) < 0.01
+        a[far] = rng.choice([-1e300, 1e300], (far.sum(), 3))
+        return a
+    if kind == "bang_bang":  # the extremes, switching every step
+        corners = rng.integers(0, 2, (n, 3)).astype(float)
+        return low + corners * span
+    if kind == "sticky":  # extremes held for random durations (up to 2000 steps)
+        a = np.empty((n, 3))
+        at = 0
+        while at < n:
+            length = int(rng.integers(1, 2000))
+            a[at : at + length] = low + rng.integers(0, 2, 3) * span
+            at += length
+        return a
+    raise ValueError(kind)
+
+
+KINDS = ("uniform", "out_of_range", "bang_bang", "sticky")
+
+
+def _fuzz(env: CrawlerEnv, n_steps: int, seed: int) -> dict:
+    """Run n_steps env steps over all KINDS; check every step; return counters."""
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low.astype(float), env.action_space.high.astype(float)
+    scene, ctrl = env.scene, env.data.ctrl
+    index = [scene.actuators[n] for n in (env._drive, "pad_top", "pad_bottom")]
+    counts = {"terminated": 0, "clipped": 0, "outside": 0}
+    env.reset(seed=seed)
+    per_kind = n_steps // len(KINDS)
+    for kind in KINDS:
+        for action in _actions(kind, per_kind, low, high, rng):
+            obs, reward, terminated, truncated, info = env.step(action)
+            assert np.isfinite(obs).all() and math.isfinite(reward), info["instability"]
+            assert reward == info["reward_forward"] + info["reward_drive_energy"] + info["reward_pad_energy"]
+            clipped = np.clip(action, low, high)
+            assert info["action_clipped"] is bool(np.any(clipped != action))
+            assert ctrl[index[1]] == clipped[1] and ctrl[index[2]] == clipped[2]
+            counts["clipped"] += info["action_clipped"]
+            counts["outside"] += info["law_outside_domain"]
+            if terminated:
+                assert info["instability"]
+                counts["terminated"] += 1
+                env.reset()
+            else:
+                assert info["instability"] == "" and not truncated
+    ledger = info["ledger"]
+    values = [ledger.balance_error, ledger.elastic_energy, ledger.kinetic_energy, ledger.dissipated,
+              *ledger.actuator_work_positive, *ledger.actuator_work_net]
+    assert all(math.isfinite(v) for v in values)
+    assert ledger.dissipated >= 0.0 and np.all(ledger.actuator_work_positive >= 0.0)
+    return counts
+
+
+@pytest.mark.timeout(120)
+def test_fuzzed_actions_never_produce_non_finite_numbers():
+    env = CrawlerEnv(law=LAW, frame_skip=1)
+    counts = _fuzz(env, DEFAULT_STEPS, seed=1)
+    env.close()
+    # the analytic law is stiff enough and the actuators bounded: nothing ever goes unstable
+    assert counts["terminated"] == 0
+    assert counts["clipped"] > DEFAULT_STEPS // 8  # the out_of_range family exercised clipping
+
+
+@pytest.mark.timeout(120)
+def test_fuzzed_global_gait_never_produces_non_finite_numbers():
+    env = CrawlerEnv(law=LAW, gait="global", frame_skip=5)
+    counts = _fuzz(env, 20_000, seed=2)
+    env.close()
+    assert counts["terminated"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+@pytest.mark.parametrize("gait", ["local", "global"])
+def test_a_million_fuzzed_steps_at_the_default_frame_skip(gait):
+    env = CrawlerEnv(law=LAW, gait=gait)
+    counts = _fuzz(env, SLOW_STEPS // 2, seed=3)
+    env.close()
+    assert counts["terminated"] == 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(hnp.arrays(dtype=st.sampled_from([np.float64, np.float32, np.int64, np.complex128, np.bool_, np.uint8]),
+                  shape=hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=4)))
+def test_any_array_is_either_a_valid_action_or_a_clear_error(action):
+    env = _shared_env()
+    before = env.data.ctrl.copy()
+    valid = action.shape == (3,) and action.dtype != np.complex128 and np.isfinite(action.astype(np.float64)).all()
+    if valid:
+        obs, *_ = env.step(action)
+        assert np.isfinite(obs).all()
+    else:
+        with pytest.raises(ValueError, match="action"):
+            env.step(action)
+        if action.shape != (3,):
+            np.testing.assert_array_equal(env.data.ctrl, before)  # rejected before anything was written
+
+
+_ENV: list[CrawlerEnv] = []
+
+
+def _shared_env() -> CrawlerEnv:
+    """One env for the hypothesis test (examples must not pay for construction)."""
+    if not _ENV:
+        _ENV.append(CrawlerEnv(law=LAW, frame_skip=1))
+        _ENV[0].reset(seed=0)
+    return _ENV[0]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _close_shared_env():
+    yield
+    while _ENV:
+        _ENV.pop().close()
+
+
+@pytest.mark.parametrize("timestep, match", [(0.01, "contact_time_constant"), (1.0, "contact_time_constant"),
+                                             (math.inf, "timestep"), (math.nan, "timestep"), (-1e-3, "timestep"),
+                                             (0.0, "timestep")])
+def test_huge_or_meaningless_time_steps_raise(timestep, match):
+    with pytest.raises(ValueError, match=match):
+        CrawlerEnv(law=LAW, timestep=timestep)
+
+
+@pytest.mark.timeout(60)
+def test_a_time_step_too_large_for_the_lattice_stiffness_is_detected_and_terminates():
+    """A lattice 1e4 times stiffer: omega h ~ 50 at the default 1 ms, explicit Euler blows up."""
+    stiff = RobotParams(lattice=LatticeParams(shear_modulus=24e3 * 1e4))
+    env = CrawlerEnv(law=LAW, robot=stiff, reset_noise_scale=1e-4)
+    env.reset(seed=0)
+    for k in range(200):
+        obs, reward, terminated, _, info = env.step(np.array([10.0, 1.0, 0.0]))
+        assert np.isfinite(obs).all() and math.isfinite(reward)
+        ledger = info["ledger"]
+        assert math.isfinite(ledger.balance_error) and np.isfinite(ledger.actuator_work_positive).all()
+        if terminated:
+            break
+    env.close()
+    assert terminated and info["instability"], f"no instability reported after {k + 1} steps"
+    assert k < 10
+
+
+# --------------------------------------------------------------------------- long holds
+
+
+def _hold(env: CrawlerEnv, action, seconds: float) -> tuple[np.ndarray, dict]:
+    env.reset(seed=0)
+    for _ in range(round(seconds / env.dt)):
+        obs, reward, terminated, _, info = env.step(np.asarray(action, dtype=float))
+        assert not terminated, info["instability"]
+        assert np.isfinite(obs).all() and math.isfinite(reward)
+    return obs, info
+
+
+@pytest.fixture(scope="module")
+def hold_env():
+    env = CrawlerEnv(law=LAW)
+    yield env
+    env.close()
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("force", [10.0, -10.0, 0.0])
+def test_bellow_held_at_its_limit_with_both_pads_on_settles_the_hole(hold_env, force):
+    """60 s at the bellow limit, both pads pressed: stable, finite, and the hole at its static
+    equilibrium E/(2r) dw/ddbar = F (the hole mode is damped within ~0.1 s)."""
+    env = hold_env
+    obs, info = _hold(env, [force, 1.0, 1.0], 60.0)
+    lattice = env.options.scene.robot.lattice
+    eps, gamma, dbar = env.scene.reduced(env.data)
+    w_dbar = float(LAW.evaluate(eps, gamma, dbar)[3])
+    hole_force = lattice.energy_scale / (2.0 * lattice.hole_radius) * w_dbar
+    assert hole_force == pytest.approx(force, rel=1e-4, abs=1e-9)
+    assert obs[14] == pytest.approx(force, abs=1e-9)
+    ledger = info["ledger"]
+    assert abs(ledger.balance_error) < 1e-3 * ledger.kinetic_energy_start + 2e-4  # J; Euler discretisation
+
+
+@pytest.mark.xfail(strict=True, reason="soft-contact friction creeps: pressed pads (10 N, mu 0.8, so 8 N static "
+                   "friction each) slide at ~0.2 mm/s under the ~2 N shear of the open bellow, and the lattice "
+                   "walks into its sheared well; needs MuJoCo's noslip solver or a stiffer friction solref "
+                   "(crawler/mjcf.py, scene-wide)")
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("force", [10.0, -10.0])
+def test_pressed_pads_hold_the_fixtures_against_the_bellow_at_its_limit(hold_env, force):
+    _hold(hold_env, [force, 1.0, 1.0], 60.0)
+    assert abs(hold_env.scene.reduced(hold_env.data)[1]) < 1e-3
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("force", [10.0, -10.0])
+def test_bellow_held_at_its_limit_with_both_pads_off_keeps_the_centre_of_mass(hold_env, force):
+    """Pads lifted: only internal lattice forces and glide damping act along x, on two equal
+    fixture masses, so the centre x_c stays at 0 while the lattice snaps and rests."""
+    obs, info = _hold(hold_env, [force, 0.0, 0.0], 60.0)
+    assert abs(info["x_position"]) < 1e-9
+    assert obs[12] > 0.5 * hold_env.options.scene.robot.pad.stroke and obs[13] > 0.5 * hold_env.options.scene.robot.pad.stroke
+    assert max(abs(obs[2]), abs(obs[3]), abs(obs[7])) < 1e-6  # settled
+    eps, gamma, dbar = hold_env.scene.reduced(hold_env.data)
+    _, _, w_gamma, _, _ = LAW.evaluate(eps, gamma, dbar)
+    assert abs(float(w_gamma)) < 1e-8  # free shear: at equilibrium in gamma too
+    if force > 0:  # opening snaps it into the sheared well
+        assert info["lattice_mode"].value == "sheared_right"
+
+
+# --------------------------------------------------------------------------- energy conservation
+
+
+def _undamped_scene(timestep: float) -> CrawlerScene:
+    lattice = LatticeParams(shear_damping=0.0, delta_damping=0.0, compression_damping=0.0)
+    with lease.suspended():  # scenes are built with no passive callback installed (envs may hold it)
+        return CrawlerScene(SceneParams(robot=RobotParams(lattice=lattice, glide_damping=0.0), timestep=timestep), LAW.lattice_law())
+
+
+def _energy_trace(timestep: float, duration: float) -> tuple[np.ndarray, float, object]:
+    """Mechanical energy of the lattice subsystem (W + glide and delta kinetic energy, J) minus
+    the rest energy, every 10 ms over `duration` s after a kick; pads lifted, nothing actuated."""
+    scene = _undamped_scene(timestep)
+    model, data = scene.model, scene.make_data()
+    data.ctrl[scene.actuators["pad_top"]] = data.ctrl[scene.actuators["pad_bottom"]] = 0.0
+    scene.step(data, round(0.5 / timestep))  # lift the pads (they are decoupled from the lattice dofs)
+    rest = scene.elastic_energy(data)
+    dofs = [scene.joints[j].dof for j in ("glide_top", "glide_bottom", "delta")]
+    data.qvel[dofs] = (0.05, 0.0, 0.05)  # m/s
+    data.time += 1.0  # a time jump restarts the ledger at the kicked state
+    mass_matrix = np.zeros((model.nv, model.nv))
+    mujoco.mj_forward(model, data)
+    mujoco.mj_fullM(model, data, mass_matrix)
+    mass = np.diag(mass_matrix)[dofs]
+    chunk = round(0.01 / timestep)
+    energy = []
+    for _ in range(round(duration / 0.01)):
+        scene.step(data, chunk)
+        energy.append(scene.elastic_energy(data) - rest + 0.5 * float(mass @ data.qvel[dofs] ** 2))
+    assert not scene.warnings(data)
+    return np.array(energy), rest, scene.ledger(data)
+
+
+@pytest.fixture(scope="module")
+def energy_traces():
+    return {h: _energy_trace(h, 100.0 if h == 1e-3 else 25.0) for h in (1e-3, 2.5e-4)}
+
+
+@pytest.mark.timeout(60)
+def test_undamped_lattice_conserves_energy_without_drift(energy_traces):
+    """100 s (1e5 steps) at the default 1 ms: the energy oscillates by < 3% (symplectic Euler,
+    O(omega h) with omega h ~ 0.5 for the hole mode) and its 10 s means drift by < 1e-4."""
+    energy, _, ledger = energy_traces[1e-3]
+    e0 = energy[:1000].mean()
+    assert np.abs(energy - e0).max() < 0.03 * e0
+    assert abs(energy[-1000:].mean() - e0) < 1e-4 * e0
+    # no friction acts (pads lifted); the lifted pads' bellows do ~1e-7 J on the (decoupled) pad slides;
+    # the ledger closes to the same discretisation error
+    assert abs(ledger.work_friction) < 1e-12 and abs(ledger.actuation_work_net) < 1e-4 * e0
+    assert abs(ledger.balance_error) < 0.03 * e0
+
+
+def test_energy_oscillation_is_first_order_in_the_time_step(energy_traces):
+    """Quartering h quarters the oscillation amplitude (first-order symplectic integrator)."""
+    spread = {h: np.ptp(e) / e.mean() for h, (e, _, _) in energy_traces.items()}
+    ratio = spread[1e-3] / spread[2.5e-4]
+    assert 3.0 < ratio < 5.0, spread
+
+
+# --------------------------------------------------------------------------- stability map
+
+
+@pytest.mark.timeout(120)
+def test_default_time_step_sits_well_inside_the_euler_stability_limit():
+    """Bisection (crawler.stability) on the default scene: Euler is stable to > 2x the default 1 ms,
+    and the bracket is tight (the run just above it reports why it failed)."""
+    from crawler.stability import StabilityOptions, largest_stable_timestep
+
+    with lease.suspended():
+        scene = CrawlerScene(SceneParams(), LAW.lattice_law())
+    row = largest_stable_timestep(scene, "Euler", StabilityOptions(duration=0.5, rtol=0.1))
+    assert row.stable >= 2.0 * scene.params.timestep and row.unstable <= 1.1 * row.stable * 1.0001
+    assert row.reason and scene.model.opt.timestep == scene.params.timestep  # model restored
+    with pytest.raises(ValueError, match="integrator"):
+        largest_stable_timestep(scene, "Verlet")
