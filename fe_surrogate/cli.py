@@ -6,6 +6,7 @@ landscape   the bifurcation landscape of a lattice (SPEC section 1)
 cusp        locus of B1 against a symmetric-mode nudge, and its cusp
 active      active nudging by a force pair in the central hole at fixed compression
 energy      actuation energy: local (active nudging) against global (compression)
+fit         sample the reduced potential by FE, fit and ship the force law
 bench       mesh-convergence and timing table of the critical strain B1
 """
 from __future__ import annotations
@@ -65,6 +66,13 @@ def _energy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fit(args: argparse.Namespace) -> int:
+    from .law_pipeline import run_fit
+
+    run_fit(args.design, out_dir=args.work, asset_path=args.asset, log=print)
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from .bench import mesh_study, profile_landscape
     from .model import ModelSpec
@@ -105,6 +113,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="output folder (created)")
     _add_model_arguments(p)
     p.set_defaults(run=_energy)
+
+    p = sub.add_parser("fit", help="FE samples -> cross-validated fit -> assets/force_law_<design>.json")
+    p.add_argument("--design", choices=("baseline", "robot"), default="baseline")
+    p.add_argument("--work", default=None,
+                   help="resumable work folder for the samples (default out/force_law_<design>_work)")
+    p.add_argument("--asset", default=None, help="law file to write (default assets/force_law_<design>.json)")
+    p.set_defaults(run=_fit)
 
     p = sub.add_parser("bench", help="mesh table: elements, DOFs, eps_B1, sigma_B1, error, time")
     p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")

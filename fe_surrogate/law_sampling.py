@@ -1,0 +1,576 @@
+"""FE sampling of the reduced potential w(eps, gamma, delta_bar) (SPEC section 3).
+
+Boundary conditions: `bonded`, with u_a, u_s and the spread opening delta
+(pair over +-half_angle_deg arcs, the robot's bellow) all controlled; every
+other DOF relaxes. At each sample (all per unit depth; mm, N/mm, N = J/m):
+
+    w = E / (mu L^2),  dw/deps = F_a H / (mu L^2),  dw/dgamma = F_s H / (mu L^2),
+    dw/ddelta_bar = F_n 2r / (mu L^2),
+
+with eps = u_a/H, gamma = u_s/H, delta_bar = delta/(2r) and F_a, F_s, F_n the
+exact reactions dE/du_a, dE/du_s, dE/ddelta (`ReducedSpace.reaction`).
+``stable``: the reduced tangent with the three controls fixed has no
+negative eigenvalue (inertia of its factorization).
+
+How samples are reached (continuation only, never cold starts):
+
+1. spine: the fundamental path, compression u_a from 0 with u_s = 0 and the
+   opening free (F_n = 0), in the mirror-symmetric subspace, landing on the
+   grid values eps_i; each state is moved to the all-controlled BC (the full
+   nodal u mapped into its reduced space; residual checked there);
+2. delta lines (one task per eps_i): delta swept from the spine's delta_f(eps_i)
+   up to delta_max and down to delta_min at gamma = 0, landing on the grid
+   values delta_k; where a line folds and hits a grid value several times, the
+   hit with the fewest negative eigenvalues seeds the next stage;
+3. gamma lines (one task per (eps_i, delta_k)): gamma swept from 0 to gamma_max
+   (and to -gamma_max unless the design is mirror-symmetric, whose law is even
+   in gamma), landing on the grid values gamma_j.
+
+Every accepted continuation point is a sample (grid points are flagged
+``on_grid``); points past contact of hole walls are dropped and end the line.
+Per line: folds (reversals of the swept control: the constrained problem has
+several sheets there), stability changes and the work-energy mismatch
+|int F dc - Delta E| / max|E| (SPEC section 4) are recorded.
+
+Sheet check (`branch_checks`): the free-shear equilibria of the landscape
+(sheared branch, isolated symmetric branch) are moved to the all-controlled
+BC and reached again from the spine along the grid's own route (delta, then
+gamma); the relative displacement difference says whether they lie on the
+sampled sheet.
+
+Resumable and parallel: each line task writes one chunk (.npz with a JSON
+header, no pickles) into the sample folder; a rerun loads finished chunks
+and runs only the missing ones, on a process pool (`SamplingOptions.workers`).
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .active import n_negative, restrict, transfer
+from .continuation import Branch, ContinuationOptions, continuation
+from .force_fit import ForceSamples
+from .landscape import LandscapeOptions, Tracer, find_symmetric_state, first_critical_point, trace_fundamental, \
+    trace_sheared, work_energy_mismatch
+from .lattice_problem import LatticeProblem, LatticeState
+from .mesh import lattice_mesh
+from .model import LatticeModel, ModelSpec
+from .newton import NewtonOptions
+from .nudge import Nudge, antisymmetric_fraction, nudged_mesh
+
+Log = Callable[[str], None]
+CHUNK_TAG = "crawler-law-sample-chunk"
+CHUNK_VERSION = 1
+PLAN_FILE = "plan.json"
+_COLUMNS = ("eps", "gamma", "delta_bar", "w", "grad", "stable", "n_negative", "on_grid", "line")
+# A design is mirror-symmetric when every nudge field's antisymmetric part is below this fraction.
+_SYMMETRY_TOL = 1e-9
+# Same sheet: the state reached from the spine matches the branch state to this relative |du|.
+_SAME_SHEET_RTOL = 1e-6
+
+
+# --------------------------------------------------------------------------- design
+
+
+@dataclass(frozen=True, eq=False)
+class Design:
+    """A lattice design: the baseline geometry moved by passive nudges (mm).
+
+    name: "baseline", "robot" or any label (names the asset); nudges: the
+    imperfections (`fe_surrogate.nudge.Nudge`), none for the baseline.
+    """
+
+    name: str
+    nudges: tuple[Nudge, ...] = ()
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name.isidentifier():
+            raise ValueError(f"Design.name must be an identifier-like string, got {self.name!r}")
+        nudges = tuple(self.nudges)
+        if not all(isinstance(n, Nudge) for n in nudges):
+            raise ValueError("Design.nudges must be Nudge records")
+        object.__setattr__(self, "nudges", nudges)
+
+    def model(self, spec: ModelSpec) -> LatticeModel:
+        """The FE model of this design on spec's mesh (nudged nodes, same topology)."""
+        if not self.nudges:
+            return LatticeModel(spec)
+        return LatticeModel(spec, mesh=nudged_mesh(lattice_mesh(spec.geometry, spec.mesh), self.nudges))
+
+    def is_mirror_symmetric(self, model: LatticeModel) -> bool:
+        """True when every nudge is mirror-symmetric about x = L/2 (the baseline is)."""
+        return all(antisymmetric_fraction(model.mesh, n.field) < _SYMMETRY_TOL for n in self.nudges)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "nudge": [n.summary() for n in self.nudges] if self.nudges else "none"}
+
+
+# --------------------------------------------------------------------------- options
+
+
+@dataclass(frozen=True)
+class SamplingOptions:
+    """The sample grid and the continuation settings.
+
+    eps_max, n_eps: compression grid eps_i = linspace(0, eps_max, n_eps).
+    delta_bar_range, n_delta: opening grid delta_bar_k = linspace(lo, hi, n_delta)
+        (delta/(2r); negative closes the central hole).
+    gamma_max, n_gamma: shear grid gamma_j = linspace(0, gamma_max, n_gamma)
+        (mirrored to negative gamma unless the design is mirror-symmetric).
+    half_angle_deg: half angle of the spread opening (deg).
+    ds, ds_max: arclength steps (RMS nodal displacement change, mm).
+    newton_rtol: corrector residual tolerance relative to mu L (N/mm).
+    max_steps: per line.
+    workers: processes of the pool (1: run in this process).
+    """
+
+    eps_max: float = 0.12
+    n_eps: int = 13
+    delta_bar_range: tuple[float, float] = (-0.7, 0.3)
+    n_delta: int = 21
+    gamma_max: float = 0.35
+    n_gamma: int = 15
+    half_angle_deg: float = 15.0
+    ds: float = 0.05
+    ds_max: float = 0.3
+    newton_rtol: float = 1e-9
+    max_steps: int = 400
+    workers: int = field(default_factory=lambda: max(1, min(2, os.cpu_count() or 1)))
+
+    def __post_init__(self):
+        if not 0 < self.eps_max < 0.3:
+            raise ValueError(f"eps_max must lie in (0, 0.3), got {self.eps_max}")
+        for name in ("n_eps", "n_delta", "n_gamma"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 2):
+                raise ValueError(f"{name} must be an int >= 2, got {v!r}")
+        lo, hi = (float(v) for v in self.delta_bar_range)
+        if not (-1.0 < lo < hi < 1.0):
+            raise ValueError(f"delta_bar_range must satisfy -1 < lo < hi < 1, got {self.delta_bar_range}")
+        object.__setattr__(self, "delta_bar_range", (lo, hi))
+        if not 0 < self.gamma_max < 1:
+            raise ValueError(f"gamma_max must lie in (0, 1), got {self.gamma_max}")
+        if not 0 < self.half_angle_deg < 90:
+            raise ValueError(f"half_angle_deg must lie in (0, 90), got {self.half_angle_deg}")
+        if not 0 < self.ds <= self.ds_max:
+            raise ValueError(f"need 0 < ds <= ds_max, got {self.ds}, {self.ds_max}")
+        if not self.newton_rtol > 0:
+            raise ValueError(f"newton_rtol must be > 0, got {self.newton_rtol}")
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 10):
+            raise ValueError(f"max_steps must be an int >= 10, got {self.max_steps!r}")
+        if not (isinstance(self.workers, int) and self.workers >= 1):
+            raise ValueError(f"workers must be an int >= 1, got {self.workers!r}")
+
+    @property
+    def eps_grid(self) -> np.ndarray:
+        return np.linspace(0.0, self.eps_max, self.n_eps)
+
+    @property
+    def delta_bar_grid(self) -> np.ndarray:
+        return np.linspace(*self.delta_bar_range, self.n_delta)
+
+    @property
+    def gamma_grid(self) -> np.ndarray:
+        return np.linspace(0.0, self.gamma_max, self.n_gamma)
+
+    def plan(self) -> dict:
+        """What the samples depend on (workers excluded)."""
+        d = asdict(self)
+        d.pop("workers")
+        return d
+
+
+# --------------------------------------------------------------------------- the lattice side
+
+
+class _Sampler:
+    """One model with the all-controlled BC and the line-sweep machinery."""
+
+    def __init__(self, spec: ModelSpec, design: Design, options: SamplingOptions):
+        if spec.bc != "bonded":
+            raise ValueError(f"the force law is sampled under bonded BCs, got spec.bc = {spec.bc!r}")
+        self.spec, self.design, self.options = spec, design, options
+        self.model = design.model(spec)
+        self.bc = self.model.boundary(shear="controlled", opening="spread", opening_mode="control",
+                                      half_angle_deg=options.half_angle_deg)
+        g, mu = spec.geometry, spec.material.mu
+        self.H, self.two_r = g.height, 2.0 * g.r
+        self.energy_scale = mu * g.width ** 2  # N (per unit depth): w = E / (mu L^2)
+        self.newton = NewtonOptions(atol=options.newton_rtol * mu * g.width, rtol=0.0, xtol=1e-9,
+                                    max_iter=12, max_backtracks=4)
+        self.control_scale = {"u_a": self.H, "u_s": self.H, "delta": self.two_r}  # mm per unit eps, gamma, dbar
+
+    def problem(self, parameter: str, controls: dict) -> LatticeProblem:
+        return self.model.problem(parameter, LatticeState(dict(controls)), bc=self.bc)
+
+    def line_options(self, lam0: float, lam_end: float, targets) -> ContinuationOptions:
+        o = self.options
+        lo, hi = min(lam0, lam_end), max(lam0, lam_end)
+        return ContinuationOptions(ds=o.ds if lam_end > lam0 else -o.ds, ds_min=1e-6, ds_max=o.ds_max,
+                                   max_steps=o.max_steps, lam_min=lo, lam_max=hi,
+                                   targets=tuple(float(t) for t in targets if lo <= t <= hi),
+                                   detect=False, newton=self.newton)
+
+    def sweep(self, parameter: str, controls: dict, q0: np.ndarray, lam_end: float, targets) -> tuple[Branch, LatticeProblem]:
+        """Continuation in one control from (q0, controls[parameter]) towards lam_end."""
+        problem = self.problem(parameter, controls)
+        lam0 = float(controls[parameter])
+        if lam_end == lam0:
+            raise ValueError(f"empty sweep of {parameter} at {lam0}")
+        return continuation(problem, q0, lam0, self.line_options(lam0, lam_end, targets)), problem
+
+    def record(self, branch: Branch, problem: LatticeProblem, line: int, targets) -> dict[str, np.ndarray]:
+        """Sample columns of every point of a branch before contact."""
+        asm, space = self.model.assembler, self.bc.space
+        touching = np.flatnonzero(branch.monitor["contact_gap"] <= 0.0)
+        keep = np.arange(touching[0] if touching.size else len(branch))
+        eps, gamma, dbar, w = (np.empty(keep.size) for _ in range(4))
+        grad = np.empty((keep.size, 3))
+        for k in keep:
+            controls = problem.state_at(branch.lam[k]).controls
+            u = problem.displacement(branch.x[k], branch.lam[k])
+            f = asm.internal_force(u)
+            eps[k], gamma[k] = controls["u_a"] / self.H, controls["u_s"] / self.H
+            dbar[k] = controls["delta"] / self.two_r
+            w[k] = asm.energy(u) / self.energy_scale
+            grad[k] = [space.reaction(c, f) * self.control_scale[c] / self.energy_scale
+                       for c in ("u_a", "u_s", "delta")]
+        nneg = branch.n_negative[keep]
+        return {"eps": eps, "gamma": gamma, "delta_bar": dbar, "w": w, "grad": grad,
+                "stable": nneg == 0, "n_negative": nneg.astype(np.int64),
+                "on_grid": np.isin(branch.lam[keep], np.asarray(list(targets), dtype=float)),
+                "line": np.full(keep.size, line, dtype=np.int64)}
+
+    def line_summary(self, branch: Branch, problem: LatticeProblem) -> dict:
+        """Folds, stability changes, stop reason and work-energy mismatch of a line."""
+        dlam = np.diff(branch.lam)
+        dlam = dlam[dlam != 0]
+        folds = int(np.sum(np.sign(dlam[1:]) != np.sign(dlam[:-1]))) if dlam.size > 1 else 0
+        changes = int(np.sum(np.diff(branch.n_negative) != 0))
+        mismatch = None
+        if folds == 0 and len(branch) >= 4:
+            asm, space = self.model.assembler, self.bc.space
+            force = np.array([space.reaction(problem.parameter, asm.internal_force(problem.displacement(x, lam)))
+                              for x, lam in zip(branch.x, branch.lam)])
+            mismatch = work_energy_mismatch(branch, force)
+        return {"points": len(branch), "stop": branch.stop_reason, "folds": folds,
+                "stability_changes": changes, "work_energy_rel_mismatch": mismatch}
+
+
+# --------------------------------------------------------------------------- stages
+
+
+def spine(sampler: _Sampler, log: Log) -> list[tuple[dict, np.ndarray]]:
+    """Fundamental states at the grid strains, moved to the all-controlled BC: (controls, u) each."""
+    model, H = sampler.model, sampler.H
+    free_bc = model.boundary(shear="controlled", opening="spread", opening_mode="load",
+                             half_angle_deg=sampler.options.half_angle_deg)
+    eps = sampler.options.eps_grid
+    problem = model.problem("u_a", LatticeState({"u_a": 0.0, "u_s": 0.0}, {"F_n": 0.0}), bc=free_bc,
+                            symmetric=True)
+    opts = ContinuationOptions(ds=sampler.options.ds, ds_min=1e-6, ds_max=sampler.options.ds_max,
+                               max_steps=sampler.options.max_steps, lam_min=0.0, lam_max=eps[-1] * H,
+                               targets=tuple(eps[1:] * H), detect=False, newton=sampler.newton)
+    t0 = time.perf_counter()
+    branch = continuation(problem, model.zero_state(free_bc), 0.0, opts)
+    log(f"[spine] fundamental path: {len(branch)} points, stopped: {branch.stop_reason} "
+        f"({time.perf_counter() - t0:.1f} s)")
+    seeds = [({"u_a": 0.0, "u_s": 0.0, "delta": 0.0}, np.zeros(model.mesh.n_dofs))]
+    hits = {round(p.lam / H, 9): p for p in branch.points("target")}
+    for e in eps[1:]:
+        p = hits.get(round(float(e), 9))
+        if p is None:
+            log(f"[spine] eps = {e:.4g} not reached (stopped: {branch.stop_reason}); no lines there")
+            break
+        dst, q, lam = transfer(problem, p.x, p.lam, sampler.bc, "delta")
+        residual = np.linalg.norm(dst.residual(q, lam))
+        if residual > sampler.newton.atol:
+            raise RuntimeError(f"spine state at eps = {e:g} is not an equilibrium of the all-controlled BC "
+                               f"(residual {residual:.3g} N/mm)")
+        seeds.append((dict(dst.state.controls), dst.displacement(q, lam)))
+    return seeds
+
+
+def _delta_line(sampler: _Sampler, index: int, controls: dict, u: np.ndarray) -> dict:
+    """Task: delta lines at gamma = 0 through one spine state; samples plus grid seeds."""
+    targets = sampler.options.delta_bar_grid * sampler.two_r
+    q0 = restrict(sampler.bc, u, controls)
+    lo, hi = targets[0], targets[-1]
+    d0 = float(controls["delta"])
+    columns, lines, seeds = [], [], {}
+    for direction, end in (("up", hi), ("down", lo)):
+        if end == d0 or (end - d0) * (1 if direction == "up" else -1) < 0:
+            continue
+        branch, problem = sampler.sweep("delta", controls, q0, end, targets)
+        columns.append(sampler.record(branch, problem, index, targets))
+        lines.append({"direction": direction, **sampler.line_summary(branch, problem)})
+        for p in branch.points("target"):
+            k = int(np.argmin(np.abs(targets - p.lam)))
+            n = int(branch.n_negative[p.index])
+            rank = n if n >= 0 else 10**6
+            if k not in seeds or rank < seeds[k][0]:
+                seeds[k] = (rank, n, problem.displacement(p.x, p.lam))
+    keys = sorted(seeds)
+    return {"columns": _concat(columns), "lines": lines,
+            "seed_index": np.array(keys, dtype=np.int64),
+            "seed_n_negative": np.array([seeds[k][1] for k in keys], dtype=np.int64),
+            "seed_u": np.array([seeds[k][2] for k in keys]).reshape(len(keys), -1)}
+
+
+def _gamma_line(sampler: _Sampler, index: int, controls: dict, u: np.ndarray, both_ways: bool) -> dict:
+    """Task: gamma lines at fixed (eps, delta) from gamma = 0."""
+    grid = sampler.options.gamma_grid * sampler.H
+    targets = np.concatenate([-grid[:0:-1], grid]) if both_ways else grid
+    q0 = restrict(sampler.bc, u, controls)
+    columns, lines = [], []
+    for direction, end in (("up", grid[-1]), ("down", -grid[-1]))[:2 if both_ways else 1]:
+        branch, problem = sampler.sweep("u_s", controls, q0, end, targets)
+        rec = sampler.record(branch, problem, index, targets)
+        if direction == "down":  # gamma = 0 is already in the up line
+            rec = {k: v[1:] for k, v in rec.items()}
+        columns.append(rec)
+        lines.append({"direction": direction, **sampler.line_summary(branch, problem)})
+    return {"columns": _concat(columns), "lines": lines}
+
+
+def _concat(columns: list[dict]) -> dict[str, np.ndarray]:
+    if not columns:
+        return {k: np.empty((0, 3) if k == "grad" else 0) for k in _COLUMNS}
+    return {k: np.concatenate([c[k] for c in columns]) for k in _COLUMNS}
+
+
+# --------------------------------------------------------------------------- worker processes
+
+_WORKER: dict = {}
+
+
+def _init_worker(spec: ModelSpec, design: Design, options: SamplingOptions) -> None:
+    _WORKER["sampler"] = _Sampler(spec, design, options)
+
+
+def _run_task(kind: str, index: int, controls: dict, u: np.ndarray, both_ways: bool) -> tuple[str, int, dict, float]:
+    t0 = time.perf_counter()
+    sampler = _WORKER["sampler"]
+    result = (_delta_line(sampler, index, controls, u) if kind == "delta"
+              else _gamma_line(sampler, index, controls, u, both_ways))
+    return kind, index, result, time.perf_counter() - t0
+
+
+# --------------------------------------------------------------------------- chunks
+
+
+def _chunk_path(folder: Path, kind: str, index: int) -> Path:
+    return folder / f"{kind}_{index:05d}.npz"
+
+
+def _write_chunk(path: Path, kind: str, index: int, result: dict, seconds: float) -> None:
+    header = {"format": CHUNK_TAG, "version": CHUNK_VERSION, "kind": kind, "index": index,
+              "lines": result["lines"], "seconds": seconds}
+    arrays = {f"col_{k}": v for k, v in result["columns"].items()}
+    arrays.update({k: result[k] for k in ("seed_index", "seed_n_negative", "seed_u") if k in result})
+    tmp = path.with_suffix(".tmp.npz")
+    with tmp.open("wb") as handle:
+        np.savez(handle, header=np.array(json.dumps(header, allow_nan=False)), **arrays)
+    tmp.replace(path)  # atomic: a killed run leaves no half-written chunk
+
+
+def _read_chunk(path: Path) -> tuple[dict, dict]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            header = json.loads(str(data["header"]))
+            if header.get("format") != CHUNK_TAG or header.get("version") != CHUNK_VERSION:
+                raise ValueError(f"format {header.get('format')!r} version {header.get('version')!r}")
+            result = {"columns": {k: data[f"col_{k}"] for k in _COLUMNS}, "lines": header["lines"],
+                      "seconds": float(header["seconds"])}
+            for k in ("seed_index", "seed_n_negative", "seed_u"):
+                if k in data.files:
+                    result[k] = data[k]
+    except Exception as exc:
+        raise ValueError(f"{path}: invalid sample chunk ({exc}); delete it to recompute") from exc
+    return header, result
+
+
+def _check_plan(folder: Path, plan: dict) -> None:
+    path = folder / PLAN_FILE
+    plan = json.loads(json.dumps(plan, allow_nan=False))  # as it reads back (tuples become lists)
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old != plan:
+            raise ValueError(f"{folder} holds samples of another plan (model, design or grid differ); "
+                             f"use another folder or delete it")
+    else:
+        folder.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(plan, indent=1, allow_nan=False))
+
+
+# --------------------------------------------------------------------------- driver
+
+
+def sample(spec: ModelSpec, design: Design, options: SamplingOptions, folder: str | Path, *,
+           log: Log = print) -> ForceSamples:
+    """Sample the design's reduced potential into folder (resumable) and return all samples.
+
+    Samples are dimensionless (see the module docstring); metadata holds the
+    model, design, grid, per-line diagnostics and the branch sheet checks.
+    """
+    folder = Path(folder)
+    t_start = time.perf_counter()
+    sampler = _Sampler(spec, design, options)
+    symmetric = design.is_mirror_symmetric(sampler.model)
+    plan = {"model": sampler.model.describe(), "design": design.describe(), "sampling": options.plan(),
+            "mirror_symmetric": symmetric, "bc": "bonded; u_a, u_s, delta (spread opening) controlled"}
+    _check_plan(folder, plan)
+    log(f"sampling {design.name}: {sampler.model.mesh.n_dofs} DOFs, grid {options.n_eps} eps x "
+        f"{options.n_delta} delta x {options.n_gamma} gamma ({'gamma >= 0, mirror-symmetric' if symmetric else 'both signs'}),"
+        f" {options.workers} worker(s), folder {folder}")
+
+    seeds = spine(sampler, log)
+    delta_tasks = [("delta", i, c, u, False) for i, (c, u) in enumerate(seeds)]
+    delta_results = _run_stage("delta lines", delta_tasks, folder, spec, design, options, log)
+
+    gamma_tasks = []
+    for i, (controls, _) in enumerate(seeds):
+        res = delta_results[i]
+        for k, n_neg, u in zip(res["seed_index"], res["seed_n_negative"], res["seed_u"]):
+            c = {**controls, "delta": float(options.delta_bar_grid[k] * sampler.two_r)}
+            gamma_tasks.append(("gamma", i * options.n_delta + int(k), c, u, not symmetric))
+    gamma_results = _run_stage("gamma lines", gamma_tasks, folder, spec, design, options, log)
+
+    results = [r[i] for r in (delta_results, gamma_results) for i in sorted(r)]  # run-order independent
+    cols = _concat([r["columns"] for r in results])
+    diagnostics = _diagnostics(delta_results, gamma_results, cols)
+    log(f"sampling done: {len(cols['w'])} samples ({int(cols['stable'].sum())} stable, "
+        f"{int(cols['on_grid'].sum())} on the grid) in {time.perf_counter() - t_start:.1f} s this run")
+    metadata = {**plan, "diagnostics": diagnostics}
+    return ForceSamples(cols["eps"], cols["gamma"], cols["delta_bar"], cols["w"], cols["grad"],
+                        cols["stable"].astype(bool), metadata)
+
+
+def _run_stage(name: str, tasks: list, folder: Path, spec, design, options, log: Log) -> dict[int, dict]:
+    """Run line tasks (kind, index, controls, u, both_ways), reusing finished chunks."""
+    results: dict[int, dict] = {}
+    todo = []
+    for task in tasks:
+        path = _chunk_path(folder, task[0], task[1])
+        if path.exists():
+            results[task[1]] = _read_chunk(path)[1]
+        else:
+            todo.append(task)
+    log(f"[{name}] {len(tasks)} tasks, {len(tasks) - len(todo)} already done")
+    if not todo:
+        return results
+    t0 = time.perf_counter()
+    done, n_samples = 0, 0
+
+    def finished(kind, index, result, seconds):
+        nonlocal done, n_samples
+        _write_chunk(_chunk_path(folder, kind, index), kind, index, result, seconds)
+        results[index] = {**result, "seconds": seconds}
+        done += 1
+        n_samples += len(result["columns"]["w"])
+        elapsed = time.perf_counter() - t0
+        eta = elapsed / done * (len(todo) - done)
+        log(f"[{name}] {done}/{len(todo)} (task {index}: {len(result['columns']['w'])} samples, {seconds:.1f} s)"
+            f"  {n_samples} samples, {elapsed:.0f} s elapsed, ~{eta:.0f} s left")
+
+    if options.workers == 1:
+        _init_worker(spec, design, options)
+        for task in todo:
+            finished(*_run_task(*task))
+    else:
+        with ProcessPoolExecutor(max_workers=options.workers, initializer=_init_worker,
+                                 initargs=(spec, design, options)) as pool:
+            futures = [pool.submit(_run_task, *task) for task in todo]
+            for fut in as_completed(futures):
+                finished(*fut.result())
+    return results
+
+
+def _diagnostics(delta_results: dict, gamma_results: dict, cols: dict) -> dict:
+    everything = (*delta_results.values(), *gamma_results.values())
+    lines = [ln for r in everything for ln in r["lines"]]
+    seconds = float(sum(r["seconds"] for r in everything))
+    mism = [ln["work_energy_rel_mismatch"] for ln in lines if ln["work_energy_rel_mismatch"] is not None]
+    folded = [ln for ln in lines if ln["folds"] > 0]
+    unstable_seeds = sum(int(np.sum(r["seed_n_negative"] != 0)) for r in delta_results.values())
+    stops = {}
+    for ln in lines:
+        stops[ln["stop"]] = stops.get(ln["stop"], 0) + 1
+    return {"n_lines": len(lines), "n_samples": int(len(cols["w"])), "n_stable": int(cols["stable"].sum()),
+            "n_on_grid": int(cols["on_grid"].sum()), "lines_with_folds": len(folded),
+            "lines_with_stability_changes": sum(1 for ln in lines if ln["stability_changes"] > 0),
+            "unstable_gamma_line_seeds": unstable_seeds,
+            "work_energy_rel_mismatch_max": max(mism) if mism else None, "stop_reasons": stops,
+            "task_seconds": seconds,
+            "task_seconds_per_sample": seconds / max(len(cols["w"]), 1)}
+
+
+# --------------------------------------------------------------------------- sheet checks
+
+
+def branch_checks(spec: ModelSpec, design: Design, options: SamplingOptions, eps_values: Sequence[float], *,
+                  log: Log = print) -> list[dict]:
+    """Are the landscape's free-shear states on the sampled sheet? (module docstring)
+
+    For each eps in eps_values (grid strains): the positive sheared state
+    (bonded, free shear, free opening) and the isolated symmetric state (if
+    the homotopy finds it) are moved to the all-controlled BC and reached
+    from the spine by the grid's route. Returns one record per state.
+    """
+    sampler = _Sampler(spec, design, options)
+    model, H, two_r = sampler.model, sampler.H, sampler.two_r
+    eps_values = sorted(float(e) for e in eps_values)
+    lopts = LandscapeOptions(eps_max=options.eps_max, sheared_samples=tuple(eps_values),
+                             symmetric_samples=tuple(eps_values), homotopy_eps=eps_values[-1],
+                             ds=2 * options.ds, ds_max=options.ds_max, newton_rtol=options.newton_rtol)
+    tracer = Tracer(model, lopts, lambda s: None)
+    fundamental, fproblem = trace_fundamental(tracer)
+    states = []  # (name, problem, q, lam)
+    crit = [p for p in fundamental.special_points if p.kind == "bp"]
+    if crit:
+        sheared = trace_sheared(tracer, fproblem, first_critical_point(fundamental))["sheared_pos"]
+        sproblem = fproblem.with_parameter("u_a", fproblem.state, symmetric=False)
+        states += [("sheared", sproblem, p.x, p.lam) for p in sheared.points("target")]
+    load_bc = model.boundary(opening="point", opening_mode="load")
+    load_problem = model.problem("u_a", LatticeState({"u_a": 0.0}, {"F_n": 0.0}), bc=load_bc, symmetric=True)
+    try:
+        q, _ = find_symmetric_state(tracer, fundamental, load_problem)
+        sym = load_problem.with_parameter("u_a", LatticeState({"u_a": eps_values[-1] * H}, {"F_n": 0.0}))
+        states.append(("symmetric", sym, q, eps_values[-1] * H))
+    except RuntimeError as exc:
+        log(f"[sheet check] no isolated symmetric state: {exc}")
+    seeds = {round(c["u_a"] / H, 9): (c, u) for c, u in spine(sampler, lambda s: None)}
+    records = []
+    for name, problem, q, lam in states:
+        dst, q_t, lam_t = transfer(problem, q, lam, sampler.bc, "delta")
+        target = dict(dst.state.controls)
+        u_t = dst.displacement(q_t, lam_t)
+        key = round(target["u_a"] / H, 9)
+        if key not in seeds:
+            continue
+        controls, u0 = seeds[key]
+        x = restrict(sampler.bc, u0, controls)
+        b, p = sampler.sweep("delta", controls, x, target["delta"], ())
+        controls = {**controls, "delta": target["delta"]}
+        x, reached = b.x[-1], b.lam[-1] == target["delta"]
+        if reached and target["u_s"] != 0.0:
+            b, p = sampler.sweep("u_s", controls, x, target["u_s"], ())
+            x, reached = b.x[-1], b.lam[-1] == target["u_s"]
+        u = p.displacement(x, b.lam[-1])
+        rel = float(np.linalg.norm(u - u_t) / np.linalg.norm(u_t))
+        rec = {"state": name, "eps": target["u_a"] / H, "gamma": target["u_s"] / H,
+               "delta_bar": target["delta"] / two_r, "n_negative_all_controlled": n_negative(dst, q_t, lam_t),
+               "reached": bool(reached), "rel_displacement_difference": rel,
+               "same_sheet": bool(reached and rel < _SAME_SHEET_RTOL)}
+        log(f"[sheet check] {name} at eps = {rec['eps']:.4g} (gamma = {rec['gamma']:.4f}, "
+            f"delta_bar = {rec['delta_bar']:.4f}, n_negative = {rec['n_negative_all_controlled']}): "
+            f"{'same sheet' if rec['same_sheet'] else 'OTHER SHEET'} (|du|/|u| = {rel:.2g})")
+        records.append(rec)
+    return records

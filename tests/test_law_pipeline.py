@@ -1,0 +1,64 @@
+"""Sample -> cross-validate -> fit -> save, on a coarse mesh and a small grid."""
+from __future__ import annotations
+
+import json
+import warnings
+
+import pytest
+
+from fe_surrogate.force_fit import CVRecord
+from fe_surrogate.force_law import FORMAT_VERSION, ForceLaw, OutOfDomainWarning
+from fe_surrogate.law_pipeline import PipelineOptions, choose, design_by_name, run_fit
+from fe_surrogate.law_sampling import SamplingOptions
+from fe_surrogate.model import ModelSpec
+
+SPEC = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
+
+
+def _record(family, size, rms, mx, us):
+    return CVRecord(family, str(size), 1, 0.0, 0.0, (rms,) * 3, (mx,) * 3, 10, 0, us, 1.0)
+
+
+def test_choose_takes_the_cheapest_candidate_that_meets_the_goal():
+    records = [_record("bspline3", 12, 0.002, 0.01, 20.0), _record("bspline3", 8, 0.005, 0.02, 10.0),
+               _record("poly", 6, 0.02, 0.05, 5.0)]
+    best, meets = choose(records, 0.01, 0.03)
+    assert meets and best.size == "8"
+    best, meets = choose(records, 0.001, 0.03)
+    assert not meets and best.size == "12"  # none meets: the smallest worst-component RMS
+
+
+def test_unknown_design_names_need_their_nudges():
+    assert design_by_name("baseline").nudges == ()
+    with pytest.raises(ValueError, match="nudges"):
+        design_by_name("robot")
+    with pytest.raises(ValueError, match="bonded"):
+        PipelineOptions(spec=ModelSpec.default(bc="sliding", order=2, level=1, arc_factor=2))
+    with pytest.raises(ValueError, match="candidate"):
+        PipelineOptions(spec=SPEC, candidates=(("spline", 4),))
+
+
+def test_run_fit_writes_a_loadable_law_that_reproduces_the_samples(tmp_path):
+    sampling = SamplingOptions(eps_max=0.08, n_eps=3, delta_bar_range=(-0.3, 0.1), n_delta=3, gamma_max=0.2,
+                               n_gamma=3, ds_max=0.6, workers=2)
+    options = PipelineOptions(spec=SPEC, sampling=sampling, candidates=(("bspline3", 4), ("poly", 4)),
+                              check_eps=())
+    asset = tmp_path / "law.json"
+    summary = run_fit("baseline", out_dir=tmp_path / "work", asset_path=asset, options=options,
+                      log=lambda s: None)
+    law = ForceLaw.load(asset)
+    meta = law.metadata
+    assert meta["nudge"] == "none" and meta["design"] == "baseline"
+    assert meta["material"]["mu_MPa"] == SPEC.material.mu and meta["fe_mesh"]["dofs"] == 1136
+    assert meta["format_version"] == FORMAT_VERSION and "fit --design baseline" in meta["build_command"]
+    assert {r["family"] for r in summary["cv"]} == {"bspline3", "poly"}
+    assert (tmp_path / "work" / "cv_table.txt").read_text().count("\n") == 4
+    assert json.loads((tmp_path / "work" / "fit_summary.json").read_text())["design"] == "baseline"
+    # the law reproduces the stable samples it was fitted to (small grid: a few % of the force scale)
+    assert max(summary["training_errors"]["force_rms"]) < 0.05
+    with warnings.catch_warnings():  # corner cells of the coarse occupancy grid may be empty
+        warnings.simplefilter("ignore", OutOfDomainWarning)
+        v = law.evaluate(0.0, 0.0, 0.0)
+        mirrored = law.evaluate(0.04, 0.1, -0.1).w, law.evaluate(0.04, -0.1, -0.1).w
+    assert abs(v.w) < 1e-12 and max(abs(v.dw_deps), abs(v.dw_dgamma), abs(v.dw_ddelta_bar)) < 1e-10
+    assert mirrored[0] == pytest.approx(mirrored[1], rel=1e-12)

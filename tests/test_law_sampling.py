@@ -1,0 +1,115 @@
+"""FE sampling of the reduced potential (coarse mesh, small grid)."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+from fe_surrogate.law_sampling import Design, SamplingOptions, branch_checks, sample
+from fe_surrogate.model import ModelSpec
+
+SPEC = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
+OPTIONS = SamplingOptions(eps_max=0.08, n_eps=3, delta_bar_range=(-0.3, 0.1), n_delta=3, gamma_max=0.2,
+                          n_gamma=3, ds_max=0.6, workers=2)
+
+
+@pytest.fixture(scope="module")
+def sampled(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("law_samples")
+    return folder, sample(SPEC, Design("baseline"), OPTIONS, folder, log=lambda s: None)
+
+
+def test_every_grid_node_is_sampled(sampled):
+    _, s = sampled
+    on = s.metadata["diagnostics"]["n_on_grid"]
+    assert on == 3 * 3 * 3 + 3 * 3  # gamma lines + delta lines (their grid hits are the gamma lines' starts)
+    e, g, d = np.meshgrid(OPTIONS.eps_grid, OPTIONS.gamma_grid, OPTIONS.delta_bar_grid, indexing="ij")
+    want = {tuple(np.round(p, 9)) for p in np.stack([e, g, d], -1).reshape(-1, 3)}
+    got = {tuple(np.round(p, 9)) for p in s.points}
+    assert want <= got
+
+
+def test_undeformed_state_has_zero_energy_and_force(sampled):
+    _, s = sampled
+    origin = np.flatnonzero(np.all(np.abs(s.points) < 1e-12, axis=1))
+    assert origin.size >= 1
+    assert np.all(np.abs(s.w[origin]) < 1e-14)
+    assert np.all(np.abs(s.grad[origin]) < 1e-10)
+
+
+def test_reactions_are_the_gradient_along_lines(sampled):
+    """Work of the recorded reactions along every gamma line equals the change of w (SPEC 4)."""
+    _, s = sampled
+    assert s.metadata["diagnostics"]["work_energy_rel_mismatch_max"] < 1e-4
+    checked = 0
+    for e in OPTIONS.eps_grid[1:]:
+        for d in OPTIONS.delta_bar_grid:
+            line = np.flatnonzero((np.abs(s.eps - e) < 1e-12) & (np.abs(s.delta_bar - d) < 1e-12))
+            g, w, dw = s.gamma[line], s.w[line], s.grad[line, 1]
+            g, first = np.unique(g, return_index=True)  # the delta line repeats the line's start
+            w, dw = w[first], dw[first]
+            if len(g) < 6:
+                continue
+            work = CubicSpline(g, dw).integrate(g[0], g[-1])
+            assert work == pytest.approx(w[-1] - w[0], rel=1e-4, abs=1e-7 * np.abs(w).max())
+            checked += 1
+    assert checked >= 4
+
+
+def test_compression_reaction_is_compressive(sampled):
+    _, s = sampled
+    loaded = (s.eps > 0) & (s.gamma == 0) & s.stable
+    assert loaded.any() and np.all(s.w[loaded] > 0)
+    assert np.all(s.grad[(s.eps > 0) & (s.gamma == 0) & (np.abs(s.delta_bar) < 1e-12), 0] > 0)
+
+
+def test_rerun_skips_finished_chunks_and_recomputes_a_missing_one(sampled):
+    folder, s = sampled
+    lines = []
+    again = sample(SPEC, Design("baseline"), replace(OPTIONS, workers=1), folder, log=lines.append)
+    assert any("9 tasks, 9 already done" in ln for ln in lines)
+    assert np.array_equal(again.w, s.w) and np.array_equal(again.grad, s.grad)
+    chunk = sorted(folder.glob("gamma_*.npz"))[4]
+    chunk.unlink()
+    lines = []
+    redo = sample(SPEC, Design("baseline"), replace(OPTIONS, workers=1), folder, log=lines.append)
+    assert any("9 tasks, 8 already done" in ln for ln in lines)
+    assert chunk.exists()
+    np.testing.assert_allclose(np.sort(redo.w), np.sort(s.w), rtol=1e-10, atol=1e-16)
+
+
+def test_folder_of_another_plan_is_refused(sampled):
+    folder, _ = sampled
+    with pytest.raises(ValueError, match="another plan"):
+        sample(SPEC, Design("baseline"), replace(OPTIONS, n_gamma=4, workers=1), folder, log=lambda s: None)
+
+
+def test_sheared_state_lies_on_the_sampled_sheet():
+    rec = branch_checks(SPEC, Design("baseline"), OPTIONS, (0.08,), log=lambda s: None)
+    sheared = [r for r in rec if r["state"] == "sheared"]
+    assert len(sheared) == 1
+    r = sheared[0]
+    assert r["same_sheet"] and r["rel_displacement_difference"] < 1e-8
+    assert r["eps"] == pytest.approx(0.08) and r["gamma"] > 0.05 and r["n_negative_all_controlled"] == 0
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(n_eps=1), "n_eps"), (dict(delta_bar_range=(0.2, 0.1)), "delta_bar_range"),
+    (dict(gamma_max=0.0), "gamma_max"), (dict(ds=1.0, ds_max=0.5), "ds"), (dict(workers=0), "workers"),
+    (dict(eps_max=0.5), "eps_max"),
+])
+def test_bad_options_are_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        SamplingOptions(**kw)
+
+
+def test_bad_design_and_bc_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="identifier"):
+        Design("not a name")
+    with pytest.raises(ValueError, match="Nudge"):
+        Design("x", nudges=(1.0,))
+    with pytest.raises(ValueError, match="bonded"):
+        sample(ModelSpec.default(bc="sliding", order=2, level=1, arc_factor=2), Design("baseline"), OPTIONS,
+               tmp_path, log=lambda s: None)
