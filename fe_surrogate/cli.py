@@ -6,6 +6,7 @@ landscape   the bifurcation landscape of a lattice (SPEC section 1)
 cusp        locus of B1 against a symmetric-mode nudge, and its cusp
 active      active nudging by a force pair in the central hole at fixed compression
 energy      actuation energy: local (active nudging) against global (compression)
+design      the robot's nudged lattice (bonded): cusp, nudges, landscape checks, assets
 fit         sample the reduced potential by FE, fit and ship the force law
 bench       mesh-convergence and timing table of the critical strain B1
 """
@@ -66,6 +67,16 @@ def _energy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _design(args: argparse.Namespace) -> int:
+    from .design import DesignOptions, run_design
+    from .model import ModelSpec
+
+    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+    record = run_design(spec, DesignOptions(cusp_from=args.cusp), Path(args.out), log=print,
+                        figures=Path(args.figures))
+    return 0 if record["passed"] else 1
+
+
 def _fit(args: argparse.Namespace) -> int:
     from .law_pipeline import run_fit
 
@@ -113,6 +124,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="output folder (created)")
     _add_model_arguments(p)
     p.set_defaults(run=_energy)
+
+    p = sub.add_parser("design", help="the robot's lattice: nudges, landscape checks, assets/robot_design.*")
+    p.add_argument("--bc", choices=("sliding", "bonded"), default="bonded")
+    p.add_argument("--out", default="assets", help="folder of the design record (default assets)")
+    p.add_argument("--figures", default="out/design", help="folder of the design's figures")
+    p.add_argument("--cusp", default=None, help="reuse the cusp folder of an earlier run")
+    _add_model_arguments(p)
+    p.set_defaults(run=_design)
 
     p = sub.add_parser("fit", help="FE samples -> cross-validated fit -> assets/force_law_<design>.json")
     p.add_argument("--design", choices=("baseline", "robot"), default="baseline")

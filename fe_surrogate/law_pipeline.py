@@ -24,7 +24,8 @@ from typing import Callable
 
 from .force_fit import FAMILIES, CVRecord, FitOptions, cross_validate, fit, format_cv_table
 from .force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION, ForceLaw
-from .law_sampling import Design, SamplingOptions, branch_checks, sample
+from .design import Design, baseline_design, load_design
+from .law_sampling import SamplingOptions, branch_checks, sample
 from .model import ModelSpec
 
 Log = Callable[[str], None]
@@ -79,13 +80,21 @@ def choose(records: list[CVRecord], rms_goal: float, max_goal: float) -> tuple[C
     return min(records, key=lambda r: max(r.force_rms)), False
 
 
-def design_by_name(name: str) -> Design:
-    """The named designs the CLI knows: "baseline" (no nudge). The robot's nudged
-    design needs its nudges: build `Design("robot", nudges)` and pass it."""
+ROBOT_DESIGN = ASSETS_DIR / "robot_design"
+
+
+def design_by_name(name: str, spec: ModelSpec) -> Design:
+    """The named designs the CLI knows: "baseline" (the un-nudged lattice of
+    spec) and "robot" (the shipped `assets/robot_design`, made by
+    `python -m fe_surrogate design`)."""
     if name == "baseline":
-        return Design("baseline")
-    raise ValueError(f"unknown design {name!r}: only 'baseline' is built in; pass Design({name!r}, nudges=...) "
-                     f"with the design's Nudge records")
+        return baseline_design(spec)
+    if name == "robot":
+        if not ROBOT_DESIGN.with_suffix(".json").exists():
+            raise FileNotFoundError(f"no robot design at {ROBOT_DESIGN}.json: build it with "
+                                    "`python -m fe_surrogate design`")
+        return load_design(ROBOT_DESIGN)
+    raise ValueError(f"unknown design {name!r}: 'baseline' or 'robot', or pass a Design")
 
 
 def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = None,
@@ -97,7 +106,7 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
     ``out/force_law_<name>_work`` below the current directory. asset_path:
     the law file; default ``assets/force_law_<name>.json``.
     """
-    design = design_by_name(design) if isinstance(design, str) else design
+    design = design_by_name(design, options.spec) if isinstance(design, str) else design
     out = Path(out_dir) if out_dir is not None else Path("out") / f"force_law_{design.name}_work"
     asset = Path(asset_path) if asset_path is not None else ASSETS_DIR / f"force_law_{design.name}.json"
     t0 = time.perf_counter()

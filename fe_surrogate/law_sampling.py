@@ -56,14 +56,13 @@ import numpy as np
 
 from .active import n_negative, restrict, transfer
 from .continuation import Branch, ContinuationOptions, continuation
+from .design import Design
 from .force_fit import ForceSamples
 from .landscape import LandscapeOptions, Tracer, find_symmetric_state, first_critical_point, trace_fundamental, \
     trace_sheared, work_energy_mismatch
 from .lattice_problem import LatticeProblem, LatticeState
-from .mesh import lattice_mesh
 from .model import LatticeModel, ModelSpec
 from .newton import NewtonOptions
-from .nudge import Nudge, antisymmetric_fraction, nudged_mesh
 
 Log = Callable[[str], None]
 CHUNK_TAG = "crawler-law-sample-chunk"
@@ -71,45 +70,10 @@ CHUNK_VERSION = 1
 PLAN_FILE = "plan.json"
 _COLUMNS = ("eps", "gamma", "delta_bar", "w", "grad", "stable", "n_negative", "on_grid", "line")
 # A design is mirror-symmetric when every nudge field's antisymmetric part is below this fraction.
-_SYMMETRY_TOL = 1e-9
 # Same sheet: the state reached from the spine matches the branch state to this relative |du|.
 _SAME_SHEET_RTOL = 1e-6
 
 
-# --------------------------------------------------------------------------- design
-
-
-@dataclass(frozen=True, eq=False)
-class Design:
-    """A lattice design: the baseline geometry moved by passive nudges (mm).
-
-    name: "baseline", "robot" or any label (names the asset); nudges: the
-    imperfections (`fe_surrogate.nudge.Nudge`), none for the baseline.
-    """
-
-    name: str
-    nudges: tuple[Nudge, ...] = ()
-
-    def __post_init__(self):
-        if not isinstance(self.name, str) or not self.name.isidentifier():
-            raise ValueError(f"Design.name must be an identifier-like string, got {self.name!r}")
-        nudges = tuple(self.nudges)
-        if not all(isinstance(n, Nudge) for n in nudges):
-            raise ValueError("Design.nudges must be Nudge records")
-        object.__setattr__(self, "nudges", nudges)
-
-    def model(self, spec: ModelSpec) -> LatticeModel:
-        """The FE model of this design on spec's mesh (nudged nodes, same topology)."""
-        if not self.nudges:
-            return LatticeModel(spec)
-        return LatticeModel(spec, mesh=nudged_mesh(lattice_mesh(spec.geometry, spec.mesh), self.nudges))
-
-    def is_mirror_symmetric(self, model: LatticeModel) -> bool:
-        """True when every nudge is mirror-symmetric about x = L/2 (the baseline is)."""
-        return all(antisymmetric_fraction(model.mesh, n.field) < _SYMMETRY_TOL for n in self.nudges)
-
-    def describe(self) -> dict:
-        return {"name": self.name, "nudge": [n.summary() for n in self.nudges] if self.nudges else "none"}
 
 
 # --------------------------------------------------------------------------- options

@@ -28,10 +28,10 @@ def test_choose_takes_the_cheapest_candidate_that_meets_the_goal():
     assert not meets and best.size == "12"  # none meets: the smallest worst-component RMS
 
 
-def test_unknown_design_names_need_their_nudges():
-    assert design_by_name("baseline").nudges == ()
-    with pytest.raises(ValueError, match="nudges"):
-        design_by_name("robot")
+def test_design_names_resolve():
+    assert design_by_name("baseline", SPEC).nudges == ()
+    with pytest.raises(ValueError, match="unknown design"):
+        design_by_name("banana", SPEC)
     with pytest.raises(ValueError, match="bonded"):
         PipelineOptions(spec=ModelSpec.default(bc="sliding", order=2, level=1, arc_factor=2))
     with pytest.raises(ValueError, match="candidate"):

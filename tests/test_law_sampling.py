@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from fe_surrogate.law_sampling import Design, SamplingOptions, branch_checks, sample
+from fe_surrogate.design import baseline_design
+from fe_surrogate.law_sampling import SamplingOptions, branch_checks, sample
 from fe_surrogate.model import ModelSpec
 
 SPEC = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
@@ -18,7 +19,7 @@ OPTIONS = SamplingOptions(eps_max=0.08, n_eps=3, delta_bar_range=(-0.3, 0.1), n_
 @pytest.fixture(scope="module")
 def sampled(tmp_path_factory):
     folder = tmp_path_factory.mktemp("law_samples")
-    return folder, sample(SPEC, Design("baseline"), OPTIONS, folder, log=lambda s: None)
+    return folder, sample(SPEC, baseline_design(SPEC), OPTIONS, folder, log=lambda s: None)
 
 
 def test_every_grid_node_is_sampled(sampled):
@@ -68,13 +69,13 @@ def test_compression_reaction_is_compressive(sampled):
 def test_rerun_skips_finished_chunks_and_recomputes_a_missing_one(sampled):
     folder, s = sampled
     lines = []
-    again = sample(SPEC, Design("baseline"), replace(OPTIONS, workers=1), folder, log=lines.append)
+    again = sample(SPEC, baseline_design(SPEC), replace(OPTIONS, workers=1), folder, log=lines.append)
     assert any("9 tasks, 9 already done" in ln for ln in lines)
     assert np.array_equal(again.w, s.w) and np.array_equal(again.grad, s.grad)
     chunk = sorted(folder.glob("gamma_*.npz"))[4]
     chunk.unlink()
     lines = []
-    redo = sample(SPEC, Design("baseline"), replace(OPTIONS, workers=1), folder, log=lines.append)
+    redo = sample(SPEC, baseline_design(SPEC), replace(OPTIONS, workers=1), folder, log=lines.append)
     assert any("9 tasks, 8 already done" in ln for ln in lines)
     assert chunk.exists()
     np.testing.assert_allclose(np.sort(redo.w), np.sort(s.w), rtol=1e-10, atol=1e-16)
@@ -83,11 +84,11 @@ def test_rerun_skips_finished_chunks_and_recomputes_a_missing_one(sampled):
 def test_folder_of_another_plan_is_refused(sampled):
     folder, _ = sampled
     with pytest.raises(ValueError, match="another plan"):
-        sample(SPEC, Design("baseline"), replace(OPTIONS, n_gamma=4, workers=1), folder, log=lambda s: None)
+        sample(SPEC, baseline_design(SPEC), replace(OPTIONS, n_gamma=4, workers=1), folder, log=lambda s: None)
 
 
 def test_sheared_state_lies_on_the_sampled_sheet():
-    rec = branch_checks(SPEC, Design("baseline"), OPTIONS, (0.08,), log=lambda s: None)
+    rec = branch_checks(SPEC, baseline_design(SPEC), OPTIONS, (0.08,), log=lambda s: None)
     sheared = [r for r in rec if r["state"] == "sheared"]
     assert len(sheared) == 1
     r = sheared[0]
@@ -106,10 +107,9 @@ def test_bad_options_are_refused(kw, match):
 
 
 def test_bad_design_and_bc_are_refused(tmp_path):
-    with pytest.raises(ValueError, match="identifier"):
-        Design("not a name")
-    with pytest.raises(ValueError, match="Nudge"):
-        Design("x", nudges=(1.0,))
+    fine = ModelSpec.default(bc="bonded", order=2, level=2, arc_factor=2)
+    with pytest.raises(ValueError, match="lives on"):
+        sample(SPEC, baseline_design(fine), OPTIONS, tmp_path, log=lambda s: None)
     with pytest.raises(ValueError, match="bonded"):
-        sample(ModelSpec.default(bc="sliding", order=2, level=1, arc_factor=2), Design("baseline"), OPTIONS,
+        sample(ModelSpec.default(bc="sliding", order=2, level=1, arc_factor=2), baseline_design(SPEC), OPTIONS,
                tmp_path, log=lambda s: None)
