@@ -184,6 +184,12 @@ class Assembler:
         """f_int = dE/du, N/mm, shape (n_dofs,)."""
         return self._force(self.material.first_piola(self.deformation_gradient(u)))
 
+    def energy_and_force(self, u: np.ndarray) -> tuple[float, np.ndarray]:
+        """(energy N, f_int N/mm) from one evaluation of the deformation gradients."""
+        F = self.deformation_gradient(u)
+        W = self.material.energy_density(F)
+        return float(np.sum(W * self.weights)), self._force(self.material.first_piola(F))
+
     def tangent(self, u: np.ndarray) -> sp.csr_matrix:
         """K = d^2E/du^2 (N/mm^2) as symmetric CSR with the same pattern every call."""
         _, A = self.material.stress_and_tangent(self.deformation_gradient(u))

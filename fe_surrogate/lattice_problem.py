@@ -186,10 +186,10 @@ class LatticeProblem:
         """Physical read-outs of an equilibrium (see module docstring)."""
         state = self.state_at(lam)
         u = self.displacement(q, lam)
-        f = self.assembler.internal_force(u)
+        energy, f = self.assembler.energy_and_force(u)
         controls = state.controls
         bc = self.bc
-        out = {"energy": self.assembler.energy(u)}
+        out = {"energy": energy}
         out["eps"] = controls["u_a"] / self._height
         out["sigma"] = self.space.reaction("u_a", f) / (self._width * self._mu)
         out["gamma"] = bc.shear_displacement(u) / self._height

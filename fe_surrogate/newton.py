@@ -12,6 +12,11 @@ are taken without cut-back (only the increment is still being polished).
 Converged means BOTH ``|R| <= atol + rtol * residual_scale`` and
 ``|applied step| <= xtol * (|x| + x_scale)``, with the (projected) step
 actually applied in the last iteration.
+
+`chord` is the modified Newton (chord) iteration with one fixed approximate
+inverse and residual-only evaluations, under the same convergence test; it
+gives up (``converged`` False, with its best iterate for a restart) as soon
+as it contracts too slowly, so a caller can switch to `newton`.
 """
 
 from __future__ import annotations
@@ -24,7 +29,18 @@ import numpy as np
 
 from fe_surrogate.linalg import Factorization, SingularMatrixError, factorize
 
-__all__ = ["EvaluationError", "NewtonError", "NewtonOptions", "NewtonResult", "newton", "solve_or_raise"]
+__all__ = ["ChordResult", "EvaluationError", "NewtonError", "NewtonOptions", "NewtonResult", "chord", "dot", "newton",
+           "solve_or_raise"]
+
+
+def dot(a: np.ndarray, b: np.ndarray) -> float:
+    """Dot product of two 1-D vectors without BLAS.
+
+    OpenBLAS threads ``a @ b`` above ~10^4 entries: ~0.1 ms instead of ~5 us
+    at FE sizes, milliseconds on a loaded machine; the continuation's
+    per-iteration vector algebra uses this instead.
+    """
+    return float(np.einsum("i,i->", a, b))
 
 
 class EvaluationError(RuntimeError):
@@ -121,7 +137,8 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, object]], x0: np.ndarra
            options: NewtonOptions = NewtonOptions(), *, project: Callable | None = None,
            norm: Callable = np.linalg.norm, solver: Callable = factorize,
            residual_scale: float | None = None,
-           scale_step: Callable[[np.ndarray, np.ndarray], float] | None = None) -> NewtonResult:
+           scale_step: Callable[[np.ndarray, np.ndarray], float] | None = None,
+           factorization: Factorization | None = None) -> NewtonResult:
     """Solve ``R(x) = 0`` where ``fun(x) -> (R, J)``, J = dR/dx (dense or sparse).
 
     project(dx): maps the update into a subspace; convergence is tested on the
@@ -130,6 +147,8 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, object]], x0: np.ndarra
     solver(J) -> object with ``.solve(b)`` (default `factorize`).
     residual_scale: reference for ``rtol`` (default |R(x0)|).
     scale_step(x, dx) -> float: factor applied to the projected step (deflation).
+    factorization: a factorization of J(x0) the caller already has, used for
+        the first step instead of ``solver(J(x0))``.
     fun may raise `EvaluationError` at trial points (the step is cut back).
     Never raises for non-convergence: see ``converged``/``message``, or
     `NewtonResult.raise_if_failed`.
@@ -150,7 +169,7 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, object]], x0: np.ndarra
     fact = None
     for _ in range(options.max_iter):
         try:
-            fact = solver(J)
+            fact = solver(J) if factorization is None or history else factorization
             dx = -fact.solve(R)
         except SingularMatrixError as exc:
             return result(False, f"singular Jacobian: {exc}", r_norm, np.inf, J, fact)
@@ -173,12 +192,120 @@ def newton(fun: Callable[[np.ndarray], tuple[np.ndarray, object]], x0: np.ndarra
     return result(False, f"no convergence in {options.max_iter} iterations", r_norm, dx_norm, J, fact)
 
 
+@dataclass(frozen=True)
+class ChordResult:
+    """Outcome of `chord`.
+
+    x: last iterate (the solution if converged); best: the iterate with the
+    smallest residual norm seen (x0 included), the place to restart a full
+    Newton from; initial_residual_norm: |R(x0)|; history: (residual norm, applied step norm) per iteration.
+    """
+
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    residual_norm: float
+    best: np.ndarray
+    best_residual_norm: float
+    initial_residual_norm: float
+    history: list[tuple[float, float]]
+    message: str
+
+
+def chord(residual: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, solve: Callable[[np.ndarray], np.ndarray],
+          options: NewtonOptions = NewtonOptions(), *, max_iter: int = 10, contraction: float = 0.5,
+          broyden: bool = True, project: Callable | None = None, norm: Callable = np.linalg.norm,
+          residual_scale: float | None = None) -> ChordResult:
+    """Chord (modified Newton) iteration for ``R(x) = 0`` with a fixed approximate inverse.
+
+    solve(b): a fixed approximate ``J^-1 b`` (e.g. a factorization of J at a
+    nearby point); residual(x): R only (no Jacobian). The step is
+    ``-project(solve(R(x)))``, with ``broyden`` corrected by Broyden's
+    ("good", inverse) rank-one secant updates of that inverse in the
+    limited-memory form of Kelley (1995, brsol: the stored steps only, one
+    solve per iteration), which removes the slow contraction along the few
+    directions in which the fixed matrix is worst (soft modes near critical
+    points). Same convergence test as `newton` (residual AND projected
+    applied step, ``options`` tolerances; ``residual_scale`` default
+    |R(x0)|). Gives up, without raising, when an iteration contracts |R| by
+    less than ``contraction`` (0 < contraction < 1; once |R| has converged,
+    the step norm is tested instead), after ``max_iter`` iterations, when the
+    secant update degenerates, or when R cannot be evaluated
+    (`EvaluationError`, non-finite values) or the solve fails.
+    """
+    if not (isinstance(max_iter, int) and max_iter >= 1):
+        raise ValueError(f"chord: max_iter must be an int >= 1, got {max_iter}")
+    if not 0 < contraction < 1:
+        raise ValueError(f"chord: contraction must be in (0, 1), got {contraction}")
+    x = np.array(x0, dtype=float)
+    history: list[tuple[float, float]] = []
+    try:
+        R = _evaluate_residual(residual, x)
+    except EvaluationError as exc:
+        return ChordResult(x, False, 0, np.inf, x, np.inf, np.inf, history, f"evaluation failed at x0: {exc}")
+    r_norm = r0 = norm(R)
+    best, best_norm = x, r_norm
+    r_tol = options.atol + options.rtol * (r_norm if residual_scale is None else residual_scale)
+    steps: list[np.ndarray] = []
+
+    def result(converged, message):
+        return ChordResult(x, converged, len(history), r_norm, best, best_norm, r0, history, message)
+
+    def base_step(F):
+        dx = -np.asarray(solve(F), dtype=float)
+        return dx if project is None else project(dx)
+
+    try:
+        dx = base_step(R)
+    except SingularMatrixError as exc:
+        return result(False, f"chord step failed: {exc}")
+    for _ in range(max_iter):
+        try:
+            R_new = _evaluate_residual(residual, x + dx)
+        except EvaluationError as exc:
+            return result(False, f"chord step failed: {exc}")
+        r_new, dx_norm = norm(R_new), norm(dx)
+        x, R = x + dx, R_new
+        history.append((r_new, dx_norm))
+        if r_new < best_norm:
+            best, best_norm = x, r_new
+        if r_new <= r_tol and dx_norm <= options.xtol * (norm(x) + options.x_scale):
+            r_norm = r_new
+            return result(True, "converged")
+        slow = r_new > contraction * r_norm if r_norm > r_tol else bool(steps) and dx_norm > contraction * norm(steps[-1])
+        r_norm = r_new
+        if slow:
+            return result(False, f"slow contraction (|R| {r_new:.3e}, |dx| {dx_norm:.3e})")
+        steps.append(dx)
+        try:
+            dx = base_step(R)
+        except SingularMatrixError as exc:
+            return result(False, f"chord step failed: {exc}")
+        if broyden:
+            for s_j, s_next in zip(steps[:-1], steps[1:]):
+                dx = dx + s_next * (dot(s_j, dx) / dot(s_j, s_j))
+            last = steps[-1]
+            denominator = 1.0 - dot(last, dx) / dot(last, last)
+            if not abs(denominator) > 1e-3:
+                return result(False, f"degenerate secant update (denominator {denominator:.2e})")
+            dx = dx / denominator
+    return result(False, f"no convergence in {max_iter} chord iterations")
+
+
 def _evaluate(fun, x):
     R, J = fun(x)
+    return _finite(R), J
+
+
+def _evaluate_residual(residual, x):
+    return _finite(residual(x))
+
+
+def _finite(R):
     R = np.asarray(R, dtype=float)
     if not np.all(np.isfinite(R)):
         raise EvaluationError("residual has non-finite entries")
-    return R, J
+    return R
 
 
 def _line_search(fun, x, dx, r_norm, r_tol, max_backtracks, norm):

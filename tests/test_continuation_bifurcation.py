@@ -75,10 +75,11 @@ def test_pitchforks_detected_pinpointed_classified(trivial_branch):
 
 
 @pytest.mark.parametrize("k", [0, 1])
-def test_switching_gives_both_pitchfork_branches(trivial_branch, k):
+@pytest.mark.parametrize("chord", [False, True])
+def test_switching_gives_both_pitchfork_branches(trivial_branch, k, chord):
     problem, branch = trivial_branch
     bp = branch.points("bp")[k]
-    opts = ContinuationOptions(ds=0.05, ds_max=0.2, lam_max=2.6, max_steps=60)
+    opts = ContinuationOptions(ds=0.05, ds_max=0.2, lam_max=2.6, max_steps=60, chord=chord)
     signs = []
     for new in switch_branch(problem, bp, opts):
         assert new.stop_reason == "lam_max"
@@ -126,3 +127,18 @@ def test_transcritical_detection_and_switching():
     # stability exchange: the new branch is stable for lam > 0 (J_uu = lam there)
     up = halves[0] if halves[0].lam[-1] > 0 else halves[1]
     assert np.all(up.stable[1:])
+
+
+def test_chord_corrector_does_not_move_the_pitchforks(trivial_branch):
+    problem, newton_only = trivial_branch  # full Newton (the default)
+    branch = continuation(problem, np.zeros(problem.n + 1), 0.0,
+                          ContinuationOptions(ds=0.1, ds_max=0.25, lam_max=2.6, chord=True))
+    on, off = branch.points("bp"), newton_only.points("bp")
+    assert len(on) == len(off) == 3
+    for a, b in zip(on, off):
+        assert abs(a.lam - b.lam) < 1e-10 * b.lam
+        assert (a.n_negative_before, a.n_negative_after) == (b.n_negative_before, b.n_negative_after)
+    np.testing.assert_array_equal(branch.n_negative[[0, -1]], newton_only.n_negative[[0, -1]])
+    # the chord corrector needed no refactorization on most steps (iterations counts them)
+    assert np.mean(branch.newton_iterations[1:] == 0) > 0.5
+    assert newton_only.newton_iterations[1:].min() >= 1

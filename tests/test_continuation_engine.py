@@ -166,7 +166,9 @@ def test_non_euclidean_inner_rejected():
 @pytest.mark.parametrize("changes, match", [
     (dict(ds=0.0), "ds"), (dict(ds_min=1.0), "ds_min"), (dict(theta=-1.0), "theta"),
     (dict(lam_min=1.0, lam_max=0.0), "lam_min"), (dict(max_step_angle_deg=0.0), "angle"),
-    (dict(targets=(np.nan,)), "targets"), (dict(newton=1), "NewtonOptions")])
+    (dict(targets=(np.nan,)), "targets"), (dict(newton=1), "NewtonOptions"),
+    (dict(chord_max_iter=0), "chord_max_iter"), (dict(chord_contraction=1.0), "chord_contraction"),
+    (dict(chord_refactorizations=-1), "chord_refactorizations")])
 def test_options_are_checked(changes, match):
     with pytest.raises(ValueError, match=match):
         dataclasses.replace(ContinuationOptions(), **changes)

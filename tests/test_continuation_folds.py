@@ -87,3 +87,37 @@ def test_bratu_fold_converges_to_continuous_value():
     assert "u_max" in b1.monitor and b1.monitor["u_max"][0] == pytest.approx(0.1405, abs=2e-3)
     # the continuous fold has max u = 1.1868... (u(1/2) at lam_c); discretisation error O(h^2)
     assert f1.x.max() == pytest.approx(1.18684, abs=2e-3)
+
+
+def _counting_factorizations(monkeypatch):
+    import fe_surrogate.linalg as linalg
+
+    count = {"n": 0}
+    original = linalg._factorize_sparse
+
+    def counted(A, symmetric):
+        count["n"] += 1
+        return original(A, symmetric)
+
+    monkeypatch.setattr(linalg, "_factorize_sparse", counted)
+    return count
+
+
+def test_chord_corrector_finds_the_same_fold_with_fewer_factorizations(monkeypatch):
+    count = _counting_factorizations(monkeypatch)
+    results = {}
+    for chord in (False, True):
+        count["n"] = 0
+        opts = ContinuationOptions(ds=0.3, ds_max=0.6, lam_min=1.0, max_steps=200, chord=chord)
+        branch = continuation(Bratu(63), np.zeros(63), 1.0, opts)
+        (fold,) = branch.special_points
+        results[chord] = (fold, branch, count["n"])
+    (f_off, b_off, n_off), (f_on, b_on, n_on) = results[False], results[True]
+    assert f_on.kind == "fold" and f_on.converged and b_on.stop_reason == "lam_min"
+    assert abs(f_on.lam - f_off.lam) < 1e-12 * f_off.lam
+    np.testing.assert_allclose(f_on.x, f_off.x, rtol=0, atol=1e-9)
+    assert (f_on.n_negative_before, f_on.n_negative_after) == (0, 1)
+    # every chord-corrected point is an equilibrium to the corrector tolerance
+    residuals = [np.linalg.norm(Bratu(63).residual(x, lam)) for x, lam in zip(b_on.x, b_on.lam)]
+    assert max(residuals) < 1e-9
+    assert n_on < 0.6 * n_off, (n_on, n_off)

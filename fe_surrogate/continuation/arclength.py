@@ -7,7 +7,8 @@ folds). A step is rejected, and ds multiplied by ``shrink``, when the corrector
 fails or when the new tangent or the secant turns by more than
 ``max_step_angle_deg`` from t_P (the usual sign of branch jumping); below
 ``ds_min`` the branch ends. A corrector needing at most ``fast_iterations``
-iterations grows ds by ``grow`` up to ``ds_max``.
+iterations (with the chord corrector: refactorizations) grows ds by
+``grow`` up to ``ds_max``.
 
 Each accepted point gets the inertia of dR/dx (stability) and, with
 ``detect``, the step is searched for folds and bifurcation points
@@ -15,9 +16,12 @@ Each accepted point gets the inertia of dR/dx (stability) and, with
 exactly (corrector with the constraint lam = target) and inserted as points;
 lam_min / lam_max are landed on the same way and end the branch.
 
-Cost per accepted step: one factorization per corrector iteration plus one
-(inertia) factorization of dR/dx; the tangent reuses the last corrector
-factorization.
+Cost per accepted step: with the chord corrector (default), residual
+evaluations and solves with the previous point's factorization, then one
+linearization and one factorization at the new point (tangent, inertia and
+the next step's chord matrix), plus a refactorization wherever the chord
+iteration contracts too slowly. Without it, one factorization per Newton
+iteration; tangent and inertia reuse the last one.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from fe_surrogate.continuation.corrector import Point, correct
+from fe_surrogate.continuation.corrector import Chord, Point, correct
 from fe_surrogate.continuation.detection import locate
 from fe_surrogate.continuation.options import ContinuationOptions
 from fe_surrogate.continuation.problem import ResolvedProblem, resolve
@@ -43,7 +47,9 @@ def continuation(problem, x0: np.ndarray, lam0: float, options: ContinuationOpti
 
     The initial direction has lam increasing if ``options.ds > 0``.
     ``callback(info)`` is called after every accepted step with a dict (step,
-    lam, s, ds, n_negative, iterations, n_special, monitor).
+    lam, s, ds, n_negative, iterations (corrector iterations with a fresh
+    factorization: Newton iterations and chord refactorizations),
+    chord_iterations, n_special, monitor).
     """
     if not options.lam_min <= lam0 <= options.lam_max:
         raise ValueError(f"lam0 = {lam0} is outside [lam_min, lam_max] = [{options.lam_min}, {options.lam_max}]")
@@ -117,7 +123,8 @@ def trace(problem: ResolvedProblem, points: list[Point], options: ContinuationOp
             stop_reason = str(reason)
         if callback is not None:
             callback(dict(step=steps, lam=N.lam, s=N.s, ds=N.ds, n_negative=N.n_negative,
-                          iterations=N.iterations, n_special=len(special), monitor=N.monitor))
+                          iterations=N.iterations, chord_iterations=N.chord_iterations,
+                          n_special=len(special), monitor=N.monitor))
         if N.iterations <= options.fast_iterations:
             ds = min(ds * options.grow, options.ds_max)
     return _branch(points, special, stop_reason)
@@ -125,7 +132,8 @@ def trace(problem: ResolvedProblem, points: list[Point], options: ContinuationOp
 
 def _step(problem: ResolvedProblem, P: Point, ds: float, options: ContinuationOptions):
     g = problem.riesz(P.t)
-    N, why = correct(problem, P.z + ds * P.t, g, float(g @ P.z) + ds, options.newton, P.t)
+    N, why = correct(problem, P.z + ds * P.t, g, float(g @ P.z) + ds, options.newton, P.t,
+                     chord_with=Chord.at(P, options))
     if N is None:
         return None, why
     secant = N.z - P.z
@@ -140,10 +148,13 @@ def _step(problem: ResolvedProblem, P: Point, ds: float, options: ContinuationOp
 
 def _land(problem: ResolvedProblem, P: Point, N: Point, lam_value: float, options: ContinuationOptions):
     """The point with lam = lam_value between P and N (corrector from the secant interpolation)."""
-    guess = P.z + (lam_value - P.lam) / (N.lam - P.lam) * (N.z - P.z)
+    w = (lam_value - P.lam) / (N.lam - P.lam)
+    guess = P.z + w * (N.z - P.z)
     e = np.zeros(P.z.size)
     e[-1] = 1.0
-    point, why = correct(problem, guess, e, lam_value, options.newton, P.t)
+    near, far = (P, N) if w < 0.5 else (N, P)
+    point, why = correct(problem, guess, e, lam_value, options.newton, P.t,
+                         chord_with=Chord.at(near, options) or Chord.at(far, options))
     if point is None:
         return None, why
     point.z[-1] = lam_value  # exactly (Newton solved it to roundoff)

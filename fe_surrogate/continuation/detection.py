@@ -3,7 +3,9 @@
 Given consecutive converged points P and N (N reached from P by the
 hyperplane ``<z - z_P, t_P> = sigma_N``), trial points at any sigma in
 (0, sigma_N) come from the corrector on ``<z - z_P, t_P> = sigma``, started
-from the secant interpolation between P and N.
+from the secant interpolation between P and N (with ``options.chord``, the
+chord corrector with the factorization at the nearer end of the current
+bracket: about one factorization per trial).
 
 * fold (limit point in lam): the lam-component of the tangent changes sign.
   Test function: that component. Null vector: the x-part of the tangent.
@@ -28,7 +30,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from fe_surrogate.continuation.corrector import Point, correct
+from fe_surrogate.continuation.corrector import Chord, Point, correct
 from fe_surrogate.continuation.options import ContinuationOptions
 from fe_surrogate.continuation.problem import ResolvedProblem
 from fe_surrogate.continuation.results import SpecialPoint
@@ -48,12 +50,14 @@ def locate(problem: ResolvedProblem, P: Point, N: Point, options: ContinuationOp
     g = problem.riesz(P.t)
     c0 = float(g @ P.z)
 
-    def trial(sigma: float) -> Point:
+    def trial(sigma: float, near: Point) -> Point:
         # A secant root of a test function that is linear along the chord (exactly straight
         # branches) makes J exactly singular at the guess: retry an eighth tolerance further.
+        # The chord matrix is that of the nearest point of the bracket.
         for shifted in (sigma, sigma + 0.125 * tol):
             guess = P.z + (shifted / sigma_n) * (N.z - P.z)
-            point, why = correct(problem, guess, g, c0 + shifted, options.newton, P.t)
+            point, why = correct(problem, guess, g, c0 + shifted, options.newton, P.t,
+                                 chord_with=Chord.at(near, options))
             if point is not None:
                 point.s = P.s + shifted
                 return point
@@ -112,7 +116,7 @@ def _illinois(trial, test, P: Point, N: Point, sigma_n, tol, max_iter, kind) -> 
                 break
             c = (a * fb - b * fa) / (fb - fa)
             c = min(max(c, a + 0.25 * tol), b - 0.25 * tol)
-            pc = trial(c)
+            pc = trial(c, pa if c - a <= b - c else pb)
             c = pc.s - P.s
             fc, vc = test(pc)
             if fc * fb > 0:

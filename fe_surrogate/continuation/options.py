@@ -36,8 +36,23 @@ class ContinuationOptions:
         angle from the previous tangent is rejected and cut back (catches
         branch jumping); 180 disables the check.
     grow, shrink: step-size factors after a fast corrector / a rejected step.
-    fast_iterations: a corrector converging in at most this many iterations grows ds.
+    fast_iterations: a corrector converging with at most this many fresh
+        factorizations (Newton iterations; with ``chord``, refactorizations)
+        grows ds.
     newton: options of the corrector (on the augmented variable z = (x, lam)).
+    chord: correct with the chord (modified Newton) iteration first, reusing
+        the factorization at the previous point (residual evaluations and
+        solves only); full Newton takes over where it contracts too slowly.
+        Off (default): full Newton only. It halves the factorizations on the
+        FE landscape but, measured on the default mesh, not the run time yet.
+    chord_max_iter: chord iterations before full Newton takes over.
+    chord_contraction: full Newton takes over when a chord iteration reduces
+        the residual norm by less than this factor (in (0, 1)).
+    chord_broyden: Broyden (secant) updates of the chord matrix during the
+        chord iterations (see `fe_surrogate.newton.chord`).
+    chord_refactorizations: where the chord iteration contracts too slowly,
+        refactorize at its best iterate and restart it, at most this many
+        times, before full Newton takes over.
     """
 
     ds: float = 0.01
@@ -56,6 +71,11 @@ class ContinuationOptions:
     shrink: float = 0.5
     fast_iterations: int = 3
     newton: NewtonOptions = field(default_factory=_corrector_defaults)
+    chord: bool = False
+    chord_max_iter: int = 10
+    chord_contraction: float = 0.5
+    chord_broyden: bool = True
+    chord_refactorizations: int = 2
 
     def __post_init__(self):
         if not (math.isfinite(self.ds) and self.ds != 0):
@@ -81,5 +101,11 @@ class ContinuationOptions:
             raise ValueError(f"need grow >= 1 and 0 < shrink < 1, got {self.grow}, {self.shrink}")
         if not (isinstance(self.fast_iterations, int) and self.fast_iterations >= 1):
             raise ValueError(f"fast_iterations must be an int >= 1, got {self.fast_iterations}")
+        if not (isinstance(self.chord_max_iter, int) and self.chord_max_iter >= 1):
+            raise ValueError(f"chord_max_iter must be an int >= 1, got {self.chord_max_iter}")
+        if not 0 < self.chord_contraction < 1:
+            raise ValueError(f"chord_contraction must be in (0, 1), got {self.chord_contraction}")
+        if not (isinstance(self.chord_refactorizations, int) and self.chord_refactorizations >= 0):
+            raise ValueError(f"chord_refactorizations must be an int >= 0, got {self.chord_refactorizations}")
         if not isinstance(self.newton, NewtonOptions):
             raise ValueError(f"newton must be a NewtonOptions, got {type(self.newton).__name__}")

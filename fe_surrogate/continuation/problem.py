@@ -30,6 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fe_surrogate.linalg import Factorization, SingularMatrixError, factorize, is_symmetric
+from fe_surrogate.newton import dot
 
 __all__ = ["ContinuationProblem", "ResolvedProblem", "resolve"]
 
@@ -63,6 +64,12 @@ class ResolvedProblem:
         self._inner_checked = self._weights is not None or not hasattr(problem, "inner")
 
     # --- problem calls -------------------------------------------------------------
+    def residual(self, x, lam):
+        R = np.asarray(self.problem.residual(x, lam), dtype=float)
+        if R.shape != x.shape:
+            raise ValueError(f"residual returned shape {R.shape} for x of size {x.size}")
+        return R
+
     def linearize(self, x, lam):
         R, J, R_lam = self.problem.linearize(x, lam)
         R, R_lam = np.asarray(R, dtype=float), np.asarray(R_lam, dtype=float)
@@ -108,7 +115,7 @@ class ResolvedProblem:
         return g
 
     def inner(self, a, b) -> float:
-        return float(a @ self.riesz(b))
+        return dot(a, self.riesz(b))
 
     def norm(self, a) -> float:
         return float(np.sqrt(self.inner(a, a)))
@@ -131,7 +138,15 @@ class ResolvedProblem:
         def fun(z):
             x, lam = z[:-1], z[-1]
             R, J, R_lam = self.linearize(x, lam)
-            return np.append(R, g @ z - c), bordered_matrix(J, R_lam, g, self.symmetric)
+            return np.append(R, dot(g, z) - c), bordered_matrix(J, R_lam, g, self.symmetric)
+
+        return fun
+
+    def bordered_residual(self, g: np.ndarray, c: float):
+        """F(z) = (R(x, lam), g . z - c) without derivatives (chord iterations)."""
+
+        def fun(z):
+            return np.append(self.residual(z[:-1], z[-1]), dot(g, z) - c)
 
         return fun
 
@@ -148,7 +163,7 @@ class BorderedMatrix:
         self.shape = (b.size + 1, b.size + 1)
 
     def __matmul__(self, z: np.ndarray) -> np.ndarray:
-        return np.append(self.J @ z[:-1] + self.b * z[-1], self.c @ z)
+        return np.append(self.J @ z[:-1] + self.b * z[-1], dot(self.c, z))
 
     def assembled(self):
         """The whole matrix (sparse CSC if J is sparse)."""
@@ -182,7 +197,7 @@ def bordered_solver(M: BorderedMatrix) -> Factorization:
     try:
         fJ = factorize(M.J, symmetric=M.symmetric)
         v = fJ.solve(M.b)
-        schur = M.c[-1] - M.c[:-1] @ v
+        schur = M.c[-1] - dot(M.c[:-1], v)
         scale = abs(M.c[-1]) + np.linalg.norm(M.c[:-1]) * np.linalg.norm(v)
         ok = np.isfinite(schur) and abs(schur) > _SCHUR_RTOL * scale
     except SingularMatrixError:
@@ -192,7 +207,7 @@ def bordered_solver(M: BorderedMatrix) -> Factorization:
 
     def eliminate(f: np.ndarray) -> np.ndarray:
         w = fJ.solve(f[:n])
-        y = (f[n] - M.c[:-1] @ w) / schur
+        y = (f[n] - dot(M.c[:-1], w)) / schur
         return np.append(w - y * v, y)
 
     def solve(f):
@@ -202,15 +217,39 @@ def bordered_solver(M: BorderedMatrix) -> Factorization:
         z = eliminate(f)
         return z + eliminate(f - M @ z)
 
-    return BorderedFactorization(solve, n + 1, fJ)
+    return BorderedFactorization(solve, n + 1, fJ, M.b, v)
 
 
 class BorderedFactorization(Factorization):
-    """Factorization of a bordered matrix by block elimination; ``of_J`` is J's."""
+    """Factorization of a bordered matrix by block elimination.
 
-    def __init__(self, solve, n: int, of_J: Factorization):
+    ``of_J``: J's factorization; ``b``: the border column (R_lam); ``v = J^-1 b``.
+    """
+
+    def __init__(self, solve, n: int, of_J: Factorization, b: np.ndarray, v: np.ndarray):
         super().__init__(solve, n, None, f"bordered({of_J.method})")
-        self.of_J = of_J
+        self.of_J, self.b, self.v = of_J, b, v
+
+    def with_row(self, g: np.ndarray):
+        """solve(f) for ``[[J, b], [g]] z = f`` with this J and b and another row g.
+
+        Block elimination reusing J's factorization (one solve of J per call,
+        no refinement: meant for chord iterations). None where the Schur
+        complement ``g_lam - g_x . v`` is tiny relative to its terms (g nearly
+        orthogonal to the null vector (-v, 1) of [J, b]).
+        """
+        n, v = self.b.size, self.v
+        schur = g[-1] - dot(g[:-1], v)
+        scale = abs(g[-1]) + np.linalg.norm(g[:-1]) * np.linalg.norm(v)
+        if not (np.isfinite(schur) and abs(schur) > _SCHUR_RTOL * scale):
+            return None
+
+        def solve(f):
+            w = self.of_J.solve(f[:n])
+            y = (f[n] - dot(g[:-1], w)) / schur
+            return np.append(w - y * v, y)
+
+        return solve
 
 
 def resolve(problem, theta: float) -> ResolvedProblem:
