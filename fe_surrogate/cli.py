@@ -13,6 +13,7 @@ bench       mesh-convergence and timing table of the critical strain B1
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -96,7 +97,16 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+# SuperLU's supernodal kernels call BLAS on small blocks, where OpenBLAS's
+# threads only spin: on this 2-core machine the default mesh's fundamental path
+# takes 19 s of CPU (26 s wall) with one BLAS thread against 47 s with the
+# default threading (measured back to back). Set before numpy is imported by
+# the command's modules; an explicit setting by the user wins.
+BLAS_THREADS = "1"
+
+
 def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
     parser = argparse.ArgumentParser(prog="python -m fe_surrogate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
