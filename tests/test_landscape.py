@@ -1,7 +1,6 @@
 """The baseline landscape procedure (SPEC section 1) on a coarse mesh, and its
 golden numbers and mesh convergence on the default mesh (slow)."""
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -189,7 +188,10 @@ def test_default_mesh_landscape_matches_golden_numbers(tmp_path):
 
 @pytest.mark.slow
 def test_bonded_landscape_has_the_same_structure(tmp_path):
-    result = run_landscape(replace(COARSE, bc="bonded"), LandscapeOptions(), out=tmp_path)
+    """Bonded BCs (order-3 coarse mesh: on the order-2 one the bonded symmetric
+    branch is not yet stable at eps = 0.1): the same three kinds of branch."""
+    spec = ModelSpec.default(bc="bonded", order=3, level=1, arc_factor=2)
+    result = run_landscape(spec, LandscapeOptions(), out=tmp_path)
     assert result["B1"]["mode"] == "sheared"
     assert result["symmetric"]["stable_from_eps"] is not None
     pos, neg = result["sheared"]["samples"], result["sheared"]["mirror_branch_samples"]
