@@ -59,7 +59,7 @@ from .continuation.arclength import start_point  # noqa: E402
 from .continuation.problem import resolve  # noqa: E402
 from .figures import STABLE_COLOUR, UNSTABLE_COLOUR, deformed_shapes, plot_branches  # noqa: E402
 from .jsonio import write_json
-from .landscape import LandscapeOptions, Tracer, find_symmetric_state, trace_fundamental  # noqa: E402
+from .landscape import check_path_resolution, LandscapeOptions, Tracer, find_symmetric_state, trace_fundamental  # noqa: E402
 from .lattice_problem import LatticeProblem, LatticeState  # noqa: E402
 from .linalg import SingularMatrixError, factorize  # noqa: E402
 from .model import LatticeModel, ModelSpec  # noqa: E402
@@ -101,12 +101,7 @@ class ActiveOptions:
             raise ValueError(f"half_angle_deg must lie in (0, 90), got {self.half_angle_deg}")
         if not self.delta_span > 0:
             raise ValueError(f"delta_span must be > 0, got {self.delta_span}")
-        if not 0 < self.ds <= self.ds_max:
-            raise ValueError(f"need 0 < ds <= ds_max, got {self.ds}, {self.ds_max}")
-        if not self.newton_rtol > 0:
-            raise ValueError(f"newton_rtol must be > 0, got {self.newton_rtol}")
-        if not (isinstance(self.max_steps, int) and self.max_steps >= 10):
-            raise ValueError(f"max_steps must be an int >= 10, got {self.max_steps}")
+        check_path_resolution(self.ds, self.ds_max, self.newton_rtol, self.max_steps)
         if not 0 <= self.authority_gamma < 1:
             raise ValueError(f"authority_gamma must lie in [0, 1), got {self.authority_gamma}")
 

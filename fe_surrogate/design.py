@@ -63,7 +63,7 @@ from .cusp import CuspOptions, run_cusp
 from .figures import deformed_shapes, plot_branches, plt
 from .geometry import LatticeGeometry
 from .jsonio import write_json
-from .landscape import LandscapeOptions, Tracer, contact_eps, first_critical_point, trace_fundamental
+from .landscape import check_path_resolution, LandscapeOptions, Tracer, contact_eps, first_critical_point, trace_fundamental
 from .lattice_problem import LatticeState
 from .material import NeoHookean
 from .mesh import Mesh, MeshOptions, lattice_mesh
@@ -135,12 +135,7 @@ class DesignOptions:
                              f"{self.symmetric_gamma_max}, {self.sheared_gamma_min}")
         if not self.delta_span > 0:
             raise ValueError(f"delta_span must be > 0, got {self.delta_span}")
-        if not 0 < self.ds <= self.ds_max:
-            raise ValueError(f"need 0 < ds <= ds_max, got {self.ds}, {self.ds_max}")
-        if not self.newton_rtol > 0:
-            raise ValueError(f"newton_rtol must be > 0, got {self.newton_rtol}")
-        if not (isinstance(self.max_steps, int) and self.max_steps >= 10):
-            raise ValueError(f"max_steps must be an int >= 10, got {self.max_steps}")
+        check_path_resolution(self.ds, self.ds_max, self.newton_rtol, self.max_steps)
 
     def landscape_options(self) -> LandscapeOptions:
         return LandscapeOptions(eps_max=self.eps_max, sheared_samples=(self.eps_rest,),

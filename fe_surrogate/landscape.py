@@ -39,6 +39,18 @@ from .newton import NewtonOptions
 Log = Callable[[str], None]
 
 
+def check_path_resolution(ds: float, ds_max: float, newton_rtol: float, max_steps: int,
+                          min_steps: int = 10) -> None:
+    """The checks every tracing procedure's options share (ValueError on bad input):
+    0 < ds <= ds_max, newton_rtol > 0, max_steps an int >= min_steps."""
+    if not 0 < ds <= ds_max:
+        raise ValueError(f"need 0 < ds <= ds_max, got {ds}, {ds_max}")
+    if not newton_rtol > 0:
+        raise ValueError(f"newton_rtol must be > 0, got {newton_rtol}")
+    if not (isinstance(max_steps, int) and max_steps >= min_steps):
+        raise ValueError(f"max_steps must be an int >= {min_steps}, got {max_steps!r}")
+
+
 @dataclass(frozen=True)
 class LandscapeOptions:
     """What to compute and how finely.
@@ -73,8 +85,7 @@ class LandscapeOptions:
             raise ValueError(f"homotopy_eps must lie in (0, eps_max], got {self.homotopy_eps}")
         if not self.homotopy_pairs or any(p <= 0 for p in self.homotopy_pairs):
             raise ValueError(f"homotopy_pairs must be positive, got {self.homotopy_pairs}")
-        if not 0 < self.ds <= self.ds_max:
-            raise ValueError(f"need 0 < ds <= ds_max, got {self.ds}, {self.ds_max}")
+        check_path_resolution(self.ds, self.ds_max, self.newton_rtol, self.max_steps)
 
 
 class Tracer:

@@ -58,7 +58,7 @@ from .active import n_negative, restrict, transfer
 from .continuation import Branch, ContinuationOptions, continuation
 from .design import Design
 from .force_fit import ForceSamples
-from .landscape import LandscapeOptions, Tracer, find_symmetric_state, first_critical_point, trace_fundamental, \
+from .landscape import check_path_resolution, LandscapeOptions, Tracer, find_symmetric_state, first_critical_point, trace_fundamental, \
     trace_sheared, work_energy_mismatch
 from .lattice_problem import LatticeProblem, LatticeState
 from .model import LatticeModel, ModelSpec
@@ -123,12 +123,7 @@ class SamplingOptions:
             raise ValueError(f"gamma_max must lie in (0, 1), got {self.gamma_max}")
         if not 0 < self.half_angle_deg < 90:
             raise ValueError(f"half_angle_deg must lie in (0, 90), got {self.half_angle_deg}")
-        if not 0 < self.ds <= self.ds_max:
-            raise ValueError(f"need 0 < ds <= ds_max, got {self.ds}, {self.ds_max}")
-        if not self.newton_rtol > 0:
-            raise ValueError(f"newton_rtol must be > 0, got {self.newton_rtol}")
-        if not (isinstance(self.max_steps, int) and self.max_steps >= 10):
-            raise ValueError(f"max_steps must be an int >= 10, got {self.max_steps!r}")
+        check_path_resolution(self.ds, self.ds_max, self.newton_rtol, self.max_steps)
         if not (isinstance(self.workers, int) and self.workers >= 1):
             raise ValueError(f"workers must be an int >= 1, got {self.workers!r}")
 
