@@ -4,29 +4,13 @@ import dataclasses
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
+
+from toy_problems import Bratu
 
 from fe_surrogate.continuation import Branch, ContinuationOptions, continuation
 from fe_surrogate.newton import EvaluationError
 
 
-class Bratu:
-    """-u'' - lam e^u = 0 on N interior points (sparse); fold near lam = 3.51."""
-
-    def __init__(self, n=40):
-        h = 1.0 / (n + 1)
-        self.n = n
-        self.K = sp.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1], format="csr") / h**2
-
-    def residual(self, u, lam):
-        return self.K @ u - lam * np.exp(u)
-
-    def linearize(self, u, lam):
-        e = np.exp(u)
-        return self.K @ u - lam * e, (self.K - sp.diags(lam * e)).tocsr(), -e
-
-    def monitor(self, u, lam):
-        return {"u_max": float(u.max())}
 
 
 TARGETS = (1.5, 2.5, 3.4)

@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
+
+from toy_problems import Bratu
 
 from fe_surrogate.continuation import ContinuationOptions, continuation
 
@@ -19,25 +20,6 @@ class ParabolaFold:
         return x**2 + lam, np.array([[2 * x[0]]]), np.array([1.0])
 
 
-class Bratu:
-    """-u'' - lam e^u = 0 by central differences on N interior points of (0, 1) (sparse).
-
-    Sign chosen so that dR/du = K - lam diag(e^u) is positive definite on the stable lower branch.
-    """
-
-    def __init__(self, n):
-        h = 1.0 / (n + 1)
-        self.K = sp.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1], format="csr") / h**2
-
-    def residual(self, u, lam):
-        return self.K @ u - lam * np.exp(u)
-
-    def linearize(self, u, lam):
-        e = np.exp(u)
-        return self.K @ u - lam * e, (self.K - sp.diags(lam * e)).tocsr(), -e
-
-    def monitor(self, u, lam):
-        return {"u_max": float(u.max())}
 
 
 def test_parabola_fold_located_bracketed_classified():
