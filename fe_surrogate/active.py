@@ -213,7 +213,7 @@ class ActivePath:
     checks: dict
 
 
-class _StopWhen:
+class StopWhen:
     """A problem whose branches also end where ``test(problem, q, lam)`` is true (reason `reason`).
 
     Delegates everything else to `problem`.
@@ -248,7 +248,7 @@ def _parameter(problem, q, lam) -> float:
     return lam
 
 
-def _force_reading(problem, q, lam) -> float:
+def force_reading(problem, q, lam) -> float:
     return problem.readouts(q, lam)["F_n"]
 
 
@@ -370,7 +370,7 @@ def trace_active(tracer: Tracer, ep1: tuple[LatticeProblem, np.ndarray, float], 
     name = f"{opening} pair"
     # up to just past the first maximum of F_n (NB1 comes before it)
     f_unit = mu * geo.width * 1e-3  # a force scale: F_n/(mu L) = 1e-3
-    up = tracer.trace(f"{name}: symmetric, delta up", _StopWhen(sym_d, _turned(_force_reading, 1.0, f_unit), "past the F_n maximum"),
+    up = tracer.trace(f"{name}: symmetric, delta up", StopWhen(sym_d, _turned(force_reading, 1.0, f_unit), "past the F_n maximum"),
                       q0, d0, base)
     down = tracer.trace(f"{name}: symmetric, delta down", sym_d, q0, d0, replace(base, ds=-options.ds))
     nb = [p for p in up.points("bp") if sym_d.symmetry_of(p.null_vector) == "antisymmetric"]
@@ -382,7 +382,7 @@ def trace_active(tracer: Tracer, ep1: tuple[LatticeProblem, np.ndarray, float], 
     F_b = sym_d.readouts(nb1.x, nb1.lam)["F_n"]
     if F_b <= 0:
         raise RuntimeError(f"{name}: NB1 at F_n = {F_b:.4g} N/mm <= 0; the pair must push the hole open")
-    a, b = tracer.switch(f"{name}: sheared from NB1", _StopWhen(
+    a, b = tracer.switch(f"{name}: sheared from NB1", StopWhen(
         free_d, lambda p, q, lam: p.readouts(q, lam)["F_n"] > 1.5 * F_b, "past ES0"), nb1, base)
     sheared = a if np.nanmean(a.monitor["gamma"][1:]) > 0 else b
 
@@ -411,11 +411,11 @@ def trace_active(tracer: Tracer, ep1: tuple[LatticeProblem, np.ndarray, float], 
     # force control: from EP1 up through NB1; from ES1 down through NLP1
     f_scale = abs(F_nb1)
     force_opts = replace(base, lam_min=-np.inf, lam_max=1.5 * F_nb1, ds=options.ds)
-    f_up = tracer.trace(f"{name}: force control from EP1", _StopWhen(fsym, _turned(_parameter, 1.0, 0.05 * f_scale), "turned"), qf0, 0.0,
+    f_up = tracer.trace(f"{name}: force control from EP1", StopWhen(fsym, _turned(_parameter, 1.0, 0.05 * f_scale), "turned"), qf0, 0.0,
                         force_opts)
     es1 = states["ES1"]
     qes1 = restrict(force_bc, es1.u, fsym.state.controls)
-    f_down = tracer.trace(f"{name}: force control from ES1", _StopWhen(ffree, _turned(_parameter, -1.0, 0.05 * f_scale), "turned"), qes1, 0.0,
+    f_down = tracer.trace(f"{name}: force control from ES1", StopWhen(ffree, _turned(_parameter, -1.0, 0.05 * f_scale), "turned"), qes1, 0.0,
                           replace(force_opts, ds=-options.ds, lam_max=np.inf))
     nlp = f_down.points("fold")
     if not nlp:

@@ -57,7 +57,7 @@ from typing import Callable
 
 import numpy as np
 
-from .active import n_negative, transfer
+from .active import StopWhen, force_reading, n_negative, transfer
 from .continuation import Branch
 from .cusp import CuspOptions, run_cusp
 from .figures import deformed_shapes, plot_branches, plt
@@ -420,26 +420,21 @@ def _crossing(cols: dict, rows: range, value: float) -> dict | None:
     return None
 
 
-class _StopAbove:
-    """The delta-up path ends once F_n exceeds 1.5 x its first maximum (past the forward snap's landing)."""
+def _past_peak_then_above(margin: float) -> Callable:
+    """Test for the delta-up path: true once F_n, after falling more than margin
+    (N/mm) below its first maximum, exceeds 1.5 x that maximum (past the forward
+    snap's landing)."""
+    peak, past = [-np.inf], [False]
 
-    def __init__(self, problem, margin: float):
-        self._problem, self._margin = problem, margin
-        self._peak, self._past = -np.inf, False
+    def test(problem, q, lam) -> bool:
+        F = force_reading(problem, q, lam)
+        if not past[0]:
+            peak[0] = max(peak[0], F)
+            past[0] = peak[0] - F > margin
+            return False
+        return F > 1.5 * peak[0]
 
-    def __getattr__(self, name):
-        return getattr(self._problem, name)
-
-    def stop(self, q, lam):
-        reason = self._problem.stop(q, lam)
-        if reason is not None:
-            return reason
-        F = self._problem.readouts(q, lam)["F_n"]
-        if not self._past:
-            self._peak = max(self._peak, F)
-            self._past = self._peak - F > self._margin
-            return None
-        return "past the forward landing" if F > 1.5 * self._peak else None
+    return test
 
 
 def _columns(branch: Branch, problem, force_bc) -> dict:
@@ -462,7 +457,8 @@ def _switching(tracer: Tracer, x_rest, lam_rest, rest_problem, options: DesignOp
     span = options.delta_span * 2 * model.spec.geometry.r
     base = tracer.options_for(ds=options.ds, ds_max=options.ds_max, max_steps=options.max_steps,
                               lam_min=d0 - span, lam_max=d0 + span, targets=())
-    up = tracer.trace("spread pair: delta up from EP1", _StopAbove(dp, 2e-4 * mu_L), q0, d0, base)
+    up = tracer.trace("spread pair: delta up from EP1",
+                      StopWhen(dp, _past_peak_then_above(2e-4 * mu_L), "past the forward landing"), q0, d0, base)
     cols = {"up": _columns(up, dp, force_bc)}
     c = cols["up"]
     sign, F, g = options.shear_sign, c["F_n"], c["gamma"]
@@ -519,8 +515,9 @@ def _switching(tracer: Tracer, x_rest, lam_rest, rest_problem, options: DesignOp
         if F_ret >= 0:  # the return snap lands on EP1's stable segment at F_ret
             ep0 = _crossing(c, range(lo0, hi0), F_ret)
         else:
-            down = tracer.trace("spread pair: delta down from EP1", _StopBelow(dp, 1.5 * F_ret), q0, d0,
-                                replace(base, ds=-options.ds))
+            below = StopWhen(dp, lambda p, q, lam: force_reading(p, q, lam) < 1.5 * F_ret,
+                             "below the return force")
+            down = tracer.trace("spread pair: delta down from EP1", below, q0, d0, replace(base, ds=-options.ds))
             cols["down"] = _columns(down, dp, force_bc)
             ep0 = _crossing(cols["down"], range(*_segment(cols["down"]["stable"], 0)), F_ret)
         fc["EP0"] = None if ep0 is None else _force_record(ep0["F_n"], ep0["delta"], ep0["gamma"], mu_L)
@@ -533,22 +530,6 @@ def _switching(tracer: Tracer, x_rest, lam_rest, rest_problem, options: DesignOp
 
 def _force_record(F: float, delta: float, gamma: float, mu_L: float) -> dict:
     return {"F_n_N_per_m": F * 1e3, "F_bar": F / mu_L, "delta_mm": delta, "gamma": gamma}
-
-
-class _StopBelow:
-    """The delta-down path ends once F_n falls below ``floor`` (N/mm, < 0)."""
-
-    def __init__(self, problem, floor: float):
-        self._problem, self._floor = problem, floor
-
-    def __getattr__(self, name):
-        return getattr(self._problem, name)
-
-    def stop(self, q, lam):
-        reason = self._problem.stop(q, lam)
-        if reason is not None:
-            return reason
-        return "below the return force" if self._problem.readouts(q, lam)["F_n"] < self._floor else None
 
 
 def run_design(spec: ModelSpec, options: DesignOptions = DesignOptions(), out: Path = Path("assets"),
