@@ -44,6 +44,7 @@ from numba.core.extending import intrinsic
 from crawler.coupling import LatticeCoupling
 from crawler.ledger import (
     ACCUMULATOR_SLICE,
+    ACCUMULATORS,
     CONSTANTS,
     CONSTANTS_SIZE,
     NU_MAX,
@@ -211,18 +212,8 @@ def make_core(kernel):
         u["outside_evaluations"],
         u["nonfinite_evaluations"],
     )
-    u_el, u_ld, u_jd, u_fr, u_nrm, u_grav, u_oth = (
-        u[k]
-        for k in (
-            "work_lattice_elastic",
-            "work_lattice_damping",
-            "work_joint_damping",
-            "work_friction",
-            "work_normal",
-            "work_gravity",
-            "work_other_constraint",
-        )
-    )
+    # the work accumulators, in the ledger's order (after steps and the two evaluation counts)
+    u_el, u_ld, u_jd, u_fr, u_nrm, u_grav, u_oth = (u[k] for k in ACCUMULATORS[3:])
     u_apos, u_anet, u_qprev, u_fel, u_fld, u_scr = (
         u[k] for k in ("actuator_work_positive", "actuator_work_net", "qpos_prev", "force_elastic_prev", "force_damping_prev", "scratch")
     )
