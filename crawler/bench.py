@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from crawler.scene import CrawlerScene
-from crawler.testing import control_table, switch_cycle
+from crawler.gaits import control_table, switch_cycle
 
 
 @dataclass(frozen=True)

@@ -5,9 +5,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from crawler.gaits import control_table, switch_cycle
 from crawler.params import SceneParams
 from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw, control_table, switch_cycle
+from crawler.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
 

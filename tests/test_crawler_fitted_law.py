@@ -9,10 +9,11 @@ import mujoco
 import numpy as np
 import pytest
 
+from crawler.gaits import control_table, switch_cycle
 from crawler.law import LatticeLaw, rest_state
 from crawler.params import SceneParams
 from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw, control_table, switch_cycle
+from crawler.testing import AnalyticTestLaw
 
 force_fit = pytest.importorskip("fe_surrogate.force_fit")
 TEST_LAW = AnalyticTestLaw()

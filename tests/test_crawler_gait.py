@@ -4,9 +4,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from crawler.gaits import Phase, control_table, switch_cycle
 from crawler.params import SceneParams
 from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw, Phase, control_table, switch_cycle
+from crawler.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
 

@@ -10,7 +10,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import envs
-from crawler.testing import AnalyticTestLaw, switch_cycle, control_table
+from crawler.gaits import control_table, switch_cycle
+from crawler.testing import AnalyticTestLaw
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
 from envs.modes import LatticeMode, ModeThresholds
 
