@@ -4,10 +4,19 @@
     pairs exist (every geom has contype = conaffinity = 0). crawler.mjcf sets
     the options, the pairs' friction and softness, nuserdata (the in-step energy
     ledger) and the "home" keyframe from crawler.params. Units: m, kg, s, N.
+
+    Friction: elliptic cones (the exact isotropic Coulomb limit |f_t| <= mu f_n)
+    and impratio (friction-to-normal impedance ratio, SceneParams
+    .friction_impedance_ratio) >> 1. MuJoCo's friction is regularized: a pressed
+    pad under a tangential load below mu f_n creeps at a speed proportional to
+    the friction constraint's softness, which impratio divides; at 1000 the
+    creep is below 1e-3 mm/s up to 90% of the static capacity (the noslip
+    solver does not help here: measured, it holds only below half the capacity
+    with pyramidal cones and not at all with elliptic ones).
   -->
   <include file="crawler_robot.xml"/>
 
-  <option timestep="0.001" integrator="Euler" gravity="0 0 -9.81"/>
+  <option timestep="0.001" integrator="Euler" gravity="0 0 -9.81" cone="elliptic" impratio="1000"/>
   <size nuserdata="1"/>
 
   <default>

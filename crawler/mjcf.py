@@ -173,6 +173,7 @@ def scene_mjcf(params: SceneParams, home: HomePose, nuserdata: int) -> tuple[str
     option.set("timestep", _fmt(params.timestep))
     option.set("integrator", params.integrator)
     option.set("gravity", _fmt(0.0, 0.0, -STANDARD_GRAVITY))
+    option.set("impratio", _fmt(params.friction_impedance_ratio))
     _one(root, "size").set("nuserdata", str(int(nuserdata)))
     mu = params.robot.pad.friction
     imp = params.contact_impedance

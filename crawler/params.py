@@ -273,7 +273,14 @@ class SceneParams:
         contact_time_constant: solref time constant of the pad-worktop contact
             (s), at least twice the time step.
         contact_impedance: solimp impedance of the pad-worktop contact, in (0, 1);
-            close to 1 makes the contact stiff and static friction creep-free.
+            close to 1 makes the contact stiff.
+        friction_impedance_ratio: MuJoCo impratio, the ratio of the friction to the
+            normal constraint impedance of the pad-worktop contacts (elliptic cones),
+            >= 1. MuJoCo friction is regularized: a pressed pad under a tangential
+            load F below its capacity mu f_n creeps at a speed ~ F times the friction
+            softness, which this ratio divides. Default 1000: creep below 3.2e-4 mm/s
+            at 90% of the capacity (0.97 mm/s with pyramidal cones at 1); sliding
+            above the capacity is unchanged. Measured in tests/test_stress_env.py.
     """
 
     robot: RobotParams = field(default_factory=RobotParams)
@@ -282,6 +289,7 @@ class SceneParams:
     integrator: str = "Euler"
     contact_time_constant: float = 2e-3  # (s)
     contact_impedance: float = 0.99
+    friction_impedance_ratio: float = 1000.0
 
     def __post_init__(self) -> None:
         if self.gait not in GAITS:
@@ -303,3 +311,7 @@ class SceneParams:
             )
         if not 0.0 < self.contact_impedance < 1.0:
             raise ValueError(f"SceneParams.contact_impedance must be in (0, 1), got {self.contact_impedance}")
+        if not (math.isfinite(self.friction_impedance_ratio) and self.friction_impedance_ratio >= 1.0):
+            raise ValueError(
+                f"SceneParams.friction_impedance_ratio must be a finite number >= 1, got {self.friction_impedance_ratio!r}"
+            )

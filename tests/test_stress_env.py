@@ -220,15 +220,112 @@ def test_bellow_held_at_its_limit_with_both_pads_on_settles_the_hole(hold_env, f
     assert abs(ledger.balance_error) < 1e-3 * ledger.kinetic_energy_start + 2e-4  # J; Euler discretisation
 
 
-@pytest.mark.xfail(strict=True, reason="soft-contact friction creeps: pressed pads (10 N, mu 0.8, so 8 N static "
-                   "friction each) slide at ~0.2 mm/s under the ~2 N shear of the open bellow, and the lattice "
-                   "walks into its sheared well; needs MuJoCo's noslip solver or a stiffer friction solref "
-                   "(crawler/mjcf.py, scene-wide)")
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("force", [10.0, -10.0])
 def test_pressed_pads_hold_the_fixtures_against_the_bellow_at_its_limit(hold_env, force):
+    """60 s at the bellow limit, both pads pressed: the ~2 N shear it puts on each fixture is a
+    quarter of the pads' static capacity, so the lattice must not walk into its sheared well
+    (regularized friction creep below 1e-3 mm/s moves a fixture < 0.06 mm, gamma < 5e-4)."""
     _hold(hold_env, [force, 1.0, 1.0], 60.0)
     assert abs(hold_env.scene.reduced(hold_env.data)[1]) < 1e-3
+
+
+# --------------------------------------------------------------------------- pad creep
+
+PAD_LOAD_SETTLE = 0.5  # (s) after the tangential load is applied, before the creep is measured
+PAD_LOAD_WINDOW = 1.0  # (s) over which the creep speed is measured
+# Creep speed (m/s) a pressed pad may show below its static capacity: 1e-3 mm/s moves a fixture
+# 5 um over a 5 s hold of the gait (3e-4 of the test law's 18.6 mm stride) and 0.06 mm over the
+# 60 s holds above. The contact (elliptic cones, impratio 1000) measures 1.7e-4 at 50% and
+# 3.1e-4 mm/s at 90% of the capacity; pyramidal cones at impratio 1 gave 0.29 and 0.97 mm/s.
+PAD_CREEP_LIMIT = 1e-6
+
+
+@pytest.fixture(scope="module")
+def pad_scene() -> CrawlerScene:
+    with lease.suspended():  # scenes are built with no passive callback installed (envs may hold it)
+        return CrawlerScene(SceneParams(), LAW.lattice_law())
+
+
+def _pad_normal_forces(scene: CrawlerScene, data: mujoco.MjData) -> dict[str, float]:
+    """Total contact normal force (N) on each pad geom."""
+    force, total = np.zeros(6), {"pad_top": 0.0, "pad_bottom": 0.0}
+    for i in range(data.ncon):
+        mujoco.mj_contactForce(scene.model, data, i, force)
+        for name in total:
+            if scene.model.geom(name).id in (data.contact[i].geom1, data.contact[i].geom2):
+                total[name] += force[0]
+    return total
+
+
+def _loaded_pads(scene: CrawlerScene, fraction: float) -> dict[str, tuple[float, float, float]]:
+    """Both pads pressed (home) and the lattice off, so each fixture rides only on its glide and
+    pad; a constant x force of `fraction` times the pad's static capacity mu f_n on each glide
+    (+x on top, -x on bottom). Per glide: (load F in N, mean speed over the window in m/s along
+    F, speed at its end in m/s along F)."""
+    with lease.suspended():  # the lattice off, even while a module env holds the callback
+        assert mujoco.get_mjcb_passive() is None
+        return _load_pads(scene, fraction)
+
+
+def _load_pads(scene: CrawlerScene, fraction: float) -> dict[str, tuple[float, float, float]]:
+    model, data = scene.model, scene.make_data()
+    mujoco.mj_forward(model, data)
+    normal = _pad_normal_forces(scene, data)
+    mu = scene.params.robot.pad.friction
+    loads = {"top": fraction * mu * normal["pad_top"], "bottom": -fraction * mu * normal["pad_bottom"]}
+    for side, load in loads.items():
+        data.qfrc_applied[scene.joints[f"glide_{side}"].dof] = load
+    mujoco.mj_step(model, data, round(PAD_LOAD_SETTLE / model.opt.timestep))
+    start = {side: scene.qpos(data, f"glide_{side}") for side in loads}
+    mujoco.mj_step(model, data, round(PAD_LOAD_WINDOW / model.opt.timestep))
+    assert not scene.warnings(data)
+    return {
+        side: (abs(load), (scene.qpos(data, f"glide_{side}") - start[side]) / PAD_LOAD_WINDOW * np.sign(load),
+               scene.qvel(data, f"glide_{side}") * np.sign(load))
+        for side, load in loads.items()
+    }
+
+
+@pytest.mark.parametrize("fraction", [0.5, 0.9])
+def test_pressed_pads_do_not_creep_below_their_static_capacity(pad_scene, fraction):
+    for side, (load, speed, _) in _loaded_pads(pad_scene, fraction).items():
+        assert load > 0.5 * fraction * pad_scene.params.robot.pad.press_force  # the pad is really pressed
+        assert abs(speed) < PAD_CREEP_LIMIT, f"{side} pad creeps at {speed * 1e3:.3g} mm/s under {fraction:.0%} of capacity"
+
+
+@pytest.mark.parametrize("timestep", [2.5e-4, 1e-3])
+def test_pressed_pads_slide_with_coulomb_friction_above_their_static_capacity(timestep):
+    """At 110% of mu f_n the fixture slides from rest under the net force 0.1 mu f_n against
+    kinetic friction mu f_n and glide damping c: M dv/dt = F - mu f_n - c v, so
+    v(t) = (F - mu f_n)/c (1 - exp(-c t / M)) with M the mass moving along the glide.
+    At 0.25 ms this holds to 2% (measured 0.5%). At the default 1 ms the sliding pad hops (its
+    contact is on in about a third of the steps, pyramidal cones or elliptic, any impratio), so
+    the mean friction is below mu f_n and the fixture slides faster (2.2x): a time-step
+    artifact, bounded here from one side only (friction never exceeds Coulomb's)."""
+    with lease.suspended():
+        scene = CrawlerScene(SceneParams(timestep=timestep), LAW.lattice_law())
+    model, data = scene.model, scene.make_data()
+    mass_matrix = np.zeros((model.nv, model.nv))
+    mujoco.mj_forward(model, data)
+    mujoco.mj_fullM(model, data, mass_matrix)
+    c, fraction = scene.params.robot.glide_damping, 1.1
+    t = PAD_LOAD_SETTLE + PAD_LOAD_WINDOW
+    for side, (load, speed, velocity) in _loaded_pads(scene, fraction).items():
+        dof = scene.joints[f"glide_{side}"].dof
+        excess = load * (1.0 - 1.0 / fraction)  # F - mu f_n
+        expected = excess / c * (1.0 - math.exp(-c * t / mass_matrix[dof, dof]))
+        assert speed > 1e3 * PAD_CREEP_LIMIT
+        if timestep <= 2.5e-4:
+            assert velocity == pytest.approx(expected, rel=0.02), side
+        else:
+            assert velocity > 0.98 * expected, side
+
+
+@pytest.mark.parametrize("ratio", [0.5, 0.0, -1.0, math.nan, math.inf])
+def test_friction_impedance_ratio_below_one_or_not_finite_is_rejected(ratio):
+    with pytest.raises(ValueError, match="friction_impedance_ratio"):
+        SceneParams(friction_impedance_ratio=ratio)
 
 
 @pytest.mark.timeout(60)
