@@ -90,11 +90,12 @@ _CATEGORIES = {
 
 
 def profile_landscape(spec: ModelSpec, log: Callable = print) -> dict:
-    """Run the landscape under cProfile; print and return the time per category (s)."""
+    """Run the landscape in one process under cProfile; print and return the time per
+    category (s), the CPU time per stage and that of the critical path of the 2-worker run."""
     profiler = cProfile.Profile()
     t0 = time.perf_counter()
     profiler.enable()
-    run_landscape(spec, LandscapeOptions())
+    result = run_landscape(spec, LandscapeOptions(), workers=1)
     profiler.disable()
     total = time.perf_counter() - t0
     stats = pstats.Stats(profiler).stats
@@ -107,4 +108,10 @@ def profile_landscape(spec: ModelSpec, log: Callable = print) -> dict:
     log(f"landscape ({spec.bc}, order {spec.mesh.order}, level {spec.mesh.n_radial}): {total:.1f} s")
     for cat, t in split.items():
         log(f"  {cat:>18}: {t:6.1f} s ({100 * t / total:4.1f}%)")
-    return {"total_s": total, **{f"{k}_s": v for k, v in split.items()}}
+    cpu = result["cpu_time_s"]
+    log("CPU time per stage (s; with 2 workers, fundamental + sheared run beside homotopy + symmetric):")
+    for name, t in [("main process", cpu["main"]), *cpu["stages"].items(), *cpu["paths"].items()]:
+        log(f"  {name:>24}: {t:6.1f}")
+    log(f"  critical path (the idle wall time with 2 workers): {result['critical_path_cpu_s']:.1f} s")
+    return {"total_s": total, **{f"{k}_s": v for k, v in split.items()},
+            "stage_cpu_s": cpu["stages"], "critical_path_cpu_s": result["critical_path_cpu_s"]}

@@ -17,10 +17,22 @@ Procedure (`run_landscape`):
 
 Every point is an equilibrium of the full FE model; sample values at the
 requested strains are landed on exactly by the continuation (targets).
+Critical points are detected everywhere but pinpointed only where the
+landscape reports them, where a branch gains or loses stability (B1, B2;
+``ContinuationOptions.pinpoint = "stability"``).
+
+Stages 1 + 2 and 3 are independent but for the check that the homotopy's
+state is off the fundamental path: `run_landscape` runs them in two worker
+processes (``workers``), each with a model of its own, and traces the
+symmetric branch before that check (discarded if it fails); the results do
+not depend on ``workers``.
 """
 from __future__ import annotations
 
+import multiprocessing
+import queue
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable
@@ -37,6 +49,10 @@ from .linalg import factorize
 from .newton import NewtonOptions
 
 Log = Callable[[str], None]
+
+# The landscape reports critical points only where stability changes (B1, B2):
+# only those are pinpointed; the others are detected and bracketed.
+REPORTED = "stability"
 
 
 def check_path_resolution(ds: float, ds_max: float, newton_rtol: float, max_steps: int,
@@ -89,12 +105,16 @@ class LandscapeOptions:
 
 
 class Tracer:
-    """Continuation of one model with shared options, progress and bookkeeping."""
+    """Continuation of one model with shared options, progress and bookkeeping.
+
+    cpu: CPU time (s, this process) of every path traced, by name.
+    """
 
     def __init__(self, model: LatticeModel, options: LandscapeOptions, log: Log):
         self.model = model
         self.options = options
         self.log = log
+        self.cpu: dict[str, float] = {}
         H = model.height
         force_scale = model.spec.material.mu * model.width
         self.base = ContinuationOptions(
@@ -103,19 +123,18 @@ class Tracer:
             newton=NewtonOptions(atol=options.newton_rtol * force_scale, rtol=0.0, xtol=1e-9,
                                  max_iter=12, max_backtracks=4))
 
-
     def options_for(self, **kw) -> ContinuationOptions:
         return replace(self.base, **kw)
 
     def trace(self, name: str, problem: LatticeProblem, x0: np.ndarray, lam0: float,
               options: ContinuationOptions) -> Branch:
-        t0 = time.perf_counter()
+        t0 = time.perf_counter(), time.process_time()
         branch = continuation(problem, x0, lam0, options, callback=self._progress(name, problem))
         self._done(name, branch, t0)
         return branch
 
     def switch(self, name: str, problem: LatticeProblem, point, options) -> tuple[Branch, Branch]:
-        t0 = time.perf_counter()
+        t0 = time.perf_counter(), time.process_time()
         a, b = switch_branch(problem, point, options, callback=self._progress(name, problem))
         self._done(name, a, t0)
         return a, b
@@ -128,9 +147,11 @@ class Tracer:
                      f"newton={info['iterations']}")
         return callback
 
-    def _done(self, name: str, branch: Branch, t0: float) -> None:
+    def _done(self, name: str, branch: Branch, t0: tuple[float, float]) -> None:
+        wall, cpu = time.perf_counter() - t0[0], time.process_time() - t0[1]
+        self.cpu[name] = self.cpu.get(name, 0.0) + cpu
         self.log(f"[{name}] {len(branch)} points, stopped: {branch.stop_reason} "
-                 f"({time.perf_counter() - t0:.1f} s)")
+                 f"({wall:.1f} s, CPU {cpu:.1f} s)")
 
 
 # -- read-outs ---------------------------------------------------------------------------
@@ -189,13 +210,33 @@ def work_energy_mismatch(branch: Branch, force_column: np.ndarray) -> float | No
 
 # -- the three stages ----------------------------------------------------------------------
 
-def trace_fundamental(tracer: Tracer) -> tuple[Branch, LatticeProblem]:
+def fundamental_problem(model: LatticeModel) -> LatticeProblem:
+    """Compression u_a inside the mirror-symmetric subspace."""
+    return model.problem("u_a", LatticeState({"u_a": 0.0}), symmetric=True)
+
+
+def sheared_problem(model: LatticeModel) -> LatticeProblem:
+    """Compression u_a, unrestricted (the sheared branches)."""
+    return fundamental_problem(model).with_parameter("u_a", LatticeState({"u_a": 0.0}), symmetric=False)
+
+
+def symmetric_problems(model: LatticeModel, u_h: float) -> tuple[LatticeProblem, LatticeProblem]:
+    """(load problem of the homotopy's closing pair, compression at F_n = 0 from u_a = u_h),
+    both inside the mirror-symmetric subspace."""
+    load_bc = model.boundary(opening="point", opening_mode="load")
+    load_problem = model.problem("u_a", LatticeState({"u_a": 0.0}, {"F_n": 0.0}), bc=load_bc,
+                                 symmetric=True)
+    return load_problem, load_problem.with_parameter("u_a", LatticeState({"u_a": u_h}, {"F_n": 0.0}))
+
+
+def trace_fundamental(tracer: Tracer, pinpoint: str = "all") -> tuple[Branch, LatticeProblem]:
+    """The fundamental path with targets at every sample strain; pinpoint: see `ContinuationOptions`."""
     model, opts = tracer.model, tracer.options
     H = model.height
     targets = sorted(set(opts.sheared_samples) | set(opts.symmetric_samples) | {opts.homotopy_eps})
-    problem = model.problem("u_a", LatticeState({"u_a": 0.0}), symmetric=True)
+    problem = fundamental_problem(model)
     branch = tracer.trace("fundamental", problem, model.zero_state(), 0.0,
-                          tracer.options_for(targets=tuple(e * H for e in targets)))
+                          tracer.options_for(targets=tuple(e * H for e in targets), pinpoint=pinpoint))
     return branch, problem
 
 
@@ -205,13 +246,16 @@ def first_critical_point(branch: Branch):
         raise RuntimeError(
             f"no critical point on the fundamental path up to eps = {branch.monitor['eps'][-1]:.4f} "
             f"(stopped: {branch.stop_reason})")
+    if not crit[0].pinpointed:
+        raise RuntimeError(f"the first critical point (near lam = {crit[0].lam:.6g}) was not pinpointed: "
+                           "trace with pinpoint 'all' or 'stability'")
     return crit[0]
 
 
-def trace_sheared(tracer: Tracer, problem: LatticeProblem, b1) -> dict[str, Branch]:
+def trace_sheared(tracer: Tracer, problem: LatticeProblem, b1, pinpoint: str = "all") -> dict[str, Branch]:
     H = tracer.model.height
     free = problem.with_parameter("u_a", problem.state, symmetric=False)
-    opts = tracer.options_for(targets=tuple(e * H for e in tracer.options.sheared_samples))
+    opts = tracer.options_for(targets=tuple(e * H for e in tracer.options.sheared_samples), pinpoint=pinpoint)
     a, b = tracer.switch("sheared", free, b1, opts)
     # name the halves by the sign of their shear
     if np.nanmean(a.monitor["gamma"][1:]) < 0:
@@ -247,9 +291,17 @@ def _released_state(tracer: Tracer, load_problem: LatticeProblem, pair: float) -
     return release.x[-1]
 
 
-def find_symmetric_state(tracer: Tracer, fundamental: Branch, load_problem: LatticeProblem
+def find_symmetric_state(tracer: Tracer, fundamental: Branch, load_problem: LatticeProblem,
+                         released: Callable[[float], np.ndarray | None] | None = None
                          ) -> tuple[np.ndarray, str]:
-    """A symmetric-mode equilibrium at homotopy_eps, off the fundamental path."""
+    """A symmetric-mode equilibrium at homotopy_eps, off the fundamental path.
+
+    released(pair): the homotopy's released state for a closing pair, or None
+    (default: `_released_state` with this tracer; a caller may have computed
+    it elsewhere, e.g. in another process).
+    """
+    if released is None:
+        released = lambda pair: _released_state(tracer, load_problem, pair)  # noqa: E731
     u_h = tracer.options.homotopy_eps * tracer.model.height
     base = [p for p in fundamental.points("target") if abs(p.lam - u_h) <= 1e-9 * u_h]
     if not base:
@@ -257,7 +309,7 @@ def find_symmetric_state(tracer: Tracer, fundamental: Branch, load_problem: Latt
     q_fund = base[0].x
     scale = np.linalg.norm(q_fund)
     for pair in tracer.options.homotopy_pairs:
-        q = _released_state(tracer, load_problem, pair)
+        q = released(pair)
         if q is not None and np.linalg.norm(q - q_fund) > 1e-3 * scale:
             return q, f"homotopy (closing pair F_n/(mu L) = {pair:g}, released at eps = {tracer.options.homotopy_eps:g})"
         tracer.log(f"homotopy with pair {pair:g} returned to the fundamental path")
@@ -293,7 +345,8 @@ def deflated_symmetric_states(problem: LatticeProblem, q_fund: np.ndarray, u_a: 
     return found
 
 
-def trace_symmetric(tracer: Tracer, fundamental: Branch) -> tuple[Branch, int, str, LatticeProblem]:
+def trace_symmetric(tracer: Tracer, fundamental: Branch, pinpoint: str = "all"
+                    ) -> tuple[Branch, int, str, LatticeProblem]:
     """The isolated symmetric branch through the homotopy state, both ways.
 
     Returns the branch (ordered by traversal from its lower end), the number
@@ -301,22 +354,26 @@ def trace_symmetric(tracer: Tracer, fundamental: Branch) -> tuple[Branch, int, s
     its first fold (with the rest, the principal half), how it was found, and
     its problem.
     """
-    model, opts = tracer.model, tracer.options
-    H, u_h = model.height, opts.homotopy_eps * model.height
-    load_bc = model.boundary(opening="point", opening_mode="load")
-    load_problem = model.problem("u_a", LatticeState({"u_a": 0.0}, {"F_n": 0.0}), bc=load_bc,
-                                 symmetric=True)
+    load_problem, problem = symmetric_problems(tracer.model, tracer.options.homotopy_eps * tracer.model.height)
     q0, how = find_symmetric_state(tracer, fundamental, load_problem)
     tracer.log(f"symmetric state found by {how}")
-    problem = load_problem.with_parameter("u_a", LatticeState({"u_a": u_h}, {"F_n": 0.0}))
+    return (*trace_symmetric_from(tracer, q0, pinpoint), how, problem)
+
+
+def trace_symmetric_from(tracer: Tracer, q0: np.ndarray, pinpoint: str = "all") -> tuple[Branch, int]:
+    """The symmetric branch through the state q0 at homotopy_eps, both ways: (branch, rows below
+    the principal half), as in `trace_symmetric`."""
+    model, opts = tracer.model, tracer.options
+    H, u_h = model.height, opts.homotopy_eps * model.height
+    problem = symmetric_problems(model, u_h)[1]
     targets = tuple(e * H for e in opts.symmetric_samples)
-    up = tracer.trace("symmetric up", problem, q0, u_h, tracer.options_for(targets=targets))
+    up = tracer.trace("symmetric up", problem, q0, u_h, tracer.options_for(targets=targets, pinpoint=pinpoint))
     down = tracer.trace("symmetric down", problem, q0, u_h,
-                        tracer.options_for(targets=targets, ds=-opts.ds))
+                        tracer.options_for(targets=targets, ds=-opts.ds, pinpoint=pinpoint))
     folds = [p.index for p in down.points("fold")]
     principal_down = folds[0] if folds else len(down)
     merged = _join(down.reversed(), up)
-    return merged, len(down) - principal_down, how, problem
+    return merged, len(down) - principal_down
 
 
 def _join(first: Branch, second: Branch) -> Branch:
@@ -342,37 +399,166 @@ def stability_change(branch: Branch, rows: slice) -> dict | None:
     return None
 
 
+# -- stages in worker processes ---------------------------------------------------------
+
+_WORKER: dict = {}  # in a worker process: "log" (its queue's put) and "model" ((spec, model))
+
+
+def _init_worker(messages) -> None:
+    _WORKER["log"] = messages.put
+
+
+def _worker_model(spec: ModelSpec) -> LatticeModel:
+    """The worker's model of spec (built once per worker and spec)."""
+    cached = _WORKER.get("model")
+    if cached is None or cached[0] != spec:
+        _WORKER["model"] = cached = (spec, LatticeModel(spec))
+    return cached[1]
+
+
+def _run_stage(spec: ModelSpec, options: LandscapeOptions, stage: Callable, args: tuple,
+               model: LatticeModel | None = None, log: Log | None = None):
+    """stage(tracer, *args) -> (its value, {path name: CPU s}, CPU s of the whole stage)."""
+    t0 = time.process_time()
+    tracer = Tracer(model or _worker_model(spec), options, log or _WORKER["log"])
+    value = stage(tracer, *args)
+    return value, tracer.cpu, time.process_time() - t0
+
+
+class _Stages:
+    """Runs stages of the landscape in `workers` processes, or in this one (workers = 1).
+
+    Worker processes build their own model; their progress messages come back
+    through a queue and are passed to `log` while the caller waits on a result.
+    """
+
+    def __init__(self, model: LatticeModel, options: LandscapeOptions, log: Log, workers: int):
+        if not (isinstance(workers, int) and workers >= 1):
+            raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+        self.model, self.options, self.log = model, options, log
+        self.cpu: dict[str, float] = {}        # path name -> CPU s
+        self.stage_cpu: dict[str, float] = {}  # stage label -> CPU s
+        self._pool = self._messages = None
+        if workers > 1:
+            ctx = multiprocessing.get_context()
+            self._messages = ctx.Queue()
+            self._pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                             initargs=(self._messages,))
+
+    def submit(self, label: str, stage: Callable, *args) -> tuple[str, Future]:
+        if self._pool is not None:
+            return label, self._pool.submit(_run_stage, self.model.spec, self.options, stage, args)
+        future = Future()
+        try:
+            future.set_result(_run_stage(self.model.spec, self.options, stage, args, self.model, self.log))
+        except Exception as exc:  # re-raised by result(), as from a worker
+            future.set_exception(exc)
+        return label, future
+
+    def result(self, submitted: tuple[str, Future]):
+        label, future = submitted
+        while True:
+            try:
+                value, cpu, stage_cpu = future.result(timeout=0.2)
+                break
+            except TimeoutError:
+                self._drain()
+        self._drain()
+        self.cpu.update(cpu)
+        self.stage_cpu[label] = self.stage_cpu.get(label, 0.0) + stage_cpu
+        return value
+
+    def _drain(self) -> None:
+        while self._messages is not None:
+            try:
+                self.log(self._messages.get_nowait())
+            except queue.Empty:
+                return
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, *_):
+        if self._pool is not None:  # on an error, do not wait for the other stage to finish
+            self._pool.shutdown(wait=exc_type is None, cancel_futures=True)
+            self._drain()
+
+
+def _fundamental_stage(tracer: Tracer) -> Branch:
+    return trace_fundamental(tracer, REPORTED)[0]
+
+
+def _sheared_stage(tracer: Tracer, b1) -> dict[str, Branch]:
+    return trace_sheared(tracer, fundamental_problem(tracer.model), b1, REPORTED)
+
+
+def _homotopy_stage(tracer: Tracer, pair: float) -> tuple[np.ndarray, tuple[Branch, int]] | None:
+    """The homotopy's released state and, traced at once (before the caller has checked that the
+    state is off the fundamental path), the symmetric branch through it; None on failure."""
+    load_problem, _ = symmetric_problems(tracer.model, tracer.options.homotopy_eps * tracer.model.height)
+    q = _released_state(tracer, load_problem, pair)
+    return None if q is None else (q, _symmetric_stage(tracer, q))
+
+
+def _symmetric_stage(tracer: Tracer, q0: np.ndarray) -> tuple[Branch, int]:
+    return trace_symmetric_from(tracer, q0, REPORTED)
+
+
 # -- the whole procedure ----------------------------------------------------------------
 
 def run_landscape(spec: ModelSpec, options: LandscapeOptions = LandscapeOptions(), *,
-                  out: Path | None = None, log: Log = lambda s: None) -> dict:
-    """Compute the landscape; write landscape.json, branches.npz, states.npz and figures to out."""
-    t_start = time.perf_counter()
+                  out: Path | None = None, log: Log = lambda s: None, workers: int = 2) -> dict:
+    """Compute the landscape; write landscape.json, branches.npz, states.npz and figures to out.
+
+    workers: processes for the independent stages (fundamental path, then
+    sheared branches | homotopy and symmetric branch); 1 runs everything in this
+    process. The result's "cpu_time_s" gives the CPU time of each stage and
+    "critical_path_cpu_s" the CPU time of the longest chain of dependent
+    stages (the wall time on idle cores with 2 workers).
+    """
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     model = LatticeModel(spec)
     H = model.height
     log(f"lattice {spec.bc}: {model.mesh.n_elements} elements of order {model.mesh.order}, "
         f"{model.mesh.n_dofs} DOFs")
     tracer = Tracer(model, options, log)
+    u_h = options.homotopy_eps * H
+    load_problem, sproblem = symmetric_problems(model, u_h)
 
-    fundamental, fproblem = trace_fundamental(tracer)
-    b1 = first_critical_point(fundamental)
-    b1_rec = point_record(fproblem, b1.x, b1.lam, b1.n_negative_after)
-    b1_rec.update(kind=b1.kind, mode=("sheared" if fproblem.symmetry_of(b1.null_vector) == "antisymmetric"
-                                       else "symmetric"), bracket_eps=[v / H for v in b1.bracket_lam],
-                  pinpoint_precision=b1.precision)
-    log(f"B1 ({b1_rec['kind']}, {b1_rec['mode']} mode) at eps = {b1_rec['eps']:.6f}, "
-        f"sigma = {b1_rec['sigma']:.6f}")
+    with _Stages(model, options, log, workers) as stages:
+        fundamental_run = stages.submit("fundamental", _fundamental_stage)
+        homotopy_runs = {options.homotopy_pairs[0]: stages.submit("homotopy", _homotopy_stage,
+                                                                  options.homotopy_pairs[0])}
+        fundamental = stages.result(fundamental_run)
+        fproblem = fundamental_problem(model)
+        b1 = first_critical_point(fundamental)
+        b1_rec = point_record(fproblem, b1.x, b1.lam, b1.n_negative_after)
+        b1_rec.update(kind=b1.kind, mode=("sheared" if fproblem.symmetry_of(b1.null_vector) == "antisymmetric"
+                                           else "symmetric"), bracket_eps=[v / H for v in b1.bracket_lam],
+                      pinpoint_precision=b1.precision)
+        log(f"B1 ({b1_rec['kind']}, {b1_rec['mode']} mode) at eps = {b1_rec['eps']:.6f}, "
+            f"sigma = {b1_rec['sigma']:.6f}")
+        sheared_run = stages.submit("sheared", _sheared_stage, b1) if b1.kind == "bp" else None
 
-    branches: dict[str, Branch] = {"fundamental": fundamental}
-    problems: dict[str, LatticeProblem] = {"fundamental": fproblem}
-    if b1.kind == "bp":
-        sheared = trace_sheared(tracer, fproblem, b1)
-        branches.update(sheared)
-        problems.update({k: fproblem.with_parameter("u_a", fproblem.state, symmetric=False)
-                         for k in sheared})
-    symmetric, n_lower, how, sproblem = trace_symmetric(tracer, fundamental)
-    branches["symmetric"] = symmetric
-    problems["symmetric"] = sproblem
+        traced = {}  # id of a released state -> the symmetric branch through it
+
+        def released(pair):
+            run = homotopy_runs.pop(pair, None) or stages.submit("homotopy", _homotopy_stage, pair)
+            value = stages.result(run)
+            if value is None:
+                return None
+            traced[id(value[0])] = value[1]
+            return value[0]
+
+        q0, how = find_symmetric_state(tracer, fundamental, load_problem, released)
+        log(f"symmetric state found by {how}")
+        symmetric, n_lower = traced.get(id(q0)) or stages.result(stages.submit("symmetric", _symmetric_stage, q0))
+        sheared = {} if sheared_run is None else stages.result(sheared_run)
+
+    branches: dict[str, Branch] = {"fundamental": fundamental, **sheared, "symmetric": symmetric}
+    problems: dict[str, LatticeProblem] = {"fundamental": fproblem, "symmetric": sproblem}
+    free = sheared_problem(model)
+    problems.update({k: free for k in sheared})
     principal = slice(n_lower, len(symmetric))
     b2 = stability_change(symmetric, principal)
 
@@ -399,12 +585,30 @@ def run_landscape(spec: ModelSpec, options: LandscapeOptions = LandscapeOptions(
             "sheared_mirror_gamma_sum": _mirror_check(branches, options, H, problems),
         },
         "options": asdict(options),
+        "workers": workers,
     }
     result["wall_time_s"] = time.perf_counter() - t_start
+    result["cpu_time_s"] = _cpu_summary(stages, time.process_time() - cpu_start, workers)
+    result["critical_path_cpu_s"] = _critical_path(result["cpu_time_s"])
     if out is not None:
         write_outputs(Path(out), model, result, branches, problems, b1)
-    log(f"landscape done in {result['wall_time_s']:.1f} s")
+    log(f"landscape done in {result['wall_time_s']:.1f} s (CPU of the critical path "
+        f"{result['critical_path_cpu_s']:.1f} s)")
     return result
+
+
+def _cpu_summary(stages: _Stages, main_cpu: float, workers: int) -> dict:
+    """CPU s of each stage and path, and of the main process outside the stages."""
+    in_main = sum(stages.stage_cpu.values()) if workers == 1 else 0.0
+    return {"stages": dict(stages.stage_cpu), "paths": dict(stages.cpu), "main": main_cpu - in_main}
+
+
+def _critical_path(cpu: dict) -> float:
+    """CPU s of the longest chain: main + max(fundamental + sheared, homotopy (with the
+    symmetric branch) + symmetric (after a deflation only))."""
+    st = cpu["stages"]
+    return cpu["main"] + max(st.get("fundamental", 0.0) + st.get("sheared", 0.0),
+                             st.get("homotopy", 0.0) + st.get("symmetric", 0.0))
 
 
 def _samples_or_empty(branches, problems, name, eps_values, H) -> dict:

@@ -142,3 +142,29 @@ def test_chord_corrector_does_not_move_the_pitchforks(trivial_branch):
     # the chord corrector needed no refactorization on most steps (iterations counts them)
     assert np.mean(branch.newton_iterations[1:] == 0) > 0.5
     assert newton_only.newton_iterations[1:].min() >= 1
+
+
+@pytest.mark.parametrize("policy", ["stability", "none"])
+def test_only_the_requested_points_are_pinpointed(trivial_branch, policy):
+    """pinpoint="stability": only the pitchfork where the trivial branch loses stability (0 -> 1)
+    is pinpointed; the others are detected, bracketed by their step and recorded at its end.
+    The traced points themselves do not depend on the policy."""
+    problem, full = trivial_branch
+    branch = continuation(problem, np.zeros(problem.n + 1), 0.0,
+                          ContinuationOptions(ds=0.1, ds_max=0.25, lam_max=2.6, pinpoint=policy))
+    np.testing.assert_array_equal(branch.lam, full.lam)
+    np.testing.assert_array_equal(branch.n_negative, full.n_negative)
+    bps = branch.points("bp")
+    assert len(bps) == 3
+    for k, (bp, ref) in enumerate(zip(bps, full.points("bp"))):
+        assert (bp.n_negative_before, bp.n_negative_after) == (k, k + 1) and bp.index == ref.index
+        assert bp.bracket_lam == ref.bracket_lam
+        if policy == "stability" and k == 0:
+            assert bp.pinpointed and bp.converged and abs(bp.lam - BP_LAM[0]) < 1e-8 * BP_LAM[0]
+            continue
+        assert not bp.pinpointed and not bp.converged and bp.null_vector is None
+        assert bp.lam == branch.lam[bp.index] and bp.s == branch.s[bp.index]
+        assert branch.lam[bp.index - 1] < BP_LAM[k] < bp.lam
+        assert bp.precision == pytest.approx(branch.s[bp.index] - branch.s[bp.index - 1], rel=1e-12)
+    with pytest.raises(ValueError, match="pinpoint"):
+        ContinuationOptions(pinpoint="some")

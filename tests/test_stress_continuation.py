@@ -5,7 +5,7 @@ recovery (EvaluationError regions), reversal of a traced path, and no silent bra
 import numpy as np
 import pytest
 
-from fe_surrogate.continuation import ContinuationOptions, continuation, switch_branch
+from fe_surrogate.continuation import ContinuationOptions, SingularStartError, continuation, switch_branch
 from fe_surrogate.newton import EvaluationError, NewtonOptions, newton
 from test_continuation_bifurcation import BP_LAM, Pitchforks
 
@@ -110,19 +110,59 @@ def test_reversed_trace_retraces_the_same_points():
     assert flipped.lam[0] == forward.lam[-1] and np.all(np.diff(flipped.s) > 0)
 
 
-@pytest.mark.xfail(strict=True, reason="continuation() cannot start exactly at a bifurcation point: the start "
-                   "corrector factorizes the singular (bordered) Jacobian although |R(x0)| = 0, and reports "
-                   "'no equilibrium found'; fix belongs in continuation/corrector.py or newton.py (another helper's "
-                   "files): accept x0 when |R(x0)| <= atol before factorizing")
-@pytest.mark.timeout(30)
-def test_continuation_can_start_exactly_at_a_bifurcation_point():
-    problem = Pitchforks(n=10)
+def _at_first_bp(n=10):
+    """The trivial equilibrium exactly at the first pitchfork (dR/dx exactly singular there)."""
+    problem = Pitchforks(n=n)
     lam = float(BP_LAM[0])
-    x0 = np.zeros(11)
+    x0 = np.zeros(n + 1)
     x0[-1] = np.sin(lam)
     assert np.linalg.norm(problem.residual(x0, lam)) == 0.0
-    branch = continuation(problem, x0, lam, ContinuationOptions(ds=0.1, lam_max=2.6))
-    assert branch.stop_reason == "lam_max"
+    return problem, x0, lam
+
+
+@pytest.mark.timeout(30)
+def test_a_start_exactly_at_a_bifurcation_point_fails_clearly():
+    problem, x0, lam = _at_first_bp()
+    with pytest.raises(SingularStartError, match=rf"bifurcation point .* at lam = {lam:.8f}.*switch_branch") as info:
+        continuation(problem, x0, lam, ContinuationOptions(ds=0.1, lam_max=2.6))
+    assert info.value.lam == lam
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("branch_name", ["trivial", "bifurcated"])
+def test_a_start_at_a_bifurcation_point_follows_the_branch_of_the_given_direction(branch_name):
+    """From the bp, direction (0, cos lam, 1) (the trivial branch's tangent) stays on x = 0,
+    y = sin(lam); direction (e_0, 0) (the critical mode) follows x_0^2 = 2 (lam - sin lam - c_0)."""
+    problem, x0, lam = _at_first_bp()
+    direction = np.zeros(12)
+    if branch_name == "trivial":
+        direction[10:] = np.cos(lam), 1.0
+    else:
+        direction[0] = 1.0
+    opts = ContinuationOptions(ds=0.05, ds_max=0.2, lam_max=2.0, lam_min=0.0)
+    branch = continuation(problem, x0, lam, opts, direction=direction)
+    assert branch.stop_reason == "lam_max" and branch.n_negative[0] == -1  # the bp's inertia is unknown
+    lam_b, x = branch.lam[1:], branch.x[1:]
+    if branch_name == "trivial":
+        np.testing.assert_allclose(x[:, :10], 0.0, atol=1e-12)
+        np.testing.assert_allclose(x[:, 10], np.sin(lam_b), atol=1e-10)
+        assert np.all(branch.n_negative[1:] == np.searchsorted(BP_LAM, lam_b))
+    else:
+        np.testing.assert_allclose(x[:, 0], np.sqrt(2.0 * (lam_b - np.sin(lam_b) - problem.c[0])), atol=1e-8)
+        assert np.abs(x[:, 1:10]).max() < 1e-10 and branch.n_negative[1] == 0  # supercritical: stable
+    assert _step_angles_deg(branch)[1:].max() <= opts.max_step_angle_deg + 1e-9
+
+
+def test_a_direction_only_orients_a_regular_start():
+    """Away from critical points the direction only chooses the sign of the (unique) tangent:
+    (1, -1) at x = -sqrt(3), lam = -2 points down the parabola although ds > 0."""
+    opts = ContinuationOptions(ds=0.3, ds_max=0.3, lam_min=-3.0, lam_max=0.9)
+    x0 = np.array([-np.sqrt(3.0)])
+    down = continuation(Fold(), x0, -2.0, opts, direction=np.array([1.0, -1.0]))
+    up = continuation(Fold(), x0, -2.0, opts)
+    assert down.stop_reason == "lam_min" and np.all(np.diff(down.lam) < 0) and down.x[-1, 0] == pytest.approx(-2.0)
+    assert up.stop_reason == "lam_max" and np.all(np.diff(up.lam) > 0)
+    assert down.n_negative[0] == up.n_negative[0] == 1  # dR/dx = 2 x < 0 on this half
 
 
 @pytest.mark.timeout(60)

@@ -17,6 +17,10 @@ bracket: about one factorization per trial).
   4 pinpoint tolerances) are merged into one point with their multiplicity;
   one coinciding with a fold is the fold's own eigenvalue and dropped.
 
+With ``options.pinpoint`` "stability" only the points of a step whose
+inertia changes to or from 0 are pinpointed ("none": no point); the others
+are recorded where detected, at the step's end (`SpecialPoint.pinpointed`).
+
 Pinpointing is the Illinois variant of regula falsi on sigma, stopped when
 the bracket is narrower than ``pinpoint_tol * sigma_N`` (each trial is kept
 at least a quarter tolerance inside the bracket, so the bracket does shrink).
@@ -66,14 +70,18 @@ def locate(problem: ResolvedProblem, P: Point, N: Point, options: ContinuationOp
     def pinpoint(kind, test):
         return _illinois(trial, test, P, N, sigma_n, tol, options.pinpoint_max_iter, kind)
 
+    known = P.n_negative >= 0 and N.n_negative >= 0
+    wanted = options.pinpoint == "all" or (options.pinpoint == "stability"
+                                           and (not known or 0 in (P.n_negative, N.n_negative)))
     found: list[SpecialPoint] = []
     fold = P.t[-1] * N.t[-1] < 0
     if fold:
-        found.append(pinpoint("fold", _fold_test))
-    known = P.n_negative >= 0 and N.n_negative >= 0
+        found.append(pinpoint("fold", _fold_test) if wanted else _bracketed("fold", P, N, sigma_n))
     dn = N.n_negative - P.n_negative if known else 0
     if dn == 0 or (fold and abs(dn) == 1):
         return found
+    if not wanted:
+        return found + [_bracketed("bp", P, N, sigma_n, multiplicity=abs(dn) - fold)]
     m = min(P.n_negative, N.n_negative)
     merge = 4 * tol
     bps: list[SpecialPoint] = []
@@ -86,6 +94,16 @@ def locate(problem: ResolvedProblem, P: Point, N: Point, options: ContinuationOp
         else:
             bps.append(bp)
     return sorted(found + bps, key=lambda p: p.s)
+
+
+def _bracketed(kind: str, P: Point, N: Point, sigma_n: float, multiplicity: int = 1) -> SpecialPoint:
+    """A detected point that is not pinpointed, recorded at the end N of its bracket."""
+    test_value = N.t[-1] if kind == "fold" else np.nan
+    null_vector = _fold_test(N)[1] if kind == "fold" else None
+    return SpecialPoint(kind=kind, index=-1, lam=N.lam, x=N.x.copy(), s=float(N.s), tangent=N.t.copy(),
+                        null_vector=null_vector, n_negative_before=P.n_negative, n_negative_after=N.n_negative,
+                        bracket_lam=(P.lam, N.lam), bracket_s=(float(P.s), float(N.s)), precision=float(sigma_n),
+                        multiplicity=multiplicity, converged=False, test_value=float(test_value), pinpointed=False)
 
 
 def _fold_test(point: Point):

@@ -7,7 +7,9 @@ from dataclasses import dataclass, field
 
 from fe_surrogate.newton import NewtonOptions
 
-__all__ = ["ContinuationOptions"]
+__all__ = ["ContinuationOptions", "PINPOINT_POLICIES"]
+
+PINPOINT_POLICIES = ("all", "stability", "none")
 
 
 def _corrector_defaults() -> NewtonOptions:
@@ -29,6 +31,12 @@ class ContinuationOptions:
     lam_min, lam_max: the branch ends exactly on these values of lam.
     targets: values of lam to land on exactly (recorded as special points "target").
     detect: detect, pinpoint and classify folds and bifurcation points.
+    pinpoint: which detected points are pinpointed: "all"; "stability",
+        only those where the number of negative eigenvalues changes to or
+        from 0 (the branch loses or gains stability; points of unknown
+        inertia are pinpointed too); "none". The others are recorded
+        unpinpointed, at the end of the step that brackets them
+        (`SpecialPoint.pinpointed` False, precision = the step).
     pinpoint_tol: pinpointing stops when the arclength bracket is narrower than
         pinpoint_tol times the step that contained the point.
     pinpoint_max_iter: maximum Illinois iterations per point.
@@ -64,6 +72,7 @@ class ContinuationOptions:
     lam_max: float = math.inf
     targets: tuple[float, ...] = ()
     detect: bool = True
+    pinpoint: str = "all"
     pinpoint_tol: float = 1e-10
     pinpoint_max_iter: int = 60
     max_step_angle_deg: float = 30.0
@@ -91,6 +100,8 @@ class ContinuationOptions:
         object.__setattr__(self, "targets", tuple(float(t) for t in self.targets))
         if not all(math.isfinite(t) for t in self.targets):
             raise ValueError(f"targets must be finite, got {self.targets}")
+        if self.pinpoint not in PINPOINT_POLICIES:
+            raise ValueError(f"pinpoint must be one of {PINPOINT_POLICIES}, got {self.pinpoint!r}")
         if not 0 < self.pinpoint_tol < 1:
             raise ValueError(f"pinpoint_tol must be in (0, 1), got {self.pinpoint_tol}")
         if not (isinstance(self.pinpoint_max_iter, int) and self.pinpoint_max_iter >= 1):

@@ -15,7 +15,7 @@ import numpy as np
 __all__ = ["Branch", "SpecialPoint"]
 
 _SP_SCALARS = ("kind", "index", "lam", "s", "n_negative_before", "n_negative_after", "precision",
-               "multiplicity", "converged", "test_value")
+               "multiplicity", "converged", "test_value", "pinpointed")
 
 
 @dataclass(frozen=True)
@@ -36,7 +36,11 @@ class SpecialPoint:
     multiplicity: number of eigenvalues crossing zero there.
     converged: pinpointing met its tolerance.
     test_value: the test function at the point (eigenvalue for "bp", tangent
-        lam-component for "fold", 0 for "target").
+        lam-component for "fold", 0 for "target"; nan for a "bp" not pinpointed).
+    pinpointed: False for a point only detected (``ContinuationOptions.pinpoint``):
+        it is then recorded at the end of its bracket (index: that point),
+        with precision the bracket width, converged False and, for a "bp",
+        no null vector.
     """
 
     kind: str
@@ -54,6 +58,7 @@ class SpecialPoint:
     multiplicity: int = 1
     converged: bool = True
     test_value: float = 0.0
+    pinpointed: bool = True
 
     def __post_init__(self):
         if self.kind not in ("fold", "bp", "target"):

@@ -26,8 +26,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fe_surrogate.continuation.arclength import trace
-from fe_surrogate.continuation.corrector import Point, correct
+from fe_surrogate.continuation.arclength import leave_along, trace
 from fe_surrogate.continuation.options import ContinuationOptions
 from fe_surrogate.continuation.problem import ResolvedProblem, resolve
 from fe_surrogate.continuation.results import Branch, SpecialPoint
@@ -78,13 +77,6 @@ def switch_branch(problem, point: SpecialPoint, options: ContinuationOptions = C
     z_b = np.append(point.x, point.lam)
     branches = []
     for sign in (1.0, -1.0):
-        direction = sign * d
-        g = ad.riesz(direction)
-        first, why = correct(ad, z_b + ds * direction, g, float(g @ z_b) + ds, options.newton, direction)
-        if first is None:
-            raise RuntimeError(f"first step off the bp at lam = {point.lam:.10g} failed: {why}")
-        first.s = first.ds = ds
-        bp = Point(z_b.copy(), direction, iterations=0)  # inertia at the bp itself: unknown (-1)
-        branches.append(trace(ad, [bp, first], options, callback=callback))
+        branches.append(trace(ad, leave_along(ad, z_b, sign * d, ds, options, "bp"), options, callback=callback))
     return branches[0], branches[1]
 
