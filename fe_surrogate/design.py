@@ -194,9 +194,12 @@ class Design:
                              f"{self.spec.mesh}, not {spec.geometry} / {spec.mesh}")
         return LatticeModel(spec, mesh=self.mesh())
 
-    def is_mirror_symmetric(self, model: LatticeModel | None = None) -> bool:
-        """True when every nudge is mirror-symmetric about x = L/2 (the robot's bias is not)."""
-        mesh = lattice_mesh(self.spec.geometry, self.spec.mesh) if model is None else model.mesh
+    def is_mirror_symmetric(self) -> bool:
+        """True when every nudge field is mirror-symmetric about x = L/2 (the robot's bias is not).
+
+        The fields are judged on the un-nudged mesh: the nudged mesh of a biased
+        design is itself not mirror-symmetric, so its nodes have no mirror images."""
+        mesh = lattice_mesh(self.spec.geometry, self.spec.mesh)
         return all(n.eta == 0 or antisymmetric_fraction(mesh, n.field) <= SYMMETRY_TOL for n in self.nudges)
 
     def displacement(self) -> np.ndarray:

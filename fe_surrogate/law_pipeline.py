@@ -106,14 +106,17 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
     ``out/force_law_<name>_work`` below the current directory. asset_path:
     the law file; default ``assets/force_law_<name>.json``.
     """
+    name = design if isinstance(design, str) else design.name  # the law's name: "robot", not "robot_design"
     design = design_by_name(design, options.spec) if isinstance(design, str) else design
-    out = Path(out_dir) if out_dir is not None else Path("out") / f"force_law_{design.name}_work"
-    asset = Path(asset_path) if asset_path is not None else ASSETS_DIR / f"force_law_{design.name}.json"
+    out = Path(out_dir) if out_dir is not None else Path("out") / f"force_law_{name}_work"
+    asset = Path(asset_path) if asset_path is not None else ASSETS_DIR / f"force_law_{name}.json"
     t0 = time.perf_counter()
     samples = sample(options.spec, design, options.sampling, out / "samples", log=log)
     t_sample = time.perf_counter() - t0
+    # The sheet checks start from the mirror-symmetric landscape; a biased design has none (its
+    # free states are checked against FE by `fit --report`).
     checks = (branch_checks(options.spec, design, options.sampling, options.check_eps, log=log)
-              if options.check_eps else [])
+              if options.check_eps and samples.metadata["mirror_symmetric"] else [])
 
     fit_base = replace(options.fit, symmetric_in_gamma=samples.metadata["mirror_symmetric"])
     records = cross_validate(samples, options.candidates, holdout_fraction=options.holdout_fraction,
@@ -131,12 +134,12 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
     held_out = asdict(best)
     meta = samples.metadata
     law = fit(samples, chosen, metadata={
-        "design": design.name, "nudge": meta["design"]["nudge"], "material": meta["model"]["material"],
+        "design": name, "design_record": design.name, "nudge": meta["design"]["nudge"], "material": meta["model"]["material"],
         "geometry": meta["model"]["geometry"], "fe_mesh": meta["model"]["mesh"], "bc": meta["bc"],
         "held_out_errors": held_out, "goal_met": meets, "sheet_checks": checks,
-        "build_command": BUILD_COMMAND.format(name=design.name), "format_version": FORMAT_VERSION})
+        "build_command": BUILD_COMMAND.format(name=name), "format_version": FORMAT_VERSION})
     law.save(asset)
-    summary = {"design": design.name, "asset": str(asset), "n_samples": len(samples),
+    summary = {"design": name, "asset": str(asset), "n_samples": len(samples),
                "n_stable": int(samples.stable.sum()), "sampling_seconds_this_run": t_sample,
                "task_seconds_per_sample": meta["diagnostics"]["task_seconds_per_sample"],
                "diagnostics": meta["diagnostics"], "sheet_checks": checks,

@@ -15,7 +15,8 @@ negative eigenvalue (inertia of its factorization).
 How samples are reached (continuation only, never cold starts):
 
 1. spine: the fundamental path, compression u_a from 0 with u_s = 0 and the
-   opening free (F_n = 0), in the mirror-symmetric subspace, landing on the
+   opening free (F_n = 0), in the mirror-symmetric subspace when the design
+   is mirror-symmetric (`Design.is_mirror_symmetric`), landing on the
    grid values eps_i; each state is moved to the all-controlled BC (the full
    nodal u mapped into its reduced space; residual checked there);
 2. delta lines (one task per eps_i): delta swept from the spine's delta_f(eps_i)
@@ -69,7 +70,6 @@ CHUNK_TAG = "crawler-law-sample-chunk"
 CHUNK_VERSION = 1
 PLAN_FILE = "plan.json"
 _COLUMNS = ("eps", "gamma", "delta_bar", "w", "grad", "stable", "n_negative", "on_grid", "line")
-# A design is mirror-symmetric when every nudge field's antisymmetric part is below this fraction.
 # Same sheet: the state reached from the spine matches the branch state to this relative |du|.
 _SAME_SHEET_RTOL = 1e-6
 
@@ -98,12 +98,12 @@ class SamplingOptions:
     eps_max: float = 0.12
     n_eps: int = 13
     delta_bar_range: tuple[float, float] = (-0.7, 0.3)
-    n_delta: int = 21
+    n_delta: int = 11
     gamma_max: float = 0.35
-    n_gamma: int = 15
+    n_gamma: int = 8
     half_angle_deg: float = 15.0
     ds: float = 0.05
-    ds_max: float = 0.3
+    ds_max: float = 0.6
     newton_rtol: float = 1e-9
     max_steps: int = 400
     workers: int = field(default_factory=lambda: max(1, min(2, os.cpu_count() or 1)))
@@ -157,6 +157,7 @@ class _Sampler:
             raise ValueError(f"the force law is sampled under bonded BCs, got spec.bc = {spec.bc!r}")
         self.spec, self.design, self.options = spec, design, options
         self.model = design.model(spec)
+        self.symmetric = design.is_mirror_symmetric()  # mirror-symmetric subspace for the spine
         self.bc = self.model.boundary(shear="controlled", opening="spread", opening_mode="control",
                                       half_angle_deg=options.half_angle_deg)
         g, mu = spec.geometry, spec.material.mu
@@ -233,7 +234,7 @@ def spine(sampler: _Sampler, log: Log) -> list[tuple[dict, np.ndarray]]:
                              half_angle_deg=sampler.options.half_angle_deg)
     eps = sampler.options.eps_grid
     problem = model.problem("u_a", LatticeState({"u_a": 0.0, "u_s": 0.0}, {"F_n": 0.0}), bc=free_bc,
-                            symmetric=True)
+                            symmetric=sampler.symmetric)
     opts = ContinuationOptions(ds=sampler.options.ds, ds_min=1e-6, ds_max=sampler.options.ds_max,
                                max_steps=sampler.options.max_steps, lam_min=0.0, lam_max=eps[-1] * H,
                                targets=tuple(eps[1:] * H), detect=False, newton=sampler.newton)
@@ -382,7 +383,7 @@ def sample(spec: ModelSpec, design: Design, options: SamplingOptions, folder: st
     folder = Path(folder)
     t_start = time.perf_counter()
     sampler = _Sampler(spec, design, options)
-    symmetric = design.is_mirror_symmetric(sampler.model)
+    symmetric = sampler.symmetric
     plan = {"model": sampler.model.describe(), "design": design.describe(), "sampling": options.plan(),
             "mirror_symmetric": symmetric, "bc": "bonded; u_a, u_s, delta (spread opening) controlled"}
     _check_plan(folder, plan)
@@ -439,16 +440,35 @@ def _run_stage(name: str, tasks: list, folder: Path, spec, design, options, log:
         log(f"[{name}] {done}/{len(todo)} (task {index}: {len(result['columns']['w'])} samples, {seconds:.1f} s)"
             f"  {n_samples} samples, {elapsed:.0f} s elapsed, ~{eta:.0f} s left")
 
+    failed: list[str] = []
+
+    def failure(task, exc):
+        failed.append(f"{task[0]} task {task[1]}: {type(exc).__name__}: {exc}")
+        log(f"[{name}] FAILED {failed[-1]}")
+
     if options.workers == 1:
         _init_worker(spec, design, options)
         for task in todo:
-            finished(*_run_task(*task))
+            try:
+                result = _run_task(*task)
+            except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
+                failure(task, exc)
+                continue
+            finished(*result)
     else:
         with ProcessPoolExecutor(max_workers=options.workers, initializer=_init_worker,
                                  initargs=(spec, design, options)) as pool:
-            futures = [pool.submit(_run_task, *task) for task in todo]
+            futures = {pool.submit(_run_task, *task): task for task in todo}
             for fut in as_completed(futures):
-                finished(*fut.result())
+                try:
+                    result = fut.result()
+                except Exception as exc:  # a worker's failure must not lose the other lines
+                    failure(futures[fut], exc)
+                    continue
+                finished(*result)
+    if failed:
+        raise RuntimeError(f"[{name}] {len(failed)} of {len(todo)} line tasks failed (finished ones are saved in "
+                           f"{folder}; a rerun retries only the failed ones):\n  " + "\n  ".join(failed))
     return results
 
 

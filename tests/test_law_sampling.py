@@ -113,3 +113,27 @@ def test_bad_design_and_bc_are_refused(tmp_path):
     with pytest.raises(ValueError, match="bonded"):
         sample(ModelSpec.default(bc="sliding", order=2, level=1, arc_factor=2), baseline_design(SPEC), OPTIONS,
                tmp_path, log=lambda s: None)
+
+
+def test_a_failing_line_loses_no_finished_line_and_a_rerun_completes(tmp_path, monkeypatch):
+    """One gamma line fails: the others are saved, the stage says which failed, a rerun redoes only it."""
+    import fe_surrogate.law_sampling as ls
+
+    options = replace(OPTIONS, n_eps=2, workers=1)
+    real = ls._run_task
+
+    def flaky(kind, index, *args):
+        if kind == "gamma" and index == options.n_delta + 1:
+            raise RuntimeError("simulated Newton failure")
+        return real(kind, index, *args)
+
+    monkeypatch.setattr(ls, "_run_task", flaky)
+    with pytest.raises(RuntimeError, match=r"(?s)1 of 6 line tasks failed.*gamma task 4: RuntimeError: simulated"):
+        sample(SPEC, baseline_design(SPEC), options, tmp_path, log=lambda s: None)
+    saved = sorted(p.name for p in tmp_path.glob("gamma_*.npz"))
+    assert len(saved) == 5 and "gamma_00004.npz" not in saved
+    rerun_calls = []
+    monkeypatch.setattr(ls, "_run_task", lambda kind, index, *a: rerun_calls.append((kind, index)) or real(kind, index, *a))
+    s = sample(SPEC, baseline_design(SPEC), options, tmp_path, log=lambda s: None)
+    assert rerun_calls == [("gamma", options.n_delta + 1)]
+    assert s.metadata["diagnostics"]["n_on_grid"] == 2 * 3 * 3 + 2 * 3  # as in test_every_grid_node_is_sampled

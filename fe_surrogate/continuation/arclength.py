@@ -37,15 +37,38 @@ from fe_surrogate.continuation.detection import locate
 from fe_surrogate.continuation.options import ContinuationOptions
 from fe_surrogate.continuation.problem import ResolvedProblem, resolve
 from fe_surrogate.continuation.results import Branch, SpecialPoint
+from fe_surrogate.linalg import SingularMatrixError, factorize
+from fe_surrogate.newton import EvaluationError
 
-__all__ = ["continuation", "start_point", "trace"]
+__all__ = ["SingularStartError", "continuation", "leave_along", "start_point", "trace"]
+
+
+class SingularStartError(RuntimeError):
+    """The start of a continuation is an equilibrium where dR/dx is singular (a bifurcation
+    point, or a fold in lam): the corrector at fixed lam cannot start there and the branch
+    through it is not unique. ``lam``: where."""
+
+    def __init__(self, lam: float):
+        self.lam = lam
+        super().__init__(
+            f"the start is a bifurcation point (or fold) at lam = {lam:.10g}: dR/dx is singular there and "
+            "the branch through it is not unique; give continuation(..., direction=...) the tangent (x, lam) "
+            "of the branch to follow, use switch_branch(...) on the bp found by tracing through it, or "
+            "perturb x0 / lam0")
 
 
 def continuation(problem, x0: np.ndarray, lam0: float, options: ContinuationOptions = ContinuationOptions(),
-                 *, callback: Callable[[dict], None] | None = None) -> Branch:
+                 *, callback: Callable[[dict], None] | None = None, direction: np.ndarray | None = None) -> Branch:
     """Trace the branch through (x0, lam0); x0 is first corrected at fixed lam0.
 
     The initial direction has lam increasing if ``options.ds > 0``.
+    direction: optional initial direction (shape (n + 1,), z = (x, lam)):
+    at a regular start it orients the tangent instead of the sign of ds; at
+    a singular start (an equilibrium where dR/dx is singular, e.g. a
+    bifurcation point) it chooses the branch: the first step is taken on
+    the hyperplane orthogonal to it (as `switch_branch` does) and the start
+    is the branch's first point, with unknown inertia (-1). Without it a
+    singular start raises `SingularStartError`.
     ``callback(info)`` is called after every accepted step with a dict (step,
     lam, s, ds, n_negative, iterations (corrector iterations with a fresh
     factorization: Newton iterations and chord refactorizations),
@@ -54,19 +77,68 @@ def continuation(problem, x0: np.ndarray, lam0: float, options: ContinuationOpti
     if not options.lam_min <= lam0 <= options.lam_max:
         raise ValueError(f"lam0 = {lam0} is outside [lam_min, lam_max] = [{options.lam_min}, {options.lam_max}]")
     ad = resolve(problem, options.theta)
-    return trace(ad, [start_point(ad, x0, lam0, options)], options, callback=callback)
+    if direction is None:
+        return trace(ad, [start_point(ad, x0, lam0, options)], options, callback=callback)
+    direction = np.asarray(direction, dtype=float)
+    if direction.shape != (np.size(x0) + 1,) or not np.all(np.isfinite(direction)) or not np.any(direction):
+        raise ValueError(f"direction must be a finite nonzero vector of shape ({np.size(x0) + 1},)")
+    try:
+        points = [start_point(ad, x0, lam0, options, t_ref=direction)]
+    except SingularStartError:
+        z0 = np.append(np.asarray(x0, dtype=float), float(lam0))
+        points = leave_along(ad, z0, ad.normalize(ad.project_z(direction)), abs(options.ds), options,
+                             "singular start")
+    return trace(ad, points, options, callback=callback)
 
 
-def start_point(problem: ResolvedProblem, x0, lam0: float, options: ContinuationOptions) -> Point:
-    """Equilibrium at fixed lam0 near x0, with its tangent (lam increasing if ds > 0)."""
+def start_point(problem: ResolvedProblem, x0, lam0: float, options: ContinuationOptions,
+                t_ref: np.ndarray | None = None) -> Point:
+    """Equilibrium at fixed lam0 near x0, with its tangent (lam increasing if ds > 0, or
+    oriented along t_ref if given). `SingularStartError` if x0 is already an equilibrium
+    at which dR/dx is exactly singular."""
     x0 = np.asarray(x0, dtype=float)
     z0 = np.append(x0, float(lam0))
     e = np.zeros(z0.size)
     e[-1] = 1.0
-    point, why = correct(problem, z0, e, float(lam0), options.newton, math.copysign(1.0, options.ds) * e)
+    t_ref = math.copysign(1.0, options.ds) * e if t_ref is None else t_ref
+    point, why = correct(problem, z0, e, float(lam0), options.newton, t_ref)
     if point is None:
+        if _singular_equilibrium(problem, x0, float(lam0), options):
+            raise SingularStartError(float(lam0))
         raise RuntimeError(f"no equilibrium found at lam0 = {lam0}: {why}")
     return point
+
+
+def _singular_equilibrium(problem: ResolvedProblem, x: np.ndarray, lam: float, options: ContinuationOptions) -> bool:
+    """|R(x, lam)| within the corrector's tolerance and dR/dx exactly singular there."""
+    try:
+        R, J, _ = problem.linearize(x, lam)
+    except EvaluationError:
+        return False
+    if not np.linalg.norm(R) <= options.newton.atol:
+        return False
+    try:
+        factorize(J, symmetric=problem.symmetric)
+    except SingularMatrixError:
+        return True
+    return False
+
+
+def leave_along(problem: ResolvedProblem, z_s: np.ndarray, direction: np.ndarray, ds: float,
+                options: ContinuationOptions, what: str) -> list[Point]:
+    """The first two points of a branch leaving the singular point z_s along the unit direction.
+
+    The first step solves R = 0 on the hyperplane ``<z - z_s, direction> = ds``
+    (orthogonal to the new branch, so it cannot fall back onto another branch
+    through z_s); z_s is the first point (inertia unknown, -1). RuntimeError
+    naming ``what`` if that step fails.
+    """
+    g = problem.riesz(direction)
+    first, why = correct(problem, z_s + ds * direction, g, float(g @ z_s) + ds, options.newton, direction)
+    if first is None:
+        raise RuntimeError(f"first step off the {what} at lam = {z_s[-1]:.10g} failed: {why}")
+    first.s = first.ds = ds
+    return [Point(z_s.copy(), direction, iterations=0), first]
 
 
 def trace(problem: ResolvedProblem, points: list[Point], options: ContinuationOptions, *,
@@ -104,7 +176,15 @@ def trace(problem: ResolvedProblem, points: list[Point], options: ContinuationOp
                 stop_reason = f"could not land on lam = {bound:.10g}: {why}"
                 break
             stop_reason = "lam_max" if bound == options.lam_max else "lam_min"
-        new_points = _targets_between(problem, P, N, options) + [N]
+        landed, why = _targets_between(problem, P, N, options)
+        if landed is None:  # a target inside the step could not be landed on: retry a shorter step
+            steps -= 1
+            stop_reason = None
+            ds *= options.shrink
+            if ds < options.ds_min:
+                stop_reason = f"step size below ds_min = {options.ds_min:g} at lam = {P.lam:.10g}: {why}"
+            continue
+        new_points = landed + [N]
         found = locate(problem, P, N, options) if options.detect else []
         for sp in found:
             index = len(points) + next(i for i, q in enumerate(new_points) if q.s > sp.s or q is N)
@@ -163,16 +243,17 @@ def _land(problem: ResolvedProblem, P: Point, N: Point, lam_value: float, option
     return point, ""
 
 
-def _targets_between(problem, P: Point, N: Point, options: ContinuationOptions) -> list[Point]:
-    """Landed points for targets strictly between lam_P and lam_N (N itself may be one), by s."""
+def _targets_between(problem, P: Point, N: Point, options: ContinuationOptions) -> tuple[list[Point] | None, str]:
+    """Landed points for targets strictly between lam_P and lam_N (N itself may be one), by s;
+    (None, why) when one cannot be landed on (the caller retries a shorter step)."""
     landed = []
     for target in options.targets:
         if (P.lam - target) * (N.lam - target) < 0:
             point, why = _land(problem, P, N, target, options)
             if point is None:
-                raise RuntimeError(f"could not land on target lam = {target:.10g}: {why}")
+                return None, f"could not land on target lam = {target:.10g}: {why}"
             landed.append(point)
-    return sorted(landed, key=lambda p: p.s)
+    return sorted(landed, key=lambda p: p.s), ""
 
 
 def _target_point(p: Point, index: int) -> SpecialPoint:
