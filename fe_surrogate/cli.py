@@ -7,7 +7,8 @@ cusp        locus of B1 against a symmetric-mode nudge, and its cusp
 active      active nudging by a force pair in the central hole at fixed compression
 energy      actuation energy: local (active nudging) against global (compression)
 design      the robot's nudged lattice (bonded): cusp, nudges, landscape checks, assets
-fit         sample the reduced potential by FE, fit and ship the force law
+fit         sample the reduced potential by FE, fit and ship the force law;
+            --report DIR: the shipped laws against direct FE
 bench       mesh-convergence and timing table of the critical strain B1
 """
 from __future__ import annotations
@@ -79,9 +80,18 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def _fit(args: argparse.Namespace) -> int:
+    designs = list(dict.fromkeys(d for name in args.design for d in (("baseline", "robot") if name == "all" else (name,))))
+    if args.report is not None:
+        from .law_report import run_report
+
+        result = run_report(designs, Path(args.report), log=print)
+        return 0 if all(r["all_goals_met"] for r in result["designs"].values()) else 1
     from .law_pipeline import run_fit
 
-    run_fit(args.design, out_dir=args.work, asset_path=args.asset, log=print)
+    if len(designs) > 1 and (args.work is not None or args.asset is not None):
+        raise SystemExit("--work and --asset name one design's files: fit one design at a time with them")
+    for name in designs:
+        run_fit(name, out_dir=args.work, asset_path=args.asset, log=print)
     return 0
 
 
@@ -143,8 +153,13 @@ def main(argv: list[str] | None = None) -> int:
     _add_model_arguments(p)
     p.set_defaults(run=_design)
 
-    p = sub.add_parser("fit", help="FE samples -> cross-validated fit -> assets/force_law_<design>.json")
-    p.add_argument("--design", choices=("baseline", "robot"), default="baseline")
+    p = sub.add_parser("fit", help="FE samples -> cross-validated fit -> assets/force_law_<design>.json; "
+                                   "with --report: the shipped laws against direct FE")
+    p.add_argument("--design", nargs="+", choices=("baseline", "robot", "all"), default=["baseline"],
+                   help="design(s) to fit or report on ('all': baseline and robot)")
+    p.add_argument("--report", default=None, metavar="DIR",
+                   help="instead of fitting, compare the shipped laws assets/force_law_<design>.json with "
+                        "direct FE on their meshes: DIR/fit_report.json, fit_report.md, <design>_paths.png")
     p.add_argument("--work", default=None,
                    help="resumable work folder for the samples (default out/force_law_<design>_work)")
     p.add_argument("--asset", default=None, help="law file to write (default assets/force_law_<design>.json)")
