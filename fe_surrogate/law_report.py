@@ -41,6 +41,8 @@ in J/m), gamma = u_s/H, delta_bar = delta/(2r), eps = u_a/H.
 """
 from __future__ import annotations
 
+import json
+
 import math
 import statistics
 import time
@@ -822,6 +824,22 @@ def resolve_eps_active(design: Design, options: ReportOptions) -> float:
     return float((design.checks.get("rest") or {}).get("eps", DesignOptions().eps_rest))
 
 
+def _other_designs(path: Path, designs: Sequence[str], log: Log) -> dict:
+    """Records of designs not reported now, from an earlier report in the same folder (so that
+    ``fit --design robot --report DIR`` then ``--design baseline`` give one report of both)."""
+    if not path.exists():
+        return {}
+    try:
+        old = json.loads(path.read_text())["designs"]
+        kept = {n: r for n, r in old.items() if n not in designs and isinstance(r, dict) and "all_goals_met" in r}
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+        log(f"ignoring the unreadable earlier report {path} ({exc})")
+        return {}
+    if kept:
+        log(f"keeping the earlier records of {sorted(kept)} from {path}")
+    return kept
+
+
 def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions = ReportOptions(), *,
                laws: dict[str, str | Path] | None = None, log: Log = print) -> dict:
     """The report for the named designs from their laws (default the shipped
@@ -864,6 +882,9 @@ def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions =
         log(f"[{name}] " + ", ".join(f"{k} = {_fmt(rec[k], k in GOALS)}" for k in REPORT_KEYS)
             + f"; all goals met: {rec['all_goals_met']} ({rec['report_seconds']:.0f} s)")
     clean = {n: {k: v for k, v in r.items() if not k.startswith("_")} for n, r in records.items()}
+    kept = _other_designs(out / "fit_report.json", designs, log)
+    records = {**kept, **records}
+    clean = {**kept, **clean}
     result = {"designs": clean, "goals": dict(GOALS), "mj_step": mj_note, "options": asdict(options),
               "wall_time_s": time.perf_counter() - t_start}
     write_json(out / "fit_report.json", result)

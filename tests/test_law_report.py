@@ -137,3 +137,16 @@ def test_a_scaled_law_fails_the_force_and_work_comparison(coarse_report):
     by = {r["state"]: r["rel_err"] for r in cmp["switch_forces"]}
     work = {r["way"]: r["rel_err"] for r in cmp["switch_work"]}
     assert by["NLP1"] > 0.6 and work["return"] > 0.6  # ...but doubles forces and work
+
+
+def test_a_report_of_one_design_keeps_the_earlier_records_of_the_others(tmp_path):
+    from fe_surrogate.law_report import _other_designs
+
+    path = tmp_path / "fit_report.json"
+    assert _other_designs(path, ["robot"], log=lambda s: None) == {}
+    path.write_text('{"designs": {"baseline": {"all_goals_met": true}, "robot": {"all_goals_met": false}}}')
+    assert _other_designs(path, ["robot"], log=lambda s: None) == {"baseline": {"all_goals_met": True}}
+    path.write_text("{not json")
+    notes = []
+    assert _other_designs(path, ["robot"], log=notes.append) == {}
+    assert "unreadable" in notes[0]
