@@ -61,7 +61,7 @@ from .design import Design, DesignOptions, _natural_path, _rest_state, _switchin
 from .figures import plot_branches, plt
 from .force_law import ForceLaw, OutOfDomainWarning
 from .geometry import LatticeGeometry
-from .jsonio import write_json
+from .jsonio import json_default, write_json
 from .landscape import Tracer, check_path_resolution
 from .lattice_problem import LatticeState
 from .law_pipeline import design_by_name
@@ -824,6 +824,39 @@ def resolve_eps_active(design: Design, options: ReportOptions) -> float:
     return float((design.checks.get("rest") or {}).get("eps", DesignOptions().eps_rest))
 
 
+def _as_arrays(value):
+    """JSON lists of numbers back to arrays (the inverse of `json_default` for `fe_reference`)."""
+    if isinstance(value, dict):
+        return {k: _as_arrays(v) for k, v in value.items()}
+    if isinstance(value, list) and value and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                  for v in value):
+        return np.array(value, dtype=float)
+    if isinstance(value, list):
+        return [_as_arrays(v) for v in value]
+    return value
+
+
+def _cached_fe_reference(path: Path, design: Design, spec: ModelSpec, eps0: float, eps_values, half_angle: float,
+                         options: ReportOptions, log: Log) -> dict:
+    """`fe_reference`, reused from ``path`` when that file holds the same comparison (design, mesh,
+    strains, pair, options): refitting a law then costs no FE."""
+    key = {"design": design.describe(), "spec": asdict(spec),
+           "eps_active": eps0, "eps_values": list(eps_values), "half_angle_deg": half_angle,
+           "options": asdict(options)}
+    key = json.loads(json.dumps(key, default=json_default))
+    if path.exists():
+        try:
+            cached = json.loads(path.read_text())
+            if cached.get("key") == key:
+                log(f"FE reference reused from {path}")
+                return _as_arrays(cached["fe"])
+        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+            log(f"ignoring the unreadable FE cache {path} ({exc})")
+    fe = fe_reference(design, spec, eps0, eps_values, half_angle, options, log)
+    write_json(path, {"key": key, "fe": fe})
+    return fe
+
+
 def _other_designs(path: Path, designs: Sequence[str], log: Log) -> dict:
     """Records of designs not reported now, from an earlier report in the same folder (so that
     ``fit --design robot --report DIR`` then ``--design baseline`` give one report of both)."""
@@ -868,7 +901,8 @@ def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions =
             raise ValueError(f"{name}: eps_active = {eps0:g} lies outside the law's eps range [{lo:g}, {hi:g}]")
         log(f"[{name}] FE reference on the law's mesh ({dofs} DOFs), eps_active = {eps0:g}, "
             f"eps samples {eps_values}")
-        fe = fe_reference(design, spec, eps0, eps_values, _half_angle(law), options, log)
+        fe = _cached_fe_reference(out / f"{name}_fe_reference.json", design, spec, eps0, eps_values,
+                                  _half_angle(law), options, log)
         if dofs is not None and fe["dofs"] != dofs:
             raise ValueError(f"{name}: rebuilt FE model has {fe['dofs']} DOFs, the law's metadata says {dofs}")
         if mj_us is None and mj_note is None:

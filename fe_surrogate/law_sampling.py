@@ -72,6 +72,7 @@ PLAN_FILE = "plan.json"
 _COLUMNS = ("eps", "gamma", "delta_bar", "w", "grad", "stable", "n_negative", "on_grid", "line")
 # Same sheet: the state reached from the spine matches the branch state to this relative |du|.
 _SAME_SHEET_RTOL = 1e-6
+_TASKS_PER_WORKER = 8
 
 
 
@@ -456,8 +457,9 @@ def _run_stage(name: str, tasks: list, folder: Path, spec, design, options, log:
                 continue
             finished(*result)
     else:
+        # Fresh worker processes every few lines: a worker's memory grows with the lines it has run.
         with ProcessPoolExecutor(max_workers=options.workers, initializer=_init_worker,
-                                 initargs=(spec, design, options)) as pool:
+                                 initargs=(spec, design, options), max_tasks_per_child=_TASKS_PER_WORKER) as pool:
             futures = {pool.submit(_run_task, *task): task for task in todo}
             for fut in as_completed(futures):
                 try:

@@ -150,3 +150,26 @@ def test_a_report_of_one_design_keeps_the_earlier_records_of_the_others(tmp_path
     notes = []
     assert _other_designs(path, ["robot"], log=notes.append) == {}
     assert "unreadable" in notes[0]
+
+
+def test_the_fe_reference_is_reused_only_for_the_same_comparison(tmp_path, monkeypatch):
+    import fe_surrogate.law_report as lr
+    from fe_surrogate.design import baseline_design
+    from fe_surrogate.model import ModelSpec
+
+    spec = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
+    design, calls = baseline_design(spec), []
+
+    def fake(design, spec, eps0, eps_values, half_angle, options, log):
+        calls.append(eps0)
+        return {"eps_active": eps0, "_curves": {"path": {"delta_bar": np.array([0.0, 0.1]), "F_bar": np.array([1.0, 2.0])}},
+                "states": {"EP1": {"gamma": 0.0}}}
+
+    monkeypatch.setattr(lr, "fe_reference", fake)
+    path, opts = tmp_path / "baseline_fe_reference.json", lr.ReportOptions()
+    first = lr._cached_fe_reference(path, design, spec, 0.06, (0.05, 0.08), 15.0, opts, lambda s: None)
+    again = lr._cached_fe_reference(path, design, spec, 0.06, (0.05, 0.08), 15.0, opts, lambda s: None)
+    assert calls == [0.06]
+    np.testing.assert_array_equal(again["_curves"]["path"]["F_bar"], first["_curves"]["path"]["F_bar"])
+    lr._cached_fe_reference(path, design, spec, 0.07, (0.05, 0.08), 15.0, opts, lambda s: None)
+    assert calls == [0.06, 0.07]
