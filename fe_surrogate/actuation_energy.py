@@ -117,11 +117,21 @@ class PathSegment:
 
 
 def path_work(seg: PathSegment, positive_only: bool = False) -> float:
-    """int F du along the segment (N = J/m); positive_only: int max(F du/dt, 0) dt."""
+    """int F du along the segment (N = J/m); positive_only: int max(F du/dt, 0) dt.
+
+    For the positive work the quadrature intervals are also split at the sign
+    changes of F du/dt (the roots of the splines F and du/dt), so that the kink
+    of max(., 0) falls on an interval end and the quadrature keeps the order of
+    the splines instead of dropping to second order there."""
     u, F = CubicSpline(seg.t, seg.u), CubicSpline(seg.t, seg.F)
     du = u.derivative()
     x, w = _GAUSS
-    a, b = seg.t[:-1, None], seg.t[1:, None]
+    nodes = seg.t
+    if positive_only:
+        roots = np.concatenate([F.roots(extrapolate=False), du.roots(extrapolate=False)])
+        roots = roots[np.isfinite(roots) & (roots > seg.t[0]) & (roots < seg.t[-1])]
+        nodes = np.union1d(seg.t, roots)
+    a, b = nodes[:-1, None], nodes[1:, None]
     t = 0.5 * (a + b) + 0.5 * (b - a) * x[None, :]
     integrand = F(t) * du(t)
     if positive_only:

@@ -37,6 +37,21 @@ def test_quadrature_converges_with_path_resolution():
     assert errors[0] / errors[2] > 50  # better than second order
 
 
+def test_positive_work_converges_at_the_splines_order_through_sign_changes():
+    # u = sin t, F = cos t + 0.3 on [0, 3]: F du/dt = (cos t + 0.3) cos t changes sign at
+    # t = pi/2 (du/dt = 0) and at t = arccos(-0.3) (F = 0), between the path points.
+    t1, t2 = np.pi / 2, np.arccos(-0.3)
+
+    def primitive(t):  # of (cos t + 0.3) cos t
+        return 0.5 * t + 0.25 * np.sin(2 * t) + 0.3 * np.sin(t)
+
+    exact = (primitive(t1) - primitive(0.0)) + (primitive(3.0) - primitive(t2))  # the positive parts
+    for n in (21, 40):  # without the split at the roots: 1.1e-5 relative at n = 21 (the kink's error)
+        t = np.linspace(0.0, 3.0, n)
+        work = path_work(_segment(t, np.sin(t), np.cos(t) + 0.3), positive_only=True)
+        assert work == pytest.approx(exact, rel=1e-6)
+
+
 @pytest.mark.parametrize("kw", [dict(target_shear=0.0), dict(opening="ring"), dict(ds=1.0, ds_max=0.5),
                                 dict(eps_max=0.5), dict(convergence_rtol=2.0)])
 def test_options_rejected(kw):
