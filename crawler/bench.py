@@ -76,6 +76,11 @@ def _time_run(run, repeats: int) -> float:
 
 def run_bench(scene: CrawlerScene, nstep: int = 20_000, frame_skip: int = 10, repeats: int = 3) -> BenchResult:
     """Time the three paths on `scene` (local gait) over `nstep` physics steps each."""
+    if scene.params.gait != "local":
+        # Local only: the commands drive the central bellow, and _time_env hands scene.law to a new
+        # env; a global scene's law already holds the shear bias, which the env's global scene
+        # would tilt a second time (shear_biased tilts add).
+        raise ValueError(f"run_bench needs a local-gait scene, got gait={scene.params.gait!r}")
     if nstep % frame_skip:
         raise ValueError("nstep must be a multiple of frame_skip")
     model = scene.model
@@ -134,7 +139,8 @@ def _time_env(scene: CrawlerScene, commands: np.ndarray, frame_skip: int, repeat
     from envs.crawler_v0 import CrawlerEnv
 
     params = scene.params
-    env = CrawlerEnv(law=scene.law, robot=params.robot, compression=params.robot.lattice.compression,
+    # scene.law is the law itself for the local scene run_bench requires (no shear bias to add twice)
+    env = CrawlerEnv(law=scene.law, gait=params.gait, robot=params.robot, compression=params.robot.lattice.compression,
                      timestep=params.timestep, integrator=params.integrator, frame_skip=frame_skip)  # fmt: skip
     try:
         order = [scene.actuators[name] for name in ("bellow", "pad_top", "pad_bottom")]

@@ -3,6 +3,9 @@
 Commands:
     bench      speed of the lattice in the physics step (crawler.bench)
     stability  largest stable time step per MuJoCo integrator (crawler.stability)
+    accuracy   time step and integrator against stride and energy error (crawler.accuracy)
+    sweep      resumable parallel parameter sweep of a gait evaluator (crawler.sweep)
+    report     the energy comparison report: FE assets + simulated gaits -> DIR/index.html, report.json (crawler.report)
 """
 
 from __future__ import annotations
@@ -10,6 +13,8 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+
+from crawler.sweep import DEFAULT_EVALUATOR
 
 
 def _law(path: str | None):
@@ -47,6 +52,44 @@ def _stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from crawler.sweep import run_sweep, summary, to_stderr
+    from crawler.sweep_spec import read_json, spec_from_args
+
+    base = read_json(args.spec) if args.spec else None
+    spec = spec_from_args(base, args.grid, args.random, args.fixed, args.samples, args.seed, args.method)
+    metric, _, direction = (args.best or "").partition(":")
+    if direction not in ("", "max", "min"):
+        raise ValueError(f"--best {args.best!r}: expected METRIC, METRIC:max or METRIC:min")
+    workers = 1 if args.serial else args.workers
+    rows = run_sweep(spec, args.evaluator, args.out, scheduler=args.scheduler, workers=workers,
+                     retry_failed=args.retry_failed, allowed_failures=args.allowed_failures,
+                     no_worker_timeout=args.no_worker_timeout,
+                     progress=None if args.quiet else to_stderr)
+    print(summary(rows, metric or None, args.top, maximize=direction != "min"))
+    return 1 if any(row["status"] != "ok" for row in rows) else 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from crawler.report import ReportOptions, build_report
+
+    options = ReportOptions(n_cycles=args.cycles, render=not args.no_render, workers=args.workers)
+    report = build_report(args.out, law=args.law, options=options)
+    print(f"wrote {Path(args.out) / 'index.html'} and report.json ({report['wall_time_s']:.1f} s)")
+    return 0
+
+
+def _accuracy(args: argparse.Namespace) -> int:
+    from crawler.accuracy import AccuracyOptions, accuracy_table, table
+
+    options = AccuracyOptions(timesteps=tuple(args.timesteps), integrators=tuple(args.integrators))
+    result = accuracy_table(_law(args.law), options)
+    print(table(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m crawler", description="Crawler robot scenes in MuJoCo.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -67,5 +110,53 @@ def main(argv: list[str] | None = None) -> int:
     stability.add_argument("--duration", type=float, default=2.0, help="simulated seconds per trial (default 2)")
     stability.add_argument("--rtol", type=float, default=0.02, help="relative bracket width (default 0.02)")
     stability.set_defaults(handler=_stability)
+    accuracy = commands.add_parser("accuracy", help="time step and integrator against error of one gait cycle")
+    accuracy.add_argument("--json", metavar="FILE", help="also save the result as JSON")
+    accuracy.add_argument("--law", metavar="PATH", help="fitted force law (default: the analytic TEST law)")
+    accuracy.add_argument("--timesteps", nargs="+", type=float, default=[2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3],
+                          help="physics time steps in s (default 2.5e-4 5e-4 1e-3 2e-3 4e-3)")
+    accuracy.add_argument("--integrators", nargs="+", default=["Euler", "implicitfast", "RK4"],
+                          choices=["Euler", "RK4", "implicit", "implicitfast"], help="integrators (default Euler implicitfast RK4)")
+    accuracy.set_defaults(handler=_accuracy)
+    sweep = commands.add_parser(
+        "sweep", help="run a gait evaluator over a parameter grid or random design, resumably, in parallel",
+        description="Points: the spec file's and the flags' grid x random design, with fixed values. "
+                    "--grid NAME=V1,V2,... (listed values) or NAME=LO:HI:N (N values from LO to HI inclusive); "
+                    "--random NAME=LO:HI (with --samples N, --seed S); --fixed NAME=VALUE. Values are read as "
+                    "int, float, true/false, else string. A rerun with the same --out skips finished points. "
+                    "Exit status 1 if a point failed. Give SPEC.json before the flags.")
+    sweep.add_argument("spec", nargs="?", metavar="SPEC.json", help="sweep spec file (see crawler.sweep_spec)")
+    sweep.add_argument("--grid", nargs="+", action="extend", default=[], metavar="NAME=VALUES",
+                       help="grid parameter: NAME=V1,V2,... or NAME=LO:HI:N")
+    sweep.add_argument("--random", nargs="+", action="extend", default=[], metavar="NAME=LO:HI",
+                       help="range of a random-design parameter")
+    sweep.add_argument("--fixed", nargs="+", action="extend", default=[], metavar="NAME=VALUE",
+                       help="parameter with one value for every point")
+    sweep.add_argument("--samples", type=int, help="number of random-design samples")
+    sweep.add_argument("--seed", type=int, help="seed of the random design (default 0)")
+    sweep.add_argument("--method", choices=("lhs", "uniform"), help="random design: Latin hypercube (default) or uniform")
+    sweep.add_argument("--out", default="sweep.csv", help="results table, created or resumed (default sweep.csv)")
+    sweep.add_argument("--evaluator", default=DEFAULT_EVALUATOR,
+                       help=f"module:function taking a point dict, returning a dict of metrics (default {DEFAULT_EVALUATOR})")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler, e.g. tcp://host:8786")
+    sweep.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core; 1: serial)")
+    sweep.add_argument("--serial", action="store_true", help="run in this process without Dask (for debugging)")
+    sweep.add_argument("--retry-failed", action="store_true", help="rerun points recorded as failed")
+    sweep.add_argument("--allowed-failures", type=int, default=2,
+                       help="embedded cluster: a point whose workers die is run at most this + 1 times (default 2)")
+    sweep.add_argument("--no-worker-timeout", type=float, default=120.0,
+                       help="stop when the Dask cluster has had no worker for this long, in s (default 120)")
+    sweep.add_argument("--best", metavar="METRIC[:max|:min]", help="print the best rows by this metric (default max)")
+    sweep.add_argument("--top", type=int, default=5, help="rows shown by --best (default 5)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress line per point")
+    sweep.set_defaults(handler=_sweep)
+    report = commands.add_parser("report", help="FE figures from the shipped assets and simulated gaits, as HTML + JSON")
+    report.add_argument("--out", required=True, metavar="DIR", help="folder for index.html, report.json and the PNGs")
+    report.add_argument("--law", default="robot",
+                        help="force law: 'robot' (default), 'baseline', a force-law JSON path, or 'test' (analytic TEST law)")
+    report.add_argument("--cycles", type=int, default=3, help="gait cycles per simulated run (default 3)")
+    report.add_argument("--workers", type=int, default=None, help="sweep worker processes (default: one per core)")
+    report.add_argument("--no-render", action="store_true", help="skip the offscreen picture of the scene")
+    report.set_defaults(handler=_report)
     args = parser.parse_args(argv)
     return args.handler(args)

@@ -40,22 +40,26 @@ from typing import Any
 import numpy as np
 
 from crawler.gaits import ACTION_NAMES, Gait, GlobalGait, LocalGait, gait_from_dict
-from crawler.params import STANDARD_GRAVITY, RobotParams
+from crawler.params import GAITS, STANDARD_GRAVITY, RobotParams
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
 
 SERIES = ("t", "x_top", "x_bottom", "gamma", "delta_bar", "eps")  # t (s), x (m), reduced coordinates (1)
 _OBS = {name: OBSERVATION_NAMES.index(name) for name in SERIES[1:]}
 
 
-def robot_mass(robot: RobotParams) -> float:
-    """m_total of the cost of transport (kg): everything that crawls.
+def robot_mass(robot: RobotParams, gait: str) -> float:
+    """m_total of the cost of transport (kg) of the `gait` ("local" or "global") robot: everything that crawls.
 
-    The two fixtures, their carriages and pads, and the lattice:
-    2 (fixture_mass + carriage_mass + pad.mass) + lattice.mass. Not counted: the
-    delta coordinate's modal mass (a share of the lattice mass, already counted)
-    and the global gait's compression rail (part of the glide, not the robot).
+    Counted: the two fixtures, their carriages and pads, and the lattice,
+    2 (fixture_mass + carriage_mass + pad.mass) + lattice.mass; for the global
+    gait also the compression servo's slide (compression_drive.rail_mass), which
+    rides the top carriage with the top fixture. Not counted: the delta
+    coordinate's modal mass (a share of the lattice mass, already counted).
     """
-    return 2.0 * (robot.fixture_mass + robot.carriage_mass + robot.pad.mass) + robot.lattice.mass
+    if gait not in GAITS:
+        raise ValueError(f"gait must be one of {GAITS}, got {gait!r}")
+    servo = robot.compression_drive.rail_mass if gait == "global" else 0.0
+    return 2.0 * (robot.fixture_mass + robot.carriage_mass + robot.pad.mass) + robot.lattice.mass + servo
 
 
 def _mean_std(values: np.ndarray) -> tuple[float, float]:
@@ -350,7 +354,7 @@ def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int
         dt=env.dt,
         steps_per_cycle=n,
         warmup_cycles=warmup,
-        robot_mass=robot_mass(env.options.scene.robot),
+        robot_mass=robot_mass(env.options.scene.robot, env.options.scene.gait),
         series=series,
         stride=stride,
         energy_positive=np.diff(np.array(positive), axis=0),

@@ -83,28 +83,33 @@ def robot_mjcf(robot: RobotParams, gait: str) -> str:
     central.set("dynprm", _fmt(bellow.time_constant))
     central.set("ctrlrange", _fmt(-bellow.close_force, bellow.open_force))
     central.set("forcerange", _fmt(-bellow.close_force, bellow.open_force))
-    servo = _one(root, ".//default[@class='compression']/position")
-    servo.set("kp", _fmt(drive.stiffness))
-    servo.set("kv", _fmt(drive.damping))
+    compress = _one(root, ".//default[@class='compression']")
+    _one(compress, "position").set("kp", _fmt(drive.stiffness))
+    _one(compress, "position").set("timeconst", _fmt(drive.command_time_constant))
+    _one(compress, "joint").set("damping", _fmt(drive.damping))
 
     z = _fixture_height(robot)
     height = lattice.compressed_height
     half_fixture = (0.5 * lattice.length, 0.5 * robot.fixture_width, 0.5 * lattice.depth)
     half_pad = (0.5 * pad.length, 0.5 * pad.width, 0.5 * pad.thickness)
     pad_offset = -(0.5 * lattice.depth + pad.stroke + 0.5 * pad.thickness)
-    for side in ("bottom", "top"):
-        body = _one(root, f".//body[@name='{side}']")
-        _set_inertial(body, robot.fixture_body_mass, half_fixture)
+    bottom = _one(root, ".//body[@name='bottom']")
+    carriage = _one(root, ".//body[@name='carriage_top']")
+    top = _one(carriage, "body[@name='top']")
+    bottom.set("pos", _fmt(0.0, -0.5 * robot.fixture_width, z))
+    carriage.set("pos", _fmt(0.0, height + 0.5 * robot.fixture_width, z))
+    _set_inertial(bottom, robot.fixture_body_mass, half_fixture)
+    _set_inertial(carriage, robot.carriage_mass, half_fixture)
+    top_mass = robot.fixture_mass + 0.5 * lattice.mass + (drive.rail_mass if gait == "global" else 0.0)
+    _set_inertial(top, top_mass, half_fixture)
+    for body, side in ((bottom, "bottom"), (top, "top")):
         _one(body, f"geom[@name='fixture_{side}']").set("size", _fmt(*half_fixture))
+    for body, side in ((bottom, "bottom"), (carriage, "top")):
         pad_body = _one(body, f"body[@name='pad_{side}']")
         pad_body.set("pos", _fmt(0.0, 0.0, pad_offset))
         _set_inertial(pad_body, pad.mass, half_pad)
         for geom in pad_body.findall("geom"):
             geom.set("size", _fmt(*half_pad))
-    _one(root, ".//body[@name='bottom']").set("pos", _fmt(0.0, -0.5 * robot.fixture_width, z))
-    rail = _one(root, ".//body[@name='rail_top']")
-    rail.set("pos", _fmt(0.0, height + 0.5 * robot.fixture_width, z))
-    _set_inertial(rail, drive.rail_mass, half_fixture)
     hole = _one(root, ".//body[@name='hole']")
     hole.set("pos", _fmt(0.0, 0.5 * height, z))
     _set_inertial(hole, lattice.delta_mass, (lattice.hole_radius,) * 3)
@@ -114,14 +119,8 @@ def robot_mjcf(robot: RobotParams, gait: str) -> str:
     )
 
     actuators = _one(root, "actuator")
-    if gait == "local":
-        worldbody = _one(root, "worldbody")
-        top = _one(rail, "body[@name='top']")
-        top.set("pos", rail.get("pos"))
-        top.set("childclass", "crawler")
-        index = list(worldbody).index(rail)
-        worldbody.remove(rail)
-        worldbody.insert(index, top)
+    if gait == "local":  # the top fixture welded to its carriage
+        top.remove(_one(top, "joint[@name='compress']"))
         actuators.remove(_one(actuators, "position[@name='compress']"))
     elif gait == "global":
         actuators.remove(_one(actuators, "general[@name='bellow']"))
@@ -134,7 +133,8 @@ def _home_key(robot_root: ET.Element, robot: RobotParams, home: HomePose) -> ET.
     """The home keyframe, with qpos, ctrl and act in MuJoCo's compiled order.
 
     Joints compile in depth-first document order and actuators in document
-    order; activations exist for the filter actuators (classes pad, bellow).
+    order; activations exist for the filter actuators (classes pad, bellow,
+    compression); the compression target starts at 0 (the scene's compression).
     """
     lattice = robot.lattice
     qpos_by_joint = {
@@ -148,7 +148,7 @@ def _home_key(robot_root: ET.Element, robot: RobotParams, home: HomePose) -> ET.
     ctrl_by_actuator = {"pad_top": 1.0, "pad_bottom": 1.0}
     qpos = [qpos_by_joint.get(name, 0.0) for name in joints]
     ctrl = [ctrl_by_actuator.get(a.get("name"), 0.0) for a in actuators]
-    act = [ctrl_by_actuator.get(a.get("name"), 0.0) for a in actuators if a.get("class") in ("pad", "bellow")]
+    act = [ctrl_by_actuator.get(a.get("name"), 0.0) for a in actuators if a.get("class") in ("pad", "bellow", "compression")]
     key = ET.Element("key", name=HOME_KEY)
     key.set("qpos", _fmt(*qpos))
     key.set("qvel", _fmt(*([0.0] * len(joints))))

@@ -28,13 +28,16 @@ GAITS = ("local", "global")
 INTEGRATORS = ("Euler", "implicitfast")
 
 
-def _require_positive(obj, non_negative: tuple[str, ...] = ()) -> None:
+def _require_positive(obj, non_negative: tuple[str, ...] = (), signed: tuple[str, ...] = ()) -> None:
     """Raise ValueError for any non-finite or non-positive number field (fields in
-    `non_negative`, e.g. dampings, may also be 0)."""
+    `non_negative`, e.g. dampings, may also be 0; fields in `signed` need only be finite)."""
     for f in fields(obj):
         value = getattr(obj, f.name)
         if isinstance(value, float | int) and not isinstance(value, bool):
-            if f.name in non_negative:
+            if f.name in signed:
+                if not math.isfinite(value):
+                    raise ValueError(f"{type(obj).__name__}.{f.name} must be a finite number, got {value!r}")
+            elif f.name in non_negative:
                 if not math.isfinite(value) or value < 0.0:
                     raise ValueError(f"{type(obj).__name__}.{f.name} must be a finite number >= 0, got {value!r}")
             elif not math.isfinite(value) or value <= 0.0:
@@ -197,26 +200,59 @@ class BellowParams:
 
 @dataclass(frozen=True)
 class CompressionParams:
-    """The actuated compression DOF of the global gait: a y-slide of the top glide.
+    """The global gait's hardware: the compression servo and the shear bias.
 
-    Its coordinate is the extra compressive displacement of the top glide (m,
-    positive compresses, so eps = eps0 + q/H), driven by a position servo.
+    Compression servo: a y-slide (`compress`) between the top carriage and the top
+    fixture, so the top fixture moves along y relative to its carriage while the
+    carriage, its glide and its pad do not (a pressed pad is never dragged across
+    the worktop). Its coordinate q is the extra compressive displacement of the
+    top fixture (m, positive compresses, eps = eps0 + q/H). The servo is a
+    position servo, force (N) = stiffness (q_target - q) - damping dq/dt; the
+    damping is the slide's joint damping, which MuJoCo's Euler and implicitfast
+    integrators treat implicitly, so a stiff servo stays stable at the default
+    time step (SceneParams checks it). Quasi-static tracking error: the lattice's
+    compressive force / stiffness (about 1 um per N at the default 1e6 N/m,
+    against a 7.5 mm stroke for eps 0.02 -> 0.08).
+
+    Shear bias: a constant force pair between the fixtures along x,
+    +shear_bias_force on the top fixture and -shear_bias_force on the bottom one
+    (e.g. a pre-tensioned constant-force spring; mathematically the same as a
+    small odd imperfection of the lattice). It breaks the mirror symmetry of a
+    lattice whose force law is even in gamma, so that compression past the
+    buckling point B1 shears it towards sign(shear_bias_force) instead of leaving
+    it on the unstable gamma = 0 branch. It is conservative, potential
+    -shear_bias_force * u_s (J), added to the lattice potential by
+    crawler.scene (so the energy ledger books it with the lattice elastic
+    energy; per stroke its work is shear_bias_force * |delta u_s|, about 60 uJ
+    at the default for a 20 mm shear, and zero over a cycle).
 
     Attributes:
-        rail_mass: mass of the moving glide rail (kg).
+        rail_mass: moving mass of the servo's slide, which carries the top fixture
+            (kg); it moves with the fixture along x and y.
         stiffness: servo stiffness kp (N/m).
-        damping: servo damping kv (N s/m).
+        damping: servo damping (N s/m), the compress slide's joint damping, >= 0.
+            Default 190: damping ratio 0.1 for the default masses (transients
+            decay in ~10 ms).
+        command_time_constant: time constant of the target filter (s); default
+            0.1, five env steps at the default time step and frame skip (a
+            commanded step in eps reaches the stiff servo smoothed over ~0.1 s).
         min_compression, max_compression: range of eps the servo can command.
+        shear_bias_force: the bias force pair (N, either sign, 0 for none).
+            Default 3e-3 N, 1e-5 of the lattice force scale mu L depth (301 N at
+            scale 2.5): it sets the buckling direction while shifting rest shears
+            by less than ~1e-5 / (d^2 w / d gamma^2).
     """
 
     rail_mass: float = 0.2
-    stiffness: float = 5e3
-    damping: float = 100.0
+    stiffness: float = 1e6
+    damping: float = 190.0
+    command_time_constant: float = 0.1
     min_compression: float = 1e-3
     max_compression: float = 0.12
+    shear_bias_force: float = 3e-3
 
     def __post_init__(self) -> None:
-        _require_positive(self)
+        _require_positive(self, non_negative=("damping",), signed=("shear_bias_force",))
         if self.min_compression >= self.max_compression:
             raise ValueError("CompressionParams.min_compression must be below max_compression")
 
@@ -230,8 +266,10 @@ class RobotParams:
         carriage_mass: mass of each glide carriage (kg).
         fixture_width: fixture bar size along y (m), visual only.
         glide_damping: viscous damping of each glide along x (N s/m, >= 0).
-    Each fixture's carriage also carries half the lattice mass (lumped rigid
-    translation); the delta coordinate carries LatticeParams.delta_mass.
+    Each fixture also carries half the lattice mass (lumped rigid translation);
+    the delta coordinate carries LatticeParams.delta_mass. The pads hang from
+    the carriages (the global gait's compression slide sits between the top
+    carriage and the top fixture).
     """
 
     lattice: LatticeParams = field(default_factory=LatticeParams)
@@ -255,8 +293,15 @@ class RobotParams:
 
     @property
     def fixture_body_mass(self) -> float:
-        """Mass moving with each fixture along x, without its pad (kg)."""
+        """Mass moving with each fixture along x, without its pad (kg); the global
+        gait's top glide also carries the compression slide (compression_slide_mass)."""
         return self.fixture_mass + self.carriage_mass + 0.5 * self.lattice.mass
+
+    @property
+    def compression_slide_mass(self) -> float:
+        """Mass moving along y with the global gait's compress slide (kg): the top
+        fixture, its half of the lattice and the servo's slide (not the carriage or pad)."""
+        return self.fixture_mass + 0.5 * self.lattice.mass + self.compression_drive.rail_mass
 
 
 @dataclass(frozen=True)
@@ -309,6 +354,14 @@ class SceneParams:
                 "SceneParams.timestep too large for the pad bellows (explicit actuator): need "
                 "timestep * sqrt(stiffness/mass) <= 1 and timestep * damping/mass <= 1"
             )
+        if self.gait == "global":
+            drive, h = self.robot.compression_drive, self.timestep
+            mass = self.robot.compression_slide_mass
+            if h * h * drive.stiffness / mass >= 4.0 + 2.0 * h * drive.damping / mass:
+                raise ValueError(
+                    "SceneParams.timestep too large for the compression servo (stiffness explicit, damping "
+                    "implicit): need timestep^2 stiffness/mass < 4 + 2 timestep damping/mass"
+                )
         if not 0.0 < self.contact_impedance < 1.0:
             raise ValueError(f"SceneParams.contact_impedance must be in (0, 1), got {self.contact_impedance}")
         if not (math.isfinite(self.friction_impedance_ratio) and self.friction_impedance_ratio >= 1.0):

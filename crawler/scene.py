@@ -13,6 +13,12 @@ callback (crawler.callback) for any mjData of `scene.model`, including
 
 State is read by name, resolved to indices once here: `scene.qpos(data,
 "glide_top")`, or `data.joint("glide_top").qpos`.
+
+Global-gait scenes add the robot's shear bias (CompressionParams.shear_bias_force
+F_b, a constant force pair between the fixtures) to the lattice potential:
+`scene.law` is then the given law plus -F_b u_s, i.e. w - (F_b H / E) gamma,
+so the ledger's lattice elastic energy and work include the bias's (conservative)
+work and `rest_state` and the home pose account for it.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
 import mujoco
+import numba
 import numpy as np
 
 from crawler.callback import LatticeCallback, lattice_callback
@@ -41,6 +48,42 @@ class JointIndex:
 
 
 _SETTLE_TIME = 0.3  # (s) for the pressed pads to settle on the worktop (contact time constant ~ms)
+_BIASED: dict[tuple[LatticeLaw, float], LatticeLaw] = {}  # (base law, bias) -> biased law, one kernel each
+_BASE: dict[LatticeLaw, tuple[LatticeLaw, float]] = {}  # biased law -> (base law, bias)
+
+
+def shear_biased(law: LatticeLaw, bias: float) -> LatticeLaw:
+    """`law` with the linear shear tilt w - bias * gamma (bias dimensionless: F_b H / E).
+
+    A constant force pair F_b between the fixtures along x does work F_b du_s, so its
+    potential is -F_b u_s = -E (F_b H / E) gamma. Tilts add: the tilt of a tilted law is
+    its base law tilted by the sum (a total of 0 gives the base law back). Cached per
+    (base law, total tilt), so scenes of one law and bias share one kernel, hence one
+    compiled callback.
+    """
+    base, bias0 = _BASE.get(law, (law, 0.0))
+    bias = bias0 + float(bias)
+    if bias == 0.0:
+        return base
+    key = (base, float(bias))
+    if key not in _BIASED:
+        kernel, evaluate, beta = base.kernel, base.evaluate, float(bias)
+
+        @numba.njit
+        def biased_kernel(eps, gamma, dbar, out):
+            outside = kernel(eps, gamma, dbar, out)
+            out[0] -= beta * gamma
+            out[2] -= beta
+            return outside
+
+        def biased_evaluate(eps, gamma, dbar):
+            w, w_eps, w_gamma, w_dbar, outside = evaluate(eps, gamma, dbar)
+            return w - beta * np.asarray(gamma), w_eps, w_gamma - beta, w_dbar, outside
+
+        biased = LatticeLaw(f"{base.name} + shear bias {beta:.3g}", biased_evaluate, biased_kernel)
+        _BIASED[key] = biased
+        _BASE[biased] = key
+    return _BIASED[key]
 
 
 def _pressed_pad_heights(params: SceneParams, home: HomePose) -> tuple[float, float]:
@@ -67,7 +110,8 @@ class CrawlerScene:
     Args:
         params: the scene (robot, gait, time step...).
         law: the force law; fitted laws via `LatticeLaw.load`, or
-            `crawler.testing.AnalyticTestLaw().lattice_law()` in tests.
+            `crawler.testing.AnalyticTestLaw().lattice_law()` in tests. Global-gait
+            scenes apply it with the robot's shear bias (`shear_biased`).
     Attributes:
         model: the MjModel.
         xml, assets: the MJCF it was compiled from (`MjModel.from_xml_string(xml, assets)`).
@@ -78,6 +122,10 @@ class CrawlerScene:
 
     def __init__(self, params: SceneParams, law: LatticeLaw) -> None:
         self.params = params
+        if params.gait == "global":
+            lattice = params.robot.lattice
+            bias = params.robot.compression_drive.shear_bias_force * lattice.length / lattice.energy_scale
+            law = shear_biased(law, bias)
         self.law = law
         gamma, dbar = rest_state(law, params.robot.lattice.compression)
         guess = HomePose(gamma=gamma, delta_bar=dbar)

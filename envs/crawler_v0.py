@@ -81,7 +81,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     | Num | Action | Min | Max | Actuator | Unit |
     |-----|--------|-----|-----|----------|------|
     | 0 | local: central bellow force demand; + opens the hole, - closes it (vacuum). The applied force follows it with the pneumatic time constant (default 0.05 s) | -close_force (-10) | open_force (10) | `bellow` | N |
-    | 0 | global: target compression eps of the compression servo | min_compression (0.001) | max_compression (0.12) | `compress` | 1 |
+    | 0 | global: target compression eps of the compression servo; the servo (stiffness 1e6 N/m) tracks the target through a first-order command filter, time constant `command_time_constant` (default 0.1 s), so a step in eps settles in ~0.5 s | min_compression (0.001) | max_compression (0.12) | `compress` | 1 |
     | 1 | top pad bellow inflation command: 0 deflated (pad lifted `stroke` = 3 mm, fixture free), 1 inflated (pad pressed with `press_force` = 10 N, fixture held by friction); in between, the bellow's free extension stroke (1 - 2c) moves linearly, so the pad touches down at c = 0.5 and the pressing force rises from 0 at c = 0.5 to press_force at c = 1 | 0 | 1 | `pad_top` | 1 |
     | 2 | bottom pad bellow inflation command, as action 1 | 0 | 1 | `pad_bottom` | 1 |
 

@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from crawler.law import rest_state
 from crawler.params import SceneParams
 from crawler.scene import CrawlerScene
 from crawler.testing import AnalyticTestLaw
@@ -58,9 +59,19 @@ def test_scene_holds_only_what_its_gait_needs(scene):
 
 def test_home_keyframe_is_the_law_rest_state(scene):
     data = scene.make_data()
-    lattice = scene.params.robot.lattice
+    robot = scene.params.robot
+    lattice = robot.lattice
     eps, gamma, dbar = scene.reduced(data)
-    assert (eps, gamma, dbar) == pytest.approx((lattice.compression, 0.0, -LAW.c_a * lattice.compression), abs=1e-12)
+    assert eps == pytest.approx(lattice.compression, abs=1e-12)
+    if scene.params.gait == "local":
+        assert (gamma, dbar) == pytest.approx((0.0, -LAW.c_a * lattice.compression), abs=1e-12)
+    else:  # the shear bias pair F_b (dimensionless F_b H / E) shears the symmetric rest state towards sign(F_b)
+        bias = robot.compression_drive.shear_bias_force * lattice.length / lattice.energy_scale
+        assert (gamma, dbar) == pytest.approx(rest_state(scene.law, lattice.compression), abs=1e-12)
+        # the lattice's shear force balances the bias: dw/dgamma = bias (of the unbiased law), dw/ddbar = 0
+        _, _, w_gamma, w_dbar, _ = LAW.evaluate(eps, gamma, dbar)
+        assert (float(w_gamma), float(w_dbar)) == pytest.approx((bias, 0.0), abs=1e-12)
+        assert np.sign(gamma) == np.sign(bias) and 0.0 < abs(gamma) < 1e-3
     assert data.joint("delta").qpos[0] == pytest.approx(dbar * 2 * lattice.hole_radius)
     assert scene.home.pad_top < 0.0 and scene.home.pad_bottom < 0.0  # pressed into the soft contact
     assert data.ctrl[scene.actuators["pad_top"]] == 1.0 and data.act[scene.actuators["pad_top"]] == 1.0
@@ -78,12 +89,16 @@ def test_masses_by_name(scene):
     full = np.zeros((scene.model.nv, scene.model.nv))
     mujoco.mj_fullM(scene.model, data, full)
     glide = robot.fixture_body_mass + robot.pad.mass
+    # the global gait's top glide also carries the compression servo's slide (rail_mass) with the fixture
+    glide_top = glide + (robot.compression_drive.rail_mass if "compress" in scene.joints else 0.0)
     assert full[scene.joints["glide_bottom"].dof, scene.joints["glide_bottom"].dof] == pytest.approx(glide)
+    assert full[scene.joints["glide_top"].dof, scene.joints["glide_top"].dof] == pytest.approx(glide_top)
     assert full[scene.joints["pad_top"].dof, scene.joints["pad_top"].dof] == pytest.approx(robot.pad.mass)
     assert full[scene.joints["delta"].dof, scene.joints["delta"].dof] == pytest.approx(robot.lattice.delta_mass)
     if "compress" in scene.joints:
         j = scene.joints["compress"].dof
-        assert full[j, j] == pytest.approx(robot.compression_drive.rail_mass + glide)
+        # the slide moves the top fixture (its half lattice and the servo's slide), not the carriage or its pad
+        assert full[j, j] == pytest.approx(robot.compression_slide_mass)
 
 
 def test_lattice_force_is_minus_the_energy_gradient(scene):
@@ -92,7 +107,7 @@ def test_lattice_force_is_minus_the_energy_gradient(scene):
     data.qpos[scene.joints["glide_top"].qpos] = 0.01
     data.qpos[scene.joints["delta"].qpos] += 0.002
     r = scene.reduced(data)
-    _, *grad, _ = LAW.evaluate(*r)
+    _, *grad, _ = scene.law.evaluate(*r)  # global scenes: the law with the shear bias, as the callback applies it
     elastic, _ = scene.coupling.generalized_force(np.array(grad, dtype=float), np.zeros(scene.model.nv))
     for name, index in scene.joints.items():
         step = 1e-7

@@ -1,12 +1,14 @@
-"""The analytic TEST force law: gradients, kernel, rest states and switching force."""
+"""The TEST force laws (analytic double well, pitchfork): gradients, kernel, rest states and switching force."""
 
 import numpy as np
 import pytest
 
 from crawler.law import rest_state
-from crawler.testing import AnalyticTestLaw
+from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
 
 LAW = AnalyticTestLaw()
+PITCHFORK = PitchforkTestLaw()
+BOTH = pytest.mark.parametrize("law", [LAW, PITCHFORK], ids=["analytic", "pitchfork"])
 EPS = 0.06
 
 
@@ -15,23 +17,25 @@ def _points(n=50, seed=0):
     return rng.uniform(0.0, 0.12, n), rng.uniform(-0.05, 0.3, n), rng.uniform(-0.3, 0.4, n)
 
 
-def test_gradient_matches_central_differences():
+@BOTH
+def test_gradient_matches_central_differences(law):
     eps, gamma, dbar = _points()
-    _, *grad, _ = LAW.evaluate(eps, gamma, dbar)
+    _, *grad, _ = law.evaluate(eps, gamma, dbar)
     step = 1e-6
     for k, g in enumerate(grad):
         plus, minus = [list((eps, gamma, dbar)) for _ in range(2)]
         plus[k] = plus[k] + step
         minus[k] = minus[k] - step
-        fd = (LAW.evaluate(*plus)[0] - LAW.evaluate(*minus)[0]) / (2 * step)
+        fd = (law.evaluate(*plus)[0] - law.evaluate(*minus)[0]) / (2 * step)
         np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-10)
 
 
-def test_kernel_equals_numpy_evaluate_and_flags_outside():
-    kernel = LAW.lattice_law().kernel
+@BOTH
+def test_kernel_equals_numpy_evaluate_and_flags_outside(law):
+    kernel = law.lattice_law().kernel
     eps, gamma, dbar = _points()
     gamma[:5] = 0.5  # outside the gamma range
-    w, we, wg, wd, outside = LAW.evaluate(eps, gamma, dbar)
+    w, we, wg, wd, outside = law.evaluate(eps, gamma, dbar)
     out = np.zeros(4)
     for i in range(eps.size):
         flag = kernel(eps[i], gamma[i], dbar[i], out)
@@ -48,6 +52,21 @@ def test_rest_states_are_the_analytic_wells():
     sheared = rest_state(law, EPS, start=(0.9 * gamma_s, LAW.rest_delta_bar(EPS, gamma_s) + 0.01))
     assert symmetric == pytest.approx((0.0, -LAW.c_a * EPS), abs=1e-10)
     assert sheared == pytest.approx((gamma_s, LAW.rest_delta_bar(EPS, gamma_s)), abs=1e-10)
+
+
+@pytest.mark.parametrize("bias", [1e-4, 0.0])
+def test_pitchfork_rest_shears_are_its_rest_states_and_buckle_past_eps_c(bias):
+    law = PitchforkTestLaw(bias=bias)
+    lattice_law = law.lattice_law()
+    for eps in (0.02, 0.08):
+        for sign in (1, -1):
+            gamma = law.rest_gamma(eps, sign)
+            start = (gamma + 0.01 * sign, law.rest_delta_bar(eps) + 0.01)
+            assert rest_state(lattice_law, eps, start=start) == pytest.approx((gamma, law.rest_delta_bar(eps)), abs=1e-10)
+    buckled = np.sqrt(law.k_2 * (0.08 - law.eps_c) / law.k_4)  # the even law's pitchfork branches
+    assert law.rest_gamma(0.08) == pytest.approx(buckled, rel=0.05) and law.rest_gamma(0.08, -1) == pytest.approx(-buckled, rel=0.05)
+    # below eps_c the bias's linear response, to its cubic correction k_4 gamma^2 / (k_2 (eps_c - eps)) ~ 2e-3
+    assert law.rest_gamma(0.02) == pytest.approx(bias / (law.k_2 * (law.eps_c - 0.02)), rel=5e-3, abs=1e-12)
 
 
 def test_rest_state_rejects_the_barrier_top():

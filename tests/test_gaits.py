@@ -4,60 +4,22 @@ import dataclasses
 import json
 import math
 
-import numba
 import numpy as np
 import pytest
 
 from crawler.gait_run import POINT_KEYS, GaitResult, evaluate_point, robot_mass, run_gait
 from crawler.gaits import ACTION_NAMES, GlobalGait, LocalGait, gait_from_json, load_gait
-from crawler.law import LatticeLaw
-from crawler.params import STANDARD_GRAVITY, CompressionParams, RobotParams
-from crawler.testing import AnalyticTestLaw
+from crawler.params import STANDARD_GRAVITY, RobotParams
+from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
 from envs.crawler_v0 import CrawlerEnv
 
 LAW = AnalyticTestLaw()
 EPS = 0.06  # CrawlerEnv's default compression
 
 
-# -- a pitchfork TEST law for the global gait ----------------------------------------------
-# The analytic TEST law keeps its symmetric well at every compression, so compressing never
-# switches it. This one has a supercritical pitchfork at eps = EPS_C, biased towards gamma > 0:
-#   w = 1/2 k_a eps^2 + k_4/4 gamma^4 - k_2/2 (eps - EPS_C) gamma^2 - b gamma + 1/2 k_d (dbar + c_a eps)^2
-K_A, K_2, K_4, EPS_C, BIAS, K_D, C_A = 0.05, 1.0, 1.78, 0.04, 1e-4, 0.1, 0.5
-
-
-def _pitchfork(eps, gamma, dbar):
-    e = dbar + C_A * eps
-    w = 0.5 * K_A * eps * eps + 0.25 * K_4 * gamma**4 - 0.5 * K_2 * (eps - EPS_C) * gamma * gamma - BIAS * gamma + 0.5 * K_D * e * e
-    return w, K_A * eps - 0.5 * K_2 * gamma * gamma + C_A * K_D * e, K_4 * gamma**3 - K_2 * (eps - EPS_C) * gamma - BIAS, K_D * e
-
-
-_pitchfork_jit = numba.njit(_pitchfork)
-
-
-@numba.njit
-def _pitchfork_kernel(eps, gamma, dbar, out):
-    out[0], out[1], out[2], out[3] = _pitchfork_jit(eps, gamma, dbar)
-    return 0
-
-
-def _pitchfork_evaluate(eps, gamma, dbar):
-    eps, gamma, dbar = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (eps, gamma, dbar)))
-    return (*_pitchfork(eps, gamma, dbar), np.zeros(eps.shape, dtype=bool))
-
-
-PITCHFORK = LatticeLaw("pitchfork test law", _pitchfork_evaluate, _pitchfork_kernel)
-
-
-def _pitchfork_gamma(eps):
-    """The biased branch's rest shear: the largest real root of dw/dgamma = 0."""
-    roots = np.roots([K_4, 0.0, -K_2 * (eps - EPS_C), -BIAS])
-    return max(r.real for r in roots if abs(r.imag) < 1e-9)
-
-
-# A compression servo stiff enough that neither the lattice nor a pressed pad's friction
-# leaves a large steady-state error (the default 5e3 N/m leaves eps ~0.01 short).
-STIFF_SERVO = RobotParams(compression_drive=CompressionParams(stiffness=2e5, damping=600.0))
+# The global gait's TEST law: a supercritical pitchfork at eps = 0.04, biased towards gamma > 0.
+PITCHFORK_LAW = PitchforkTestLaw()
+PITCHFORK = PITCHFORK_LAW.lattice_law()
 
 
 @pytest.fixture(scope="module")
@@ -181,21 +143,31 @@ def test_cycle_energies_by_actuator_sum_to_the_ledger_totals(env):
         assert result.energy_net[:, j].sum() == pytest.approx(net, rel=1e-12)
     assert np.all(result.energy_positive >= result.energy_net - 1e-15) and result.energy_positive[:, 0].min() > 1e-3
     summary = result.summary()
-    weight = robot_mass(env.options.scene.robot) * STANDARD_GRAVITY
+    weight = robot_mass(env.options.scene.robot, "local") * STANDARD_GRAVITY
     assert summary["cost_of_transport"] == pytest.approx(summary["energy_positive_J"] / (weight * summary["stride_m"]), rel=1e-12)
     assert summary["energy_positive_J"] == pytest.approx(np.mean(result.energy_positive[1:].sum(axis=1)), rel=1e-12)
 
 
 @pytest.mark.parametrize("direction", [1, -1])
 def test_global_gait_crawls_by_the_pitchfork_shear(direction):
-    gait = GlobalGait(compression_low=0.02, compression_high=0.08, ramp_up=1.0, ramp_down=1.0, hold=2.0, direction=direction)
-    result = run_gait(gait, n_cycles=1, env={"law": PITCHFORK, "robot": STIFF_SERVO})
+    # The snapped shear rings at ~0.4 s with an amplitude decay time 2 m / c = 0.64-0.8 s (free fixture
+    # 0.8-1.0 kg, shear + glide damping 2.5 N s/m): a 4 s hold (5 decay times) lets it settle before the
+    # pad presses (a 2 s hold leaves a swing of ~2% of the stride).
+    gait = GlobalGait(compression_low=0.02, compression_high=0.08, ramp_up=1.0, ramp_down=1.0, hold=4.0, direction=direction)
+    robot = RobotParams()
+    result = run_gait(gait, n_cycles=1, env={"law": PITCHFORK, "robot": robot})
     summary = result.summary()
-    stride = (_pitchfork_gamma(0.08) - _pitchfork_gamma(0.02)) * RobotParams().lattice.length
+    # the global scene adds the robot's shear bias pair F_b to the law's own bias, as a tilt F_b H / E
+    lattice = robot.lattice
+    tilt = robot.compression_drive.shear_bias_force * lattice.length / lattice.energy_scale
+    law = dataclasses.replace(PITCHFORK_LAW, bias=PITCHFORK_LAW.bias + tilt)
+    stride = (law.rest_gamma(0.08) - law.rest_gamma(0.02)) * lattice.length
     assert summary["switches_ok"] and not summary["unstable"]
     assert summary["stride_m"] == pytest.approx(stride, rel=0.01)
     assert set(result.series["mode"]) == {"unbuckled", "sheared_right"}
     assert summary["energy_positive_J_drive"] > 0.0
+    # the servo's slide crawls with the global robot's top fixture
+    assert summary["robot_mass_kg"] == pytest.approx(robot_mass(robot, "local") + robot.compression_drive.rail_mass)
 
 
 def test_run_gait_rejects_bad_input(env):

@@ -1,0 +1,817 @@
+"""The energy comparison report: `python -m crawler report --out DIR`.
+
+Writes `DIR/index.html` (figures as PNG files in DIR, tables, the numbers and
+the command that made each input) and `DIR/report.json` with every number the
+figures show. Sections:
+
+1. FE, from shipped assets (read with json/numpy; the FE code is never
+   imported): the baseline bifurcation landscape, passive nudging (B1 locus,
+   cusp, the robot design and its switching forces), active nudging paths, and
+   the FE energy of local against global switching.
+2. Simulated, in this run (MuJoCo, the fitted force law): both gaits over
+   several cycles (fixture positions, a picture of the scene, energy per cycle
+   and cost of transport), simulated against FE stride and switch energy, a
+   small sweep over compression and bellow amplitude, and run time against
+   error (FE reference cost against the force law at several time steps).
+
+Every FE number carries the command that built its asset, read from
+`assets/fe/MANIFEST.json` ("source: <path>" when the manifest does not list
+it). A missing asset gives a section saying so and how to build it; the
+report still completes.
+
+Units: SI in the robot layer; FE assets are per unit depth (N/m, J/m) at scale
+1 and are scaled to the robot by the exact hyperelastic similarity of SPEC
+section 1 (forces per depth x s, energies per depth x s^2, times the depth).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crawler import report_figures as figs
+from crawler.params import LatticeParams
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+MANIFEST = "fe/MANIFEST.json"
+REPORT_COMMAND = "python -m crawler report --out {out}"
+# What builds each input when the manifest does not say (shown for missing assets only).
+FALLBACK_COMMANDS = {
+    "fe/landscape_sliding/landscape.json": "python -m fe_surrogate landscape --bc sliding --out out/landscape",
+    "fe/active/active.json": "python -m fe_surrogate active --eps 0.0814 --bc sliding --out out/active",
+    "fe/energy/energy.json": "python -m fe_surrogate energy --out out/energy",
+    "robot_design.json": "python -m fe_surrogate design",
+    "robot_design_cusp/cusp.json": "python -m fe_surrogate design",
+}
+Log = Callable[[str], None]
+
+
+class MissingAsset(FileNotFoundError):
+    """A shipped input is absent; `command` builds it."""
+
+    def __init__(self, path: Path, command: str) -> None:
+        super().__init__(f"missing asset: {path}; build with `{command}`")
+        self.path, self.command = path, command
+
+
+class Provenance:
+    """Which command made each shipped file (assets/fe/MANIFEST.json), and loading with that check.
+
+    Manifest entries list files relative to `assets/fe`; `command(path)` gives
+    the entry's command, or "source: <path>" when no entry lists the file.
+    """
+
+    def __init__(self, assets: Path) -> None:
+        self.assets = Path(assets)
+        manifest = self.assets / MANIFEST
+        self.manifest_found = manifest.exists()
+        entries = json.loads(manifest.read_text())["entries"] if self.manifest_found else {}
+        base = manifest.parent.resolve()
+        self._commands = {(base / f).resolve(): e["command"] for e in entries.values() for f in e["files"]}
+
+    def path(self, relative: str) -> Path:
+        return self.assets / relative
+
+    def command(self, relative: str) -> str:
+        found = self._commands.get(self.path(relative).resolve())
+        return f"`{found}`" if found else f"source: assets/{relative}"
+
+    def json(self, relative: str) -> dict:
+        """A shipped JSON file; MissingAsset when absent."""
+        path = self.path(relative)
+        if not path.exists():
+            raise MissingAsset(path, self._build_command(relative))
+        return json.loads(path.read_text())
+
+    def npz(self, relative: str) -> dict[str, np.ndarray]:
+        path = self.path(relative)
+        if not path.exists():
+            raise MissingAsset(path, self._build_command(relative))
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+
+    def _build_command(self, relative: str) -> str:
+        found = self._commands.get(self.path(relative).resolve())
+        return found or FALLBACK_COMMANDS.get(relative, "(no known command)")
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """What the simulated sections run (defaults keep the whole report to a few minutes on 2 cores).
+
+    Attributes:
+        n_cycles: gait cycles per simulated run (the first is reported apart from the steady ones).
+        sweep_compressions: compressions eps of the sweep grid.
+        sweep_amplitudes: bellow amplitudes of the sweep grid (N; push = pull).
+        sweep_cycles: measured cycles per sweep point (after 1 warm-up).
+        timesteps: physics time steps (s) of the run-time-against-error study; each divides 4 ms.
+        reference_timestep: its small-step Euler reference (s).
+        accuracy_hold, accuracy_ramp: bellow hold and ramp times of its switch cycle (s);
+            None: crawler.accuracy.AccuracyOptions' defaults.
+        render: draw the scene (EGL offscreen); False skips the picture.
+        workers: sweep worker processes (None: the sweep engine's default).
+    """
+
+    n_cycles: int = 3
+    sweep_compressions: tuple[float, ...] = (0.05, 0.06, 0.07)
+    sweep_amplitudes: tuple[float, ...] = (1.5, 3.0, 6.0)
+    sweep_cycles: int = 2
+    timesteps: tuple[float, ...] = (2.5e-4, 5e-4, 1e-3, 2e-3)
+    reference_timestep: float = 6.25e-5
+    accuracy_hold: float | None = None
+    accuracy_ramp: float | None = None
+    render: bool = True
+    workers: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("n_cycles", "sweep_cycles"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"ReportOptions.{name} must be an integer >= 1, got {value!r}")
+        for name in ("sweep_compressions", "sweep_amplitudes", "timesteps"):
+            values = getattr(self, name)
+            if not values or not all(isinstance(v, int | float) and math.isfinite(v) and v > 0 for v in values):
+                raise ValueError(f"ReportOptions.{name} must be a non-empty tuple of positive numbers, got {values!r}")
+        if len(self.timesteps) < 2:
+            raise ValueError("ReportOptions.timesteps needs at least two time steps")
+
+
+@dataclass
+class Section:
+    """One part of the report: numbers (name -> (value, unit)), their sources, figures, notes."""
+
+    key: str
+    title: str
+    numbers: dict[str, tuple[Any, str]] = field(default_factory=dict)
+    sources: list[str] = field(default_factory=list)
+    figures: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def put(self, name: str, value: Any, unit: str = "") -> None:
+        self.numbers[name] = (_plain(value), unit)
+
+    def as_dict(self) -> dict:
+        return {"title": self.title, "numbers": {k: v for k, (v, _) in self.numbers.items()},
+                "units": {k: u for k, (_, u) in self.numbers.items() if u}, "sources": self.sources,
+                "figures": self.figures, "notes": self.notes, "missing": self.missing, **self.data}
+
+
+def _plain(value: Any) -> Any:
+    """JSON-ready: numpy scalars to Python, non-finite floats to None."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def rel_err(value: float | None, reference: float | None) -> float | None:
+    """(value - reference)/|reference|, None when either is missing or the reference is 0."""
+    if value is None or reference is None or reference == 0 or not math.isfinite(value) or not math.isfinite(reference):
+        return None
+    return (value - reference) / abs(reference)
+
+
+# ----------------------------------------------------------------------------------------
+# FE sections (shipped assets)
+# ----------------------------------------------------------------------------------------
+def _columns(arrays: Mapping[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
+    """The columns `prefix/<name>` of an npz as {name: array}."""
+    return {k[len(prefix) + 1:]: v for k, v in arrays.items() if k.startswith(prefix + "/")}
+
+
+def landscape_section(prov: Provenance, out: Path) -> Section:
+    sec = Section("fe_landscape", "Baseline bifurcation landscape (FE, sliding BCs)")
+    rel = "fe/landscape_sliding/landscape.json"
+    land, branches = prov.json(rel), prov.npz("fe/landscape_sliding/branches.npz")
+    sec.sources.append(f"{rel}, branches.npz: {prov.command(rel)}")
+    names = sorted({k.split("/")[0] for k in branches})
+    cols = {n: _columns(branches, n) for n in names}
+    b1, b2 = land["B1"], land["symmetric"]["B2"]
+    sec.put("mesh_dofs", land["mesh"]["dofs"])
+    sec.put("B1_eps", b1["eps"])
+    sec.put("B1_sigma", b1["sigma"])
+    sec.put("B2_eps", b2["eps"])
+    sec.put("symmetric_fold_eps", land["symmetric"]["lowest_eps"])
+    for eps, s in land["sheared"]["samples"].items():
+        sec.put(f"sheared_gamma_at_eps_{eps}", s["gamma"])
+    for eps, s in land["symmetric"]["samples"].items():
+        sec.put(f"symmetric_hole_closure_at_eps_{eps}", s["hole_closure_mm"], "mm")
+    sec.put("fe_wall_time", land["wall_time_s"], "s")
+    points = {"B1": b1, "B2": b2}
+    sec.figures.append(figs.landscape_figure(out / "fe_landscape.png", cols, points,
+                                             f"baseline lattice, sliding BCs, {land['mesh']['dofs']} DOFs").name)
+    return sec
+
+
+def robot_scale(lattice: LatticeParams) -> dict[str, float]:
+    """Factors from FE (per unit depth, scale 1; N/m, J/m, mm) to the robot (N, J, m)."""
+    s, depth = lattice.scale, lattice.depth
+    return {"force_N_per_N_per_m": s * depth, "energy_J_per_J_per_m": s * s * depth, "length_m_per_mm": 1e-3 * s}
+
+
+def switch_work(states: Mapping[str, Mapping[str, float]]) -> dict[str, float] | None:
+    """Quasi-static positive work of a force-controlled bellow (J/m) for the two switches, from FE states.
+
+    Forward: F_n rises from 0 at EP1 along the stable path to NB1 (work E_NB1 -
+    E_EP1), the lattice snaps to ES0 at constant F_NB1 (work F_NB1 (delta_ES0 -
+    delta_NB1)), then the released force does negative work down to ES1.
+    Return: pulling from ES1 to NLP1 (E_NLP1 - E_ES1), the snap to EP0 at
+    constant F_NLP1, release to EP1. None when the states carry no energies.
+    States: F_n_N_per_m, delta_mm, energy_J_per_m.
+    """
+    need = ("EP1", "NB1", "ES0", "ES1", "NLP1", "EP0")
+    if not all(n in states and states[n].get("energy_J_per_m") is not None for n in need):
+        return None
+    e = {n: states[n]["energy_J_per_m"] for n in need}
+    f = {n: states[n]["F_n_N_per_m"] for n in need}
+    d = {n: 1e-3 * states[n]["delta_mm"] for n in need}  # m, so that N/m x m = J/m
+    forward = e["NB1"] - e["EP1"] + f["NB1"] * (d["ES0"] - d["NB1"])
+    back = e["NLP1"] - e["ES1"] + f["NLP1"] * (d["EP0"] - d["NLP1"])
+    return {"forward_J_per_m": forward, "return_J_per_m": back, "cycle_J_per_m": forward + back}
+
+
+def nudging_section(prov: Provenance, out: Path, lattice: LatticeParams) -> Section:
+    sec = Section("fe_nudging", "Passive nudging: B1 locus, cusp and the robot design (FE, bonded BCs)")
+    cusp_rel, design_rel = "robot_design_cusp/cusp.json", "robot_design.json"
+    cusp, design = prov.json(cusp_rel), prov.json(design_rel)
+    sec.sources += [f"{cusp_rel}: {prov.command(cusp_rel)}", f"{design_rel}: {prov.command(design_rel)}"]
+    sym = design["design"]["symmetric_nudge"]
+    rest, switching = design["checks"]["rest"], design["checks"]["switching"]["force_control"]
+    scale = robot_scale(lattice)
+    sec.put("eta_cusp", cusp["eta_cusp"], "mm")
+    sec.put("cusp_hole_closure_pct", cusp["hole_closure_pct"], "% of 2r")
+    sec.put("cusp_eps", cusp["eps_cusp"])
+    sec.put("design_eta", sym["eta"], "mm")
+    sec.put("design_eta_over_cusp", sym["eta"] / cusp["eta_cusp"])
+    sec.put("design_hole_closure_pct", sym["closure_pct"], "% of 2r")
+    sec.put("rest_eps", rest["eps"])
+    sec.put("rest_gamma", rest["gamma"])
+    sec.put("rest_hole_closure_mm", rest["hole_closure_mm"], "mm")
+    for name in ("NB1", "NLP1"):
+        sec.put(f"{name}_F_n", switching[name]["F_n_N_per_m"], "N/m")
+        sec.put(f"{name}_F_n_robot", switching[name]["F_n_N_per_m"] * scale["force_N_per_N_per_m"], "N")
+    gamma_es1 = switching["ES1"]["gamma"]
+    sec.put("ES1_gamma", gamma_es1)
+    sec.put("fe_stride_robot", 1e3 * gamma_es1 * lattice.length, "mm")
+    work = switch_work(switching)
+    if work is None:
+        sec.notes.append("The design record holds no energies at its switching states (EP1, NB1, ES0, ES1, NLP1, "
+                         "EP0), so the FE quasi-static switch energy of the robot design is not available.")
+    else:
+        for k, v in work.items():
+            sec.put(f"switch_work_{k}", v, "J/m")
+        sec.put("switch_work_cycle_robot", work["cycle_J_per_m"] * scale["energy_J_per_J_per_m"], "J")
+    sec.put("natural_path_max_abs_gamma", design["checks"]["natural_path"]["max_abs_gamma"])
+    sec.put("fe_wall_time_design", design["wall_time_s"], "s")
+    sec.put("fe_wall_time_cusp", cusp["wall_time_s"]["total"], "s")
+    if abs(rest["eps"] - lattice.compression) > 1e-12:
+        sec.notes.append(f"the design's rest compression {rest['eps']} differs from the robot's {lattice.compression}")
+    locus = cusp["locus"]
+    sec.figures.append(figs.nudging_figure(
+        out / "fe_nudging.png", locus, {"eta": cusp["eta_cusp"], "closure_pct": cusp["hole_closure_pct"],
+                                        "eps": cusp["eps_cusp"]},
+        sym["eta"], sym["closure_pct"], "B1 locus of the symmetric-mode nudge (bonded): the cusp and the robot design").name)
+    return sec
+
+
+ACTIVE_PATHS = ("symmetric_up", "symmetric_down", "sheared")
+ACTIVE_STATES = ("EP1", "NB1", "ES0", "ES1", "NLP1", "EP0")
+
+
+def active_section(prov: Provenance, out: Path) -> Section:
+    sec = Section("fe_active", "Active nudging: F_n against delta (FE, baseline, sliding BCs)")
+    rel = "fe/active/active.json"
+    active, paths = prov.json(rel), prov.npz("fe/active/active_paths.npz")
+    sec.sources.append(f"{rel}, active_paths.npz: {prov.command(rel)}")
+    pairs, states = {}, {}
+    for pair in ("point", "spread"):
+        record = active[f"{pair}_pair"]
+        pairs[pair] = {p: _columns(paths, f"{pair}/{p}") for p in ACTIVE_PATHS}
+        for cols in pairs[pair].values():
+            cols["F_n"] = 1e3 * cols["F_n"]  # the npz holds FE units, N/mm of depth; the JSON N/m
+        states[pair] = {n: (record[n]["delta_mm"], record[n]["F_n_N_per_m"]) for n in ACTIVE_STATES}
+        for n in ("NB1", "NLP1", "NDLP1", "NDLP2"):
+            sec.put(f"{pair}_{n}_F_n", record[n]["F_n_N_per_m"], "N/m")
+        sec.put(f"{pair}_ES1_gamma", record["ES1"]["gamma"])
+        work = switch_work(record)
+        for k, v in (work or {}).items():
+            sec.put(f"{pair}_force_controlled_switch_work_{k}", v, "J/m")
+    sec.put("eps", active["eps"])
+    sec.put("fe_wall_time", active["wall_time_s"], "s")
+    sec.notes.append("switch work under force control: E_NB1 - E_EP1 + F_NB1 (delta_ES0 - delta_NB1) forward, "
+                     "E_NLP1 - E_ES1 + F_NLP1 (delta_EP0 - delta_NLP1) back (computed here from the asset's states)")
+    sec.figures.append(figs.active_figure(out / "fe_active.png", pairs, states,
+                                          f"active nudging at eps = {active['eps']} (baseline, sliding)").name)
+    return sec
+
+
+def fe_energy_section(prov: Provenance, out: Path) -> Section:
+    sec = Section("fe_energy", "Actuation energy, local against global switching (FE, baseline, sliding BCs)")
+    rel = "fe/energy/energy.json"
+    energy = prov.json(rel)
+    sec.sources.append(f"{rel}: {prov.command(rel)}")
+    for key, unit in (("eps_star", ""), ("eps_B1", ""), ("target_shear_us_over_L", ""), ("global_J_per_m", "J/m"),
+                      ("local_forward_J_per_m", "J/m"), ("local_return_J_per_m", "J/m"), ("ratio_forward", ""),
+                      ("ratio_round_trip", "")):
+        sec.put(key, energy[key], unit)
+    sec.put("converged", bool(energy["checks"]["converged"]))
+    sec.put("local_forward_halved_step_rel_change", energy["checks"]["halved_step_rel_change"]["local_forward"])
+    sec.put("fe_wall_time", energy["wall_time_s"]["total"], "s")
+    if not energy["checks"]["converged"]:
+        sec.notes.append("the asset says converged: false (halving the step changes the local forward energy by "
+                         f"{energy['checks']['halved_step_rel_change']['local_forward']:.2%})")
+    bars = {"global": energy["global_J_per_m"], "local forward": energy["local_forward_J_per_m"],
+            "local round trip": energy["local_forward_J_per_m"] + energy["local_return_J_per_m"]}
+    ratios = {"forward": energy["ratio_forward"], "round trip": energy["ratio_round_trip"]}
+    sec.figures.append(figs.bar_panels(out / "fe_energy.png", [("energy per unit depth (J/m)", bars),
+                                                               ("local / global", ratios)],
+                                       f"u_s/L = {energy['target_shear_us_over_L']}: global compression from B1 "
+                                       f"against local active nudging at eps* = {energy['eps_star']:.4f}",
+                                       colours=["#c0392b", "#1f5fbf", "#5dade2"]).name)
+    return sec
+
+
+def missing_section(key: str, title: str, why: str) -> Section:
+    """A section that could not be made, saying why (a missing asset names the command that builds it)."""
+    sec = Section(key, title)
+    sec.missing.append(why)
+    return sec
+
+
+# ----------------------------------------------------------------------------------------
+# Simulated sections (MuJoCo, this run)
+# ----------------------------------------------------------------------------------------
+TEST_LAW_NAME = "test"
+LAW_ASSETS = {"robot": "force_law_robot.json", "baseline": "force_law_baseline.json"}
+
+
+def _law_object(law: Any) -> Any:
+    """What the env, the sweep workers and the accuracy study take: "test" is the analytic TEST law."""
+    from crawler.testing import AnalyticTestLaw
+
+    return AnalyticTestLaw() if law == TEST_LAW_NAME else law
+
+
+def _law_label(law: Any) -> str:
+    return "analytic TEST law (not fitted to FE)" if not isinstance(law, str | Path) else str(law)
+
+
+def sweep_point(point: dict, law: Any) -> dict:
+    """Sweep evaluator of the report: the local gait at one (compression, bellow amplitude), push = pull.
+
+    Module level so that sweep workers can unpickle it (with `functools.partial` binding the law).
+    """
+    from crawler.gait_run import evaluate_point
+
+    # "cycles", not evaluate_point's "n_cycles": its summary has an n_cycles metric, which the sweep
+    # table refuses beside a parameter of the same name.
+    amplitude = point["bellow_amplitude_N"]
+    return evaluate_point({"gait": "local", "compression": point["compression"], "bellow_push_N": amplitude,
+                           "bellow_pull_N": amplitude, "n_cycles": point["cycles"], "law": law})
+
+
+def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None) -> dict:
+    """The per-gait numbers of report.json (SI, stride in mm) from a GaitResult."""
+    from crawler.gaits import ACTION_NAMES
+
+    summary = result.summary()
+    stride_mm = 1e3 * summary["stride_m"]
+    energy = summary["energy_positive_J"]
+    k = result.warmup_cycles
+    return {
+        "gait": result.gait.to_dict(),
+        "stride_mm": stride_mm,
+        "speed_mm_s": 1e3 * summary["speed_m_s"],
+        "period_s": summary["period_s"],
+        "energy_per_cycle_J": energy,
+        "energy_per_cycle_J_by_actuator": {a: summary[f"energy_positive_J_{a}"] for a in ACTION_NAMES},
+        "energy_net_per_cycle_J_by_actuator": {a: summary[f"energy_net_J_{a}"] for a in ACTION_NAMES},
+        "cost_of_transport": summary["cost_of_transport"],
+        "switches_ok": summary["switches_ok"],
+        "slip_max_mm": 1e3 * summary["slip_max_m"],
+        "law_outside_domain": summary["law_outside_domain"],
+        "instability": result.instability,
+        "wall_ms_per_cycle": summary["wall_ms_per_cycle"],
+        "fe_stride_mm": fe_stride_mm,
+        "stride_rel_err_vs_fe": rel_err(stride_mm, fe_stride_mm),
+        "fe_energy_per_cycle_J": fe_energy_J,
+        "energy_rel_err_vs_fe": rel_err(summary["energy_positive_J_drive"], fe_energy_J),
+        "per_cycle": {"stride_mm": (1e3 * result.stride[k:]).tolist(),
+                      "energy_positive_J": result.energy_positive[k:].tolist(),
+                      "switched": result.switched[k:].tolist()},
+    }
+
+
+# The global gait switches the mirror-symmetric baseline lattice (the robot design is nudged
+# to stay symmetric under compression): from below its B1 (eps = 0.039, bonded) to the
+# sheared state at the FE energy comparison's eps* = 0.0845; the robot's shear bias
+# (CompressionParams.shear_bias_force) sets the shear direction.
+GLOBAL_COMPRESSION_LOW = 0.03
+GLOBAL_COMPRESSION_HIGH = 0.0845
+
+
+def _global_gait_law(law: Any) -> tuple[Any, str]:
+    """(the law the global gait runs, a note saying which): the shipped baseline law when present."""
+    if (ASSETS / LAW_ASSETS["baseline"]).is_file():
+        return "baseline", f"force law baseline (assets/{LAW_ASSETS['baseline']})"
+    return law, (f"force law {_law_label(law)}: assets/{LAW_ASSETS['baseline']} is missing, so compression "
+                 "may not switch this law")
+
+
+def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, Any]) -> tuple[list[Section], dict]:
+    """Both gaits over several cycles: crawl traces, energy per cycle and cost of transport, simulated
+    against FE; returns the sections and the per-gait records."""
+    from crawler.gait_run import run_gait
+    from crawler.gaits import GlobalGait, LocalGait
+
+    global_law, global_note = _global_gait_law(law)
+    gaits = {"local": LocalGait(), "global": GlobalGait(compression_low=GLOBAL_COMPRESSION_LOW,
+                                                        compression_high=GLOBAL_COMPRESSION_HIGH)}
+    laws = {"local": law, "global": global_law}
+    results = {name: run_gait(g, n_cycles=options.n_cycles, env={"law": laws[name]}) for name, g in gaits.items()}
+    records = {name: _gait_record(r, fe["stride_mm"].get(name), fe["energy_J"].get(name)) for name, r in results.items()}
+
+    crawl = Section("sim_crawl", "Simulated crawl: fixture positions over several cycles")
+    crawl.sources.append(f"this run: crawler.gait_run.run_gait, {options.n_cycles} measured cycles after 1 warm-up, "
+                         f"default LocalGait, force law {_law_label(law)}; GlobalGait(compression_low="
+                         f"{GLOBAL_COMPRESSION_LOW}, compression_high={GLOBAL_COMPRESSION_HIGH}), {global_note}")
+    traces = {name: {k: r.series[k] for k in ("t", "x_top", "x_bottom")} for name, r in results.items()}
+    crawl.figures.append(figs.fixture_traces(out / "sim_crawl.png", traces, "fixture x against time (warm-up cycle "
+                                             "included)").name)
+    crawl.data["series"] = {name: {k: np.round(v, 9).tolist() for k, v in t.items()} for name, t in traces.items()}
+    for name, rec in records.items():
+        for key, unit in (("stride", "mm"), ("speed", "mm/s"), ("period", "s"), ("slip_max", "mm")):
+            crawl.put(f"{name}_{key}", rec[f"{key}_{unit.replace('/', '_')}"], unit)
+        crawl.put(f"{name}_switches_ok", rec["switches_ok"])
+        crawl.put(f"{name}_law_outside_domain", rec["law_outside_domain"])
+        if rec["instability"]:
+            crawl.notes.append(f"{name} gait stopped early: {rec['instability']}")
+
+    energy = Section("sim_energy", "Simulated energy per cycle and cost of transport")
+    energy.sources.append("this run: positive actuation work per cycle from the in-step energy ledger (crawler.ledger)")
+    by_actuator = {name: rec["energy_per_cycle_J_by_actuator"] for name, rec in records.items()}
+    for name, rec in records.items():
+        energy.put(f"{name}_energy_per_cycle", rec["energy_per_cycle_J"], "J")
+        for a, v in rec["energy_per_cycle_J_by_actuator"].items():
+            energy.put(f"{name}_energy_per_cycle_{a}", v, "J")
+        energy.put(f"{name}_cost_of_transport", rec["cost_of_transport"])
+    ratio = rel_ratio(records["local"]["energy_per_cycle_J"], records["global"]["energy_per_cycle_J"])
+    ratio_drive = rel_ratio(by_actuator["local"]["drive"], by_actuator["global"]["drive"])
+    energy.put("energy_ratio_local_to_global", ratio)
+    energy.put("energy_ratio_local_to_global_drive_only", ratio_drive)
+    energy.figures.append(figs.grouped_bars(
+        out / "sim_energy.png",
+        [("positive work per cycle (J)", {a: {g: by_actuator[g][a] for g in records} for a in by_actuator["local"]}),
+         ("cost of transport", {g: {"simulated": records[g]["cost_of_transport"]} for g in records})],
+        "energy per cycle by actuator, and cost of transport").name)
+
+    compare = Section("sim_vs_fe", "Simulated against FE: stride and switch energy")
+    compare.sources += fe["sources"]
+    compare.notes += fe["notes"]
+    for name, rec in records.items():
+        for key in ("stride_mm", "fe_stride_mm", "stride_rel_err_vs_fe", "fe_energy_per_cycle_J", "energy_rel_err_vs_fe"):
+            compare.put(f"{name}_{key}", rec[key], "mm" if key.endswith("_mm") else "J" if key.endswith("_J") else "")
+        compare.put(f"{name}_drive_energy_per_cycle", rec["energy_per_cycle_J_by_actuator"]["drive"], "J")
+    compare.figures.append(figs.grouped_bars(
+        out / "sim_vs_fe.png",
+        [("stride per cycle (mm)", {g: {"simulated": records[g]["stride_mm"], "FE": _nan(records[g]["fe_stride_mm"])}
+                                    for g in records}),
+         ("drive energy per cycle (J)", {g: {"simulated": records[g]["energy_per_cycle_J_by_actuator"]["drive"],
+                                             "FE quasi-static": _nan(records[g]["fe_energy_per_cycle_J"])}
+                                         for g in records})],
+        "simulated against FE (missing FE bars: no FE value, see notes)").name)
+    both = all(rec["switches_ok"] and rec["stride_mm"] > 0 for rec in records.values())
+    energy.put("both_gaits_switch_and_advance", both)
+    if not both:
+        energy.notes.append("not every gait switched and advanced: the energy ratio compares a crawling gait with "
+                            "one that does not crawl; compare cost of transport instead")
+    if not isinstance(law, str | Path):
+        compare.notes.append("the simulated law is a TEST fixture, not fitted to FE: these errors say nothing "
+                             "about the FE agreement of the robot")
+    return [crawl, energy, compare], {"gaits": records, "energy_ratio_local_to_global": ratio,
+                                      "energy_ratio_local_to_global_drive_only": ratio_drive,
+                                      "both_gaits_switch_and_advance": both}
+
+
+def rel_ratio(a: float | None, b: float | None) -> float | None:
+    """a / b, None when either is missing or b is 0."""
+    if a is None or b is None or b == 0 or not (math.isfinite(a) and math.isfinite(b)):
+        return None
+    return a / b
+
+
+def _nan(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
+def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dict:
+    """FE stride and quasi-static switch energy of each gait at the robot scale, where the assets hold them."""
+    ref: dict[str, Any] = {"stride_mm": {}, "energy_J": {}, "sources": [], "notes": []}
+    nudging = sections.get("fe_nudging")
+    if nudging is None or nudging.missing:
+        ref["notes"].append("no robot design record: no FE stride or switch energy")
+        return ref
+    numbers = {k: v for k, (v, _) in nudging.numbers.items()}
+    ref["sources"] += nudging.sources
+    ref["stride_mm"]["local"] = numbers["fe_stride_robot"]
+    ref["notes"].append(f"FE stride of the local gait: gamma_ES1 x H = {numbers['ES1_gamma']:.5g} x "
+                        f"{1e3 * lattice.length:.4g} mm (robot design at eps = {numbers['rest_eps']})")
+    if "switch_work_cycle_robot" in numbers:
+        ref["energy_J"]["local"] = numbers["switch_work_cycle_robot"]
+    else:
+        ref["notes"].append("no FE switch energy of the robot design (the design record holds no energies at "
+                            "EP1, NB1, ES0, ES1, NLP1, EP0): local energy_rel_err_vs_fe is n/a")
+    ref["notes"].append("global gait: the FE assets hold no robot-design global switching (the design's natural path "
+                        f"stays symmetric, |gamma| <= {_design_max_gamma(nudging):.3g} up to eps = 0.1), so its FE "
+                        "stride and energy are n/a")
+    return ref
+
+
+def _design_max_gamma(nudging: Section) -> float:
+    return float(nudging.numbers["natural_path_max_abs_gamma"][0])
+
+
+def scene_section(law: Any, out: Path) -> Section:
+    """A picture of the scene (offscreen EGL render of Crawler-v0): home, and after the first stroke."""
+    from crawler.gaits import LocalGait
+    from envs.crawler_v0 import CrawlerEnv
+
+    sec = Section("sim_scene", "The scene (MuJoCo offscreen render)")
+    env = CrawlerEnv(law=law, gait="local", render_mode="rgb_array", width=480, height=360)
+    try:
+        gait = LocalGait()
+        env.reset(seed=0)
+        frames = {"home: both pads on, lattice symmetric": env.render()}
+        actions = gait.cycle_actions(env.dt)
+        for action in actions[: len(actions) // 2]:
+            env.step(action)
+        frames["after stroke 1: lattice sheared"] = env.render()
+        gamma = float(env.scene.reduced(env.data)[1])
+    finally:
+        env.close()
+    sec.put("gamma_after_stroke_1", gamma)
+    sec.sources.append("this run: Crawler-v0 render_mode='rgb_array' (envs.rendering, EGL), default LocalGait")
+    sec.figures.append(figs.image_panels(out / "sim_scene.png", frames).name)
+    return sec
+
+
+def sweep_section(law: Any, out: Path, options: ReportOptions, log: Log) -> Section:
+    """Speed and energy per cycle of the local gait on a small (compression, bellow amplitude) grid."""
+    from functools import partial
+
+    from crawler.sweep import run_sweep
+    from crawler.sweep_spec import SweepSpec
+
+    sec = Section("sim_sweep", "Sweep maps: local gait over compression and bellow amplitude")
+    table = out / "sweep.csv"
+    table.unlink(missing_ok=True)  # every number is computed in this run: never resume an older table
+    spec = SweepSpec(grid={"compression": list(options.sweep_compressions),
+                           "bellow_amplitude_N": list(options.sweep_amplitudes)},
+                     fixed={"cycles": options.sweep_cycles})
+    rows = run_sweep(spec, evaluate=partial(sweep_point, law=law), out=table, workers=options.workers,
+                     progress=log)
+    x, y = np.array(options.sweep_compressions), np.array(options.sweep_amplitudes)
+    speed, energy = np.full((len(y), len(x)), math.nan), np.full((len(y), len(x)), math.nan)
+    best, best_cot, table_rows = None, math.inf, []
+    for row in rows:
+        i, j = list(y).index(row["bellow_amplitude_N"]), list(x).index(row["compression"])
+        ok = row["status"] == "ok" and row.get("switches_ok") is True and row.get("stride_m", 0) > 0
+        if ok:
+            speed[i, j], energy[i, j] = 1e3 * row["speed_m_s"], row["energy_positive_J"]
+            if row["cost_of_transport"] < best_cot:
+                best, best_cot = (float(x[j]), float(y[i])), row["cost_of_transport"]
+        table_rows.append([row["compression"], row["bellow_amplitude_N"], row["status"], row.get("switches_ok"),
+                           _scaled(row.get("speed_m_s"), 1e3), row.get("energy_positive_J"),
+                           row.get("cost_of_transport"), row["error"]])
+    sec.sources.append(f"this run: crawler.sweep.run_sweep over crawler.gait_run.evaluate_point, table {table.name}")
+    sec.data["tables"] = [{"columns": ["compression", "bellow amplitude (N)", "status", "switches ok",
+                                       "speed (mm/s)", "energy per cycle (J)", "cost of transport", "error"],
+                           "rows": table_rows}]
+    sec.data["grid"] = {"compression": x.tolist(), "bellow_amplitude_N": y.tolist(),
+                        "speed_mm_s": _plain(speed.tolist()), "energy_per_cycle_J": _plain(energy.tolist())}
+    sec.put("points", len(rows))
+    sec.put("points_switching", int(np.isfinite(speed).sum()))
+    sec.put("best_compression", None if best is None else best[0])
+    sec.put("best_bellow_amplitude", None if best is None else best[1], "N")
+    sec.put("best_cost_of_transport", None if best is None else best_cot)
+    sec.notes.append("best = lowest cost of transport among points where every switch happened; crossed cells "
+                     "failed or did not switch; push = pull = bellow amplitude")
+    sec.figures.append(figs.sweep_maps(out / "sim_sweep.png", x, y, [("speed (mm/s)", speed),
+                                                                      ("energy per cycle (J)", energy)], best,
+                                       r"compression $\varepsilon$", "bellow amplitude (N)",
+                                       "local gait sweep").name)
+    return sec
+
+
+def _scaled(value: Any, factor: float) -> Any:
+    return value * factor if isinstance(value, int | float) and not isinstance(value, bool) else value
+
+
+def accuracy_section(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, Any],
+                     fe_costs: Mapping[str, float]) -> Section:
+    """Run time against error: FE reference cost (asset wall times) and the force law in MuJoCo per time step."""
+    from crawler.accuracy import AccuracyOptions, accuracy_table
+    from envs.laws import resolve_law
+
+    sec = Section("sim_accuracy", "Run time against error")
+    accuracy = accuracy_table(resolve_law(law), replace_accuracy(AccuracyOptions(), options))
+    ref = accuracy.reference
+    fe_stride = fe["stride_mm"].get("local")
+    sec.sources.append("this run: crawler.accuracy.accuracy_table (one scripted local switch cycle per time step "
+                       "and integrator, against a small-step Euler reference)")
+    sec.sources += [f"FE cost: {k} wall time {v:.0f} s" for k, v in fe_costs.items()]
+    sec.put("cycle_duration", accuracy.cycle_duration, "s")
+    sec.put("reference_timestep", ref.timestep, "s")
+    sec.put("reference_stride", 1e3 * abs(ref.stride), "mm")
+    sec.put("reference_wall_per_cycle", ref.wall, "s")
+    sec.put("reference_half_step_stride_change", accuracy.reference_change[0])
+    sec.put("reference_stride_rel_err_vs_fe", rel_err(1e3 * abs(ref.stride), fe_stride))
+    rows, points = [], []
+    for row in accuracy.rows:
+        run = row.run
+        vs_fe = rel_err(1e3 * abs(run.stride), fe_stride) if math.isfinite(run.stride) else None
+        rows.append([1e3 * run.timestep, run.integrator, 1e3 * abs(run.stride), row.stride_error, row.energy_error,
+                     vs_fe, run.wall, run.note])
+        if math.isfinite(run.wall):
+            points.append({"label": f"{run.integrator} {1e3 * run.timestep:g} ms", "cost_s": run.wall,
+                           "error": abs(row.stride_error)})
+    sec.data["tables"] = [{"columns": ["h (ms)", "integrator", "stride (mm)", "stride err vs reference",
+                                       "energy err vs reference", "stride err vs FE", "wall per cycle (s)", "note"],
+                           "rows": rows}]
+    for k, v in fe_costs.items():
+        sec.put(f"fe_wall_{k}", v, "s")
+    sec.notes.append("FE reference: the quasi-static FE computation of the switching (wall times read from the "
+                     "assets) costs the time shown per cycle; its stride is the FE stride")
+    sec.figures.append(figs.cost_error_figure(out / "sim_accuracy.png", points, fe_costs,
+                                              "wall time per gait cycle against the time-step error").name)
+    return sec
+
+
+def replace_accuracy(accuracy, options: ReportOptions):
+    """The accuracy study's options with the report's time steps, reference step and (if set) phase times."""
+    from dataclasses import replace
+
+    phases = {k: v for k, v in (("hold", options.accuracy_hold), ("ramp", options.accuracy_ramp)) if v is not None}
+    return replace(accuracy, timesteps=tuple(options.timesteps), reference_timestep=options.reference_timestep,
+                   **phases)
+
+
+# ----------------------------------------------------------------------------------------
+# HTML
+# ----------------------------------------------------------------------------------------
+def _format(value: Any) -> str:
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.5g}"
+    return html.escape(str(value))
+
+
+def _section_html(sec: Section) -> str:
+    parts = [f'<h2 id="{sec.key}">{html.escape(sec.title)}</h2>']
+    parts += [f'<p class="missing">{html.escape(m)}</p>' for m in sec.missing]
+    parts += [f'<p class="source">{html.escape(s)}</p>' for s in sec.sources]
+    parts += [f'<img src="{html.escape(f)}" alt="{html.escape(f)}">' for f in sec.figures]
+    if sec.numbers:
+        rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{_format(v)}</td><td>{html.escape(u)}</td></tr>"
+                       for k, (v, u) in sec.numbers.items())
+        parts.append(f"<table><tr><th>quantity</th><th>value</th><th>unit</th></tr>{rows}</table>")
+    for table in sec.data.get("tables", []):
+        parts.append(_table_html(table))
+    parts += [f'<p class="note">{html.escape(n)}</p>' for n in sec.notes]
+    return "\n".join(parts)
+
+
+def _table_html(table: Mapping[str, Any]) -> str:
+    """A table {"columns": [...], "rows": [[...], ...]} as HTML."""
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in table["columns"])
+    rows = "".join("<tr>" + "".join(f"<td>{_format(v)}</td>" for v in row) + "</tr>" for row in table["rows"])
+    return f"<table><tr>{head}</tr>{rows}</table>"
+
+
+STYLE = ("body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}img{max-width:100%;display:block;"
+         "margin:.5em 0}table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:2px 8px;"
+         "font-size:90%}.missing{color:#b00;font-weight:bold}.source{color:#555;font-family:monospace}"
+         ".note{color:#444;font-style:italic}")
+
+
+def write_html(path: Path, report: Mapping[str, Any], sections: list[Section]) -> Path:
+    toc = "".join(f'<li><a href="#{s.key}">{html.escape(s.title)}</a></li>' for s in sections)
+    head = (f"<p>Command: <code>{html.escape(report['command'])}</code>; force law: "
+            f"{html.escape(str(report['law']))}; wall time {report['wall_time_s']:.1f} s.</p>")
+    body = "\n".join(_section_html(s) for s in sections)
+    path.write_text(f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>Crawler report</title>"
+                    f"<style>{STYLE}</style></head><body><h1>Crawler: local against global switching</h1>"
+                    f"{head}<ul>{toc}</ul>\n{body}\n</body></html>\n")
+    return path
+
+
+# ----------------------------------------------------------------------------------------
+# The report
+# ----------------------------------------------------------------------------------------
+def _fe_sections(prov: Provenance, out: Path, lattice: LatticeParams) -> list[Section]:
+    makers = (("fe_landscape", "Baseline bifurcation landscape (FE)", lambda: landscape_section(prov, out)),
+              ("fe_nudging", "Passive nudging and the robot design (FE)", lambda: nudging_section(prov, out, lattice)),
+              ("fe_active", "Active nudging (FE)", lambda: active_section(prov, out)),
+              ("fe_energy", "Actuation energy, local against global (FE)", lambda: fe_energy_section(prov, out)))
+    sections = []
+    for key, title, make in makers:
+        try:
+            sections.append(make())
+        except MissingAsset as error:
+            sections.append(missing_section(key, title, str(error)))
+    return sections
+
+
+def _guarded(key: str, title: str, make: Callable[[], Any], log: Log) -> Any:
+    """make(), or a section saying how it failed (the rest of the report still runs)."""
+    try:
+        return make()
+    except Exception as error:  # noqa: BLE001 - a failed simulation is reported, not fatal
+        log(f"report: section {key} failed: {type(error).__name__}: {error}")
+        return missing_section(key, title, f"failed: {type(error).__name__}: {error}")
+
+
+def _fe_costs(sections: Mapping[str, Section]) -> dict[str, float]:
+    """FE wall times of the switching computations (s), from the assets."""
+    costs = {}
+    for key, number, label in (("fe_nudging", "fe_wall_time_design", "robot design + switching (design)"),
+                               ("fe_active", "fe_wall_time", "active nudging, 2 pairs (active)")):
+        sec = sections.get(key)
+        if sec is not None and number in sec.numbers:
+            costs[label] = sec.numbers[number][0]
+    return costs
+
+
+def build_report(out: str | Path, *, law: Any = "robot", assets: str | Path = ASSETS,
+                 options: ReportOptions = ReportOptions(), log: Log = print) -> dict:
+    """Write DIR/index.html, DIR/report.json and the figures; returns the report.json record.
+
+    law: the force law the simulated sections run: "robot" (default) or "baseline" (shipped),
+        a force-law JSON path, "test" or any object with `lattice_law()` such as
+        `crawler.testing.AnalyticTestLaw()` (a TEST fixture, not fitted to FE).
+    assets: the folder of shipped assets (FE data, design record, manifest).
+    A missing input gives a section naming the command that builds it; a failing simulated
+    section gives a section with the error. The sweep table DIR/sweep.csv is rewritten.
+    """
+    from envs.laws import resolve_law
+
+    started = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    prov, lattice = Provenance(Path(assets)), LatticeParams()
+    sections = _fe_sections(prov, out, lattice)
+    by_key = {sec.key: sec for sec in sections}
+    fe = fe_reference(by_key, lattice)
+    sim_law, top = _law_object(law), {"gaits": {}, "energy_ratio_local_to_global": None}
+    try:
+        resolved = resolve_law(sim_law)
+    except FileNotFoundError as error:
+        sections.append(missing_section("sim", "Simulated gaits", f"missing asset: {error}"))
+    else:
+        if isinstance(law, str) and law in LAW_ASSETS:
+            fe["sources"].append(f"force law assets/{LAW_ASSETS[law]}: {prov.command(LAW_ASSETS[law])}")
+        made = _guarded("sim_gaits", "Simulated gaits", lambda: gait_sections(sim_law, out, options, fe), log)
+        if isinstance(made, Section):
+            sections.append(made)
+        else:
+            sections += made[0]
+            top.update(made[1])
+        if options.render:
+            sections.append(_guarded("sim_scene", "The scene", lambda: scene_section(sim_law, out), log))
+        sections.append(_guarded("sim_sweep", "Sweep maps", lambda: sweep_section(sim_law, out, options, log), log))
+        sections.append(_guarded("sim_accuracy", "Run time against error",
+                                 lambda: accuracy_section(resolved, out, options, fe, _fe_costs(by_key)), log))
+    fe_energy = by_key["fe_energy"]
+    command = REPORT_COMMAND.format(out=out) + ("" if law == "robot" else f" --law {law}" if isinstance(law, str | Path)
+                                                 else " (law object)")
+    report = {"format": "crawler-report", "version": 1, "command": command, "law": _law_label(law),
+              "options": asdict(options), **top,
+              "fe_energy_ratio_local_to_global_forward": fe_energy.numbers.get("ratio_forward", (None,))[0],
+              "fe_energy_ratio_local_to_global_round_trip": fe_energy.numbers.get("ratio_round_trip", (None,))[0],
+              "manifest_found": prov.manifest_found,
+              "missing": [m for sec in sections for m in sec.missing],
+              "sections": {sec.key: sec.as_dict() for sec in sections}}
+    report["wall_time_s"] = time.perf_counter() - started
+    report = _plain(report)
+    (out / "report.json").write_text(json.dumps(report, indent=1, allow_nan=False) + "\n")
+    write_html(out / "index.html", report, sections)
+    log(f"report: {out / 'index.html'} ({report['wall_time_s']:.1f} s)")
+    return report

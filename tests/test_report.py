@@ -1,0 +1,164 @@
+"""The report (`python -m crawler report`): FE numbers from the shipped assets, simulated gaits with the
+analytic TEST law, a missing asset reported instead of crashing, and provenance of every FE input."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from crawler.params import LatticeParams
+from crawler.report import ASSETS, Provenance, ReportOptions, build_report, rel_err, switch_work
+from crawler.testing import AnalyticTestLaw
+
+LAW = AnalyticTestLaw()
+SMALL = ReportOptions(n_cycles=1, sweep_compressions=(0.05, 0.06), sweep_amplitudes=(4.0,), sweep_cycles=1,
+                      timesteps=(5e-4, 1e-3), reference_timestep=2.5e-4, accuracy_hold=1.0, accuracy_ramp=0.5,
+                      workers=1)
+
+
+def _assets_without_energy(root: Path) -> Path:
+    """A copy of assets/ (symlinks) without the FE energy asset."""
+    assets = root / "assets"
+    (assets / "fe").mkdir(parents=True)
+    for item in ASSETS.iterdir():
+        if item.name != "fe":
+            (assets / item.name).symlink_to(item)
+    for item in (ASSETS / "fe").iterdir():
+        if item.name != "energy":
+            (assets / "fe" / item.name).symlink_to(item)
+    return assets
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    root = tmp_path_factory.mktemp("report")
+    out = root / "out"
+    report = build_report(out, law=LAW, assets=_assets_without_energy(root), options=SMALL, log=lambda line: None)
+    return out, report
+
+
+def test_report_writes_json_html_and_every_figure(built):
+    out, report = built
+    assert json.loads((out / "report.json").read_text()) == report
+    page = (out / "index.html").read_text()
+    figures = [f for sec in report["sections"].values() for f in sec["figures"]]
+    assert {"fe_landscape.png", "fe_nudging.png", "fe_active.png", "sim_crawl.png", "sim_scene.png", "sim_energy.png",
+            "sim_vs_fe.png", "sim_sweep.png", "sim_accuracy.png"} <= set(figures)
+    for name in figures:
+        assert (out / name).stat().st_size > 1000
+        assert f'src="{name}"' in page
+    failed = [m for m in report["missing"] if "energy.json" not in m]
+    assert failed == []
+
+
+def test_missing_energy_asset_is_a_section_naming_its_build_command(built):
+    out, report = built
+    section = report["sections"]["fe_energy"]
+    manifest = json.loads((ASSETS / "fe" / "MANIFEST.json").read_text())["entries"]["energy"]["command"]
+    assert section["numbers"] == {} and section["figures"] == []
+    assert any("missing asset" in m and "energy.json" in m and manifest in m for m in section["missing"])
+    assert manifest in (out / "index.html").read_text()
+    assert report["fe_energy_ratio_local_to_global_round_trip"] is None
+
+
+def test_fe_numbers_are_the_assets_and_name_their_commands(built):
+    _, report = built
+    landscape = json.loads((ASSETS / "fe" / "landscape_sliding" / "landscape.json").read_text())
+    design = json.loads((ASSETS / "robot_design.json").read_text())
+    manifest = json.loads((ASSETS / "fe" / "MANIFEST.json").read_text())["entries"]
+    sec = report["sections"]["fe_landscape"]
+    assert sec["numbers"]["B1_eps"] == landscape["B1"]["eps"]
+    assert any(manifest["landscape_sliding"]["command"] in s for s in sec["sources"])
+    nudging = report["sections"]["fe_nudging"]
+    gamma = design["checks"]["switching"]["force_control"]["ES1"]["gamma"]
+    assert nudging["numbers"]["fe_stride_robot"] == pytest.approx(1e3 * gamma * LatticeParams().length, rel=1e-12)
+    assert any(manifest["robot_design"]["command"] in s for s in nudging["sources"])
+
+
+def test_gait_records_hold_the_issue_keys_consistently(built):
+    _, report = built
+    gaits = report["gaits"]
+    for record in gaits.values():
+        for key in ("stride_mm", "energy_per_cycle_J", "cost_of_transport", "stride_rel_err_vs_fe",
+                    "energy_rel_err_vs_fe"):
+            assert key in record
+        assert record["energy_per_cycle_J"] == pytest.approx(sum(record["energy_per_cycle_J_by_actuator"].values()))
+    local = gaits["local"]
+    assert local["stride_rel_err_vs_fe"] == pytest.approx(rel_err(local["stride_mm"], local["fe_stride_mm"]))
+    ratio = local["energy_per_cycle_J"] / gaits["global"]["energy_per_cycle_J"]
+    assert report["energy_ratio_local_to_global"] == pytest.approx(ratio)
+
+
+def test_local_gait_strides_the_test_laws_sheared_gamma_times_H(built):
+    _, report = built
+    lattice = LatticeParams()
+    stride = 1e3 * LAW.sheared_gamma(lattice.compression) * lattice.length
+    assert report["gaits"]["local"]["switches_ok"]
+    assert report["gaits"]["local"]["stride_mm"] == pytest.approx(stride, rel=0.01)
+    assert report["sections"]["sim_scene"]["numbers"]["gamma_after_stroke_1"] == pytest.approx(
+        LAW.sheared_gamma(lattice.compression), abs=2e-3)
+
+
+def test_sweep_grid_and_best_point_come_from_its_rows(built):
+    _, report = built
+    sweep = report["sections"]["sim_sweep"]
+    assert sweep["numbers"]["points"] == len(SMALL.sweep_compressions) * len(SMALL.sweep_amplitudes)
+    rows = sweep["tables"][0]["rows"]
+    ok = [r for r in rows if r[2] == "ok" and r[3] is True]
+    assert sweep["numbers"]["points_switching"] == len(ok) > 0
+    assert sweep["numbers"]["best_cost_of_transport"] == min(r[6] for r in ok)
+
+
+def test_provenance_names_manifest_commands_and_falls_back_to_the_path(tmp_path):
+    (tmp_path / "fe").mkdir()
+    (tmp_path / "fe" / "MANIFEST.json").write_text(json.dumps(
+        {"entries": {"a": {"files": ["a/a.json", "../b.json"], "command": "make a"}}}))
+    prov = Provenance(tmp_path)
+    assert prov.command("fe/a/a.json") == "`make a`"
+    assert prov.command("b.json") == "`make a`"
+    assert prov.command("fe/c.json") == "source: assets/fe/c.json"
+    with pytest.raises(FileNotFoundError, match="make a"):
+        prov.json("fe/a/a.json")
+
+
+def test_switch_work_without_a_snap_is_the_energy_change_and_with_one_dissipates():
+    states = {n: {"F_n_N_per_m": 0.0, "delta_mm": 0.0, "energy_J_per_m": 0.0} for n in
+              ("EP1", "NB1", "ES0", "ES1", "NLP1", "EP0")}
+    states["NB1"] = states["ES0"] = {"F_n_N_per_m": 2.0, "delta_mm": 1.0, "energy_J_per_m": 0.3}
+    assert switch_work(states)["forward_J_per_m"] == pytest.approx(0.3)
+    active = json.loads((ASSETS / "fe" / "active" / "active.json").read_text())["spread_pair"]
+    work = switch_work(active)
+    assert work["forward_J_per_m"] > active["ES0"]["energy_J_per_m"] - active["EP1"]["energy_J_per_m"] > 0
+    assert work["return_J_per_m"] > active["EP0"]["energy_J_per_m"] - active["ES1"]["energy_J_per_m"]
+    del states["ES1"]["energy_J_per_m"]
+    assert switch_work(states) is None
+
+
+def test_importing_the_report_does_not_import_the_fe_stack():
+    code = ("import sys, crawler.report, crawler.report_figures; "
+            "print(sorted(m for m in sys.modules if m.startswith('fe_surrogate')))")
+    found = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           cwd=Path(__file__).resolve().parents[1]).stdout
+    assert set(eval(found)) <= {"fe_surrogate", "fe_surrogate.force_law"}
+
+
+@pytest.mark.slow
+def test_cli_report_with_the_test_law(tmp_path):
+    from crawler.cli import main
+
+    assert main(["report", "--out", str(tmp_path), "--law", "test", "--workers", "1"]) == 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["gaits"]["local"]["switches_ok"]
+    assert [m for m in report["missing"] if "energy.json" not in m] == []
+
+
+def test_bar_figures_leave_out_non_finite_values(tmp_path):
+    """A gait that does not advance has an infinite cost of transport, a missing FE value is NaN: neither
+    draws a bar (an infinite height made matplotlib warn, and the report's gait sections fail)."""
+    from crawler.report_figures import grouped_bars
+
+    panels = [("cost of transport", {"local": {"simulated": 2.0, "FE": math.nan}, "global": {"simulated": math.inf}})]
+    assert grouped_bars(tmp_path / "bars.png", panels, "bars").stat().st_size > 1000
