@@ -457,17 +457,20 @@ def _run_stage(name: str, tasks: list, folder: Path, spec, design, options, log:
                 continue
             finished(*result)
     else:
-        # Fresh worker processes every few lines: a worker's memory grows with the lines it has run.
-        with ProcessPoolExecutor(max_workers=options.workers, initializer=_init_worker,
-                                 initargs=(spec, design, options), max_tasks_per_child=_TASKS_PER_WORKER) as pool:
-            futures = {pool.submit(_run_task, *task): task for task in todo}
-            for fut in as_completed(futures):
-                try:
-                    result = fut.result()
-                except Exception as exc:  # a worker's failure must not lose the other lines
-                    failure(futures[fut], exc)
-                    continue
-                finished(*result)
+        # A fresh pool for every batch of lines: a worker's memory grows with the lines it has run
+        # (to ~7 GB after ~40 lines). (`max_tasks_per_child` deadlocks in Python 3.11 when workers retire.)
+        batch = options.workers * _TASKS_PER_WORKER
+        for start in range(0, len(todo), batch):
+            with ProcessPoolExecutor(max_workers=options.workers, initializer=_init_worker,
+                                     initargs=(spec, design, options)) as pool:
+                futures = {pool.submit(_run_task, *task): task for task in todo[start:start + batch]}
+                for fut in as_completed(futures):
+                    try:
+                        result = fut.result()
+                    except Exception as exc:  # a worker's failure must not lose the other lines
+                        failure(futures[fut], exc)
+                        continue
+                    finished(*result)
     if failed:
         raise RuntimeError(f"[{name}] {len(failed)} of {len(todo)} line tasks failed (finished ones are saved in "
                            f"{folder}; a rerun retries only the failed ones):\n  " + "\n  ".join(failed))
