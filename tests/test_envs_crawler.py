@@ -57,12 +57,14 @@ def test_registered_and_made_by_module_path():
     made.close()
 
 
-def test_default_robot_law_names_the_command_that_builds_it():
-    from fe_surrogate.force_law import ASSETS_DIR, BUILD_COMMAND
+def test_default_robot_law_names_the_command_that_builds_it(tmp_path, monkeypatch):
+    """Without the shipped robot law (an empty assets folder), the default env says how to build it."""
+    import envs.laws
+    from fe_surrogate import force_law
 
-    if (ASSETS_DIR / "force_law_robot.json").exists():
-        pytest.skip("the robot force law is built")
-    with pytest.raises(FileNotFoundError, match=BUILD_COMMAND.format(name="robot")):
+    monkeypatch.setattr(force_law, "ASSETS_DIR", tmp_path)
+    monkeypatch.setattr(envs.laws, "_LOADED", {})
+    with pytest.raises(FileNotFoundError, match=force_law.BUILD_COMMAND.format(name="robot")):
         CrawlerEnv()
 
 
