@@ -233,16 +233,19 @@ def _ends(state) -> tuple:
 def local_actuation(path: ActivePath) -> dict:
     """(b): forward EP1 -> NDLP1 and return ES1 -> NDLP2 on the active path (module docstring)."""
     st = path.states
-    forward = _segment(path.branches["symmetric_up"], _ends(st["EP1"]), _ends(st["NB1"]))
+    pieces = [_segment(path.branches["symmetric_up"], _ends(st["EP1"]), _ends(st["NB1"]))]
     if st["NDLP1"].path == "sheared":
         nb1_on_sheared = (0.0,) + _ends(st["NB1"])[1:]
-        forward = forward.then(_segment(path.branches["sheared"], nb1_on_sheared, _ends(st["NDLP1"])))
+        pieces.append(_segment(path.branches["sheared"], nb1_on_sheared, _ends(st["NDLP1"])))
+    forward = pieces[0] if len(pieces) == 1 else pieces[0].then(pieces[1])
     ret = _segment(path.branches["sheared"], _ends(st["ES1"]), _ends(st["NDLP2"]))
+    # Each branch gets its own splines: at NB1 the path turns onto another branch (a kink in
+    # t), and one spline through the kink rings, which the positive part of F du/dt picks up.
     return {"forward": forward, "return": ret,
-            "forward_work": path_work(forward, positive_only=True),
+            "forward_work": sum(path_work(p, positive_only=True) for p in pieces),
             "return_work": path_work(ret, positive_only=True),
             "forward_mismatch": energy_mismatch(forward), "return_mismatch": energy_mismatch(ret),
-            "forward_net_work": path_work(forward), "return_net_work": path_work(ret)}
+            "forward_net_work": sum(path_work(p) for p in pieces), "return_net_work": path_work(ret)}
 
 
 # -- the whole comparison -----------------------------------------------------------------------
