@@ -139,9 +139,10 @@ def path_work(seg: PathSegment, positive_only: bool = False) -> float:
     return float(np.sum(0.5 * (b - a) * w[None, :] * integrand))
 
 
-def energy_mismatch(seg: PathSegment) -> float:
-    """|int F du - Delta E| / max(|Delta E|, |int F du|): work against strain energy (SPEC 4)."""
-    work, dE = path_work(seg), seg.energy[-1] - seg.energy[0]
+def energy_mismatch(*pieces: PathSegment) -> float:
+    """|int F du - Delta E| / max(|Delta E|, |int F du|): work against strain energy (SPEC 4),
+    along consecutive pieces of a path (each integrated with its own splines)."""
+    work, dE = sum(path_work(p) for p in pieces), pieces[-1].energy[-1] - pieces[0].energy[0]
     return float(abs(work - dE) / max(abs(dE), abs(work), 1e-300))
 
 
@@ -244,7 +245,7 @@ def local_actuation(path: ActivePath) -> dict:
     return {"forward": forward, "return": ret,
             "forward_work": sum(path_work(p, positive_only=True) for p in pieces),
             "return_work": path_work(ret, positive_only=True),
-            "forward_mismatch": energy_mismatch(forward), "return_mismatch": energy_mismatch(ret),
+            "forward_mismatch": energy_mismatch(*pieces), "return_mismatch": energy_mismatch(ret),
             "forward_net_work": sum(path_work(p) for p in pieces), "return_net_work": path_work(ret)}
 
 
