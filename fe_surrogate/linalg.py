@@ -6,11 +6,16 @@ A, the inertia count `.n_negative` (number of negative eigenvalues):
 * sparse symmetric A: SuperLU in symmetric mode without pivoting,
   ``P A P^T = L U`` with unit lower-triangular L. Then ``U = D L^T`` and by
   Sylvester's law of inertia the signs of ``diag(U)`` are the signs of the
-  eigenvalues of A. (SuperLU's equilibration scales rows and columns by positive
-  factors, which changes no pivot sign.) Unpivoted elimination can break down
+  eigenvalues of A. (scipy's `splu` does not equilibrate, whatever its
+  ``Equil`` option.) Unpivoted elimination can break down
   (zero pivot) or lose accuracy (growth); both are detected (exception, or a
   relative residual check on a test solve) and the factorization falls back to
   partially pivoted LU, whose `n_negative` is None.
+  The fill-reducing permutation P (minimum degree on A + A^T) depends on the
+  sparsity pattern only. Continuation factorizes many matrices of one pattern,
+  so P is computed once per pattern and kept (`_SymmetricOrdering`, a few most
+  recently used patterns); this function forms ``P A P^T`` itself and SuperLU
+  factorizes it in its natural order.
 * dense symmetric A: Bunch-Kaufman ``scipy.linalg.ldl`` gives the inertia from
   the signs of D's 1x1 and 2x2 blocks; solves use ``lu_factor``.
 * non-symmetric A (dense or sparse): pivoted LU, `n_negative` None.
@@ -34,6 +39,11 @@ __all__ = ["Factorization", "SingularMatrixError", "factorize", "is_symmetric", 
 _RESIDUAL_TOL = 1e-8
 # Systems up to this size are solved densely in `lowest_eigenpairs` (ARPACK needs k < n).
 _DENSE_EIG_MAX = 100
+# Sparsity patterns whose fill-reducing ordering is kept (most recently used first).
+_ORDERING_CACHE_SIZE = 4
+# SuperLU panel width (columns updated together). Its default, 20, is 15-20 % slower on the
+# FE tangents of 4k-50k DOFs (benchmarks/linalg_ordering.py); the factors agree to round-off.
+_PANEL_SIZE = 4
 
 
 class SingularMatrixError(np.linalg.LinAlgError):
@@ -92,28 +102,119 @@ def factorize(A, symmetric: bool | None = None) -> Factorization:
     if symmetric is None:
         symmetric = is_symmetric(A)
     if sp.issparse(A):
-        return _factorize_sparse(A.tocsc().astype(float), symmetric)
+        return _factorize_sparse(_canonical(A), symmetric)
     return _factorize_dense(np.asarray(A, dtype=float), symmetric)
 
 
-def _factorize_sparse(A: sp.csc_matrix, symmetric: bool) -> Factorization:
-    n = A.shape[0]
+def _canonical(A):
+    """Sparse A as float CSR or CSC with sorted, unique indices; A itself if it is one.
+
+    CSR is kept, not converted: the permuted CSC matrix is gathered from it directly.
+    """
+    if A.format not in ("csr", "csc"):
+        A = A.tocsc()
+    if A.dtype != np.float64 or not A.has_canonical_format:
+        A = A.astype(np.float64)  # a copy, so that summing duplicates leaves the caller's matrix alone
+        A.sum_duplicates()
+    return A
+
+
+def _factorize_sparse(A, symmetric: bool) -> Factorization:
+    """Factorize canonical float CSR/CSC A: symmetric mode if asked and it succeeds, else pivoted LU."""
     if symmetric:
-        try:
-            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                           options=dict(SymmetricMode=True))
-        except RuntimeError:  # zero pivot without pivoting: fall back below
-            lu = None
-        if lu is not None and np.array_equal(lu.perm_r, lu.perm_c) and _accurate(A, lu.solve):
-            n_neg = int(np.count_nonzero(lu.U.diagonal() < 0.0))
-            return Factorization(lu.solve, n, n_neg, "superlu-symmetric")
+        fact = _symmetric_lu(A)
+        if fact is not None:
+            return fact
     try:
         # Fill-reducing ordering of A + A^T: the matrices here (bordered
         # tangents) are symmetric up to a border, where COLAMD fills badly.
-        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
+        lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
     except RuntimeError as exc:
         raise SingularMatrixError(f"sparse LU failed: {exc}") from exc
-    return Factorization(lu.solve, n, None, "superlu")
+    return Factorization(lu.solve, A.shape[0], None, "superlu")
+
+
+def _symmetric_lu(A) -> Factorization | None:
+    """Unpivoted SuperLU of ``P A P^T`` with the cached ordering of A's pattern, with inertia;
+    None if it meets a zero pivot (SuperLU then pivots off the diagonal, or fails) or is inaccurate."""
+    ordering = _ordering_of(A)
+    try:
+        lu = spla.splu(ordering.permuted(A), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                       panel_size=_PANEL_SIZE, options=dict(SymmetricMode=True))
+    except RuntimeError:
+        return None
+    if not np.array_equal(lu.perm_r, lu.perm_c):
+        return None
+
+    def solve(b):
+        return lu.solve(b[ordering.perm])[ordering.position]
+
+    if not _accurate(A, solve):
+        return None
+    return Factorization(solve, A.shape[0], int(np.count_nonzero(lu.U.diagonal() < 0.0)), "superlu-symmetric")
+
+
+class _SymmetricOrdering:
+    """SuperLU's minimum degree ordering of one sparsity pattern (of A + A^T), and
+    the map that gathers the CSC form of ``P A P^T`` from A's data.
+
+    ``position[i]``: the new index of row/column i; ``perm = argsort(position)``,
+    so ``(P A P^T)[i, j] = A[perm[i], perm[j]]``. Built from a canonical CSR or
+    CSC matrix; `matches` any matrix of the same format and pattern.
+    """
+
+    def __init__(self, A):
+        n = A.shape[0]
+        self.format, self.shape = A.format, A.shape
+        self.indptr, self.indices = A.indptr.copy(), A.indices.copy()
+        major = np.repeat(np.arange(n), np.diff(A.indptr))  # the column (CSC) or row (CSR) of each entry
+        rows, cols = (A.indices, major) if A.format == "csc" else (major, A.indices)
+        self.position = _minimum_degree_position(rows, cols, n)
+        self.perm = np.argsort(self.position)
+        new_rows, new_cols = self.position[rows], self.position[cols]
+        # the A.data index of each entry of P A P^T, in CSC order (A's index dtype holds nnz)
+        self.source = np.lexsort((new_rows, new_cols)).astype(A.indices.dtype)
+        self.new_indices = new_rows[self.source].astype(np.intc)
+        self.new_indptr = np.concatenate(([0], np.cumsum(np.bincount(new_cols, minlength=n))))
+
+    def matches(self, A) -> bool:
+        return (A.format == self.format and A.shape == self.shape and np.array_equal(A.indptr, self.indptr)
+                and np.array_equal(A.indices, self.indices))
+
+    def permuted(self, A) -> sp.csc_matrix:
+        """``P A P^T`` (CSC, canonical) for A of this pattern."""
+        B = sp.csc_matrix((A.data[self.source], self.new_indices, self.new_indptr), shape=self.shape)
+        B.has_canonical_format = True
+        return B
+
+
+_orderings: list[_SymmetricOrdering] = []
+
+
+def _ordering_of(A) -> _SymmetricOrdering:
+    """The cached ordering of A's pattern, computed and cached (LRU) on a miss."""
+    for i, ordering in enumerate(_orderings):
+        if ordering.matches(A):
+            _orderings.insert(0, _orderings.pop(i))
+            return ordering
+    _orderings.insert(0, _SymmetricOrdering(A))
+    del _orderings[_ORDERING_CACHE_SIZE:]
+    return _orderings[0]
+
+
+def _minimum_degree_position(rows: np.ndarray, cols: np.ndarray, n: int) -> np.ndarray:
+    """New index of each row/column under SuperLU's MMD ordering of the pattern (rows, cols) + its transpose.
+
+    The ordering depends on the pattern only, so it is taken from the symmetric-mode
+    factorization of a matrix of that pattern that needs no pivoting: ``diag(rowsum(S) + 1) - S``
+    with S > 0 on the off-diagonal pattern, symmetric and strictly diagonally dominant.
+    """
+    off = rows != cols
+    r, c = np.concatenate((rows[off], cols[off])), np.concatenate((cols[off], rows[off]))
+    S = sp.csc_matrix((np.ones(r.size), (r, c)), shape=(n, n))
+    M = (sp.diags(np.asarray(S.sum(axis=1)).ravel() + 1.0) - S).tocsc()
+    lu = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    return lu.perm_c
 
 
 def _accurate(A, solve) -> bool:
@@ -123,7 +224,7 @@ def _accurate(A, solve) -> bool:
     if not np.all(np.isfinite(x)):
         return False
     r = A @ x - b
-    scale = abs(A).max() * np.linalg.norm(x) + np.linalg.norm(b)
+    scale = np.abs(A.data).max(initial=0.0) * np.linalg.norm(x) + np.linalg.norm(b)
     return bool(np.linalg.norm(r) <= _RESIDUAL_TOL * scale)
 
 

@@ -1,9 +1,11 @@
-"""Inertia from factorize() against eigvalsh, fallback, singular matrices, eigenpairs."""
+"""Inertia from factorize() against eigvalsh, the cached ordering, fallback, singular matrices, eigenpairs."""
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
+import fe_surrogate.linalg as linalg
 from fe_surrogate.linalg import SingularMatrixError, factorize, is_symmetric, lowest_eigenpairs
 
 
@@ -33,6 +35,73 @@ def test_dense_inertia_matches_eigvalsh(seed):
     assert fact.n_negative == int(np.count_nonzero(np.linalg.eigvalsh(A) < 0))
     b = np.arange(60.0)
     np.testing.assert_allclose(A @ fact.solve(b), b, atol=1e-9)
+
+
+def superlu_reference(A):
+    """SuperLU in symmetric mode with the ordering recomputed (no cache): (n_negative, solve)."""
+    lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    assert np.array_equal(lu.perm_r, lu.perm_c)
+    return int(np.count_nonzero(lu.U.diagonal() < 0)), lu.solve
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_cached_ordering_matches_recomputed_ordering(seed):
+    # several matrices of one pattern (as along a continuation path): the first computes the
+    # ordering, the others reuse it; each must agree with an uncached factorization
+    A = random_symmetric_indefinite(300, seed)
+    rng = np.random.default_rng(seed)
+    b = rng.normal(size=300)
+    for step in range(3):
+        M = ((1.0 + 0.3 * step) * A + sp.diags(0.5 * step * rng.normal(size=300))).tocsr()
+        assert np.array_equal(M.indptr, A.indptr) and np.array_equal(M.indices, A.indices)
+        fact = factorize(M, symmetric=True)
+        ordering = linalg._orderings[0]
+        n_neg, solve = superlu_reference(M)
+        assert fact.method == "superlu-symmetric"
+        assert fact.n_negative == n_neg == np.count_nonzero(np.linalg.eigvalsh(M.toarray()) < 0)
+        # the same elimination up to round-off, amplified by the condition number
+        x, x_ref = fact.solve(b), solve(b)
+        assert np.linalg.norm(x - x_ref) <= 1e-13 * np.linalg.cond(M.toarray()) * np.linalg.norm(x_ref)
+        if step:
+            assert ordering is first_ordering
+        first_ordering = ordering
+
+
+def test_ordering_cache_follows_the_pattern():
+    A1 = random_symmetric_indefinite(200, 10)
+    A2 = random_symmetric_indefinite(200, 11)  # same size, other pattern
+    assert A1.shape == A2.shape and not np.array_equal(A1.indices[:50], A2.indices[:50])
+    b = np.linspace(-1.0, 1.0, 200)
+    facts = {}
+    for name, A in (("A1", A1), ("A2", A2), ("A1 again", A1)):
+        facts[name] = (factorize(A, symmetric=True), linalg._orderings[0])
+        np.testing.assert_allclose(A @ facts[name][0].solve(b), b, atol=1e-8)
+        assert facts[name][0].n_negative == superlu_reference(A)[0]
+    assert facts["A2"][1] is not facts["A1"][1] and facts["A1 again"][1] is facts["A1"][1]
+    # the same pattern in the other format, and a non-canonical (COO, duplicated) input
+    coo = A2.tocoo()
+    dup = sp.coo_matrix((np.concatenate((coo.data / 2, coo.data / 2)), (np.tile(coo.row, 2), np.tile(coo.col, 2))),
+                        shape=coo.shape)
+    for M in (A2.tocsc(), dup):
+        fact = factorize(M, symmetric=True)
+        assert fact.n_negative == facts["A2"][0].n_negative
+        np.testing.assert_allclose(fact.solve(b), facts["A2"][0].solve(b), rtol=1e-9, atol=1e-12)
+    assert dup.data.size == 2 * coo.nnz  # the caller's matrix is left alone
+
+
+def test_zero_pivot_with_cached_ordering_falls_back():
+    # [[2, 1], [1, 2]] blocks cache an ordering; the same pattern with explicitly stored zero
+    # diagonals meets a zero pivot in any order, so the pivoted LU must take over
+    good = sp.kron(sp.eye(50), sp.csr_matrix([[2.0, 1.0], [1.0, 2.0]])).tocsr()
+    assert factorize(good).method == "superlu-symmetric"
+    bad = good.copy()
+    bad.data[bad.data == 2.0] = 0.0
+    assert bad.nnz == good.nnz
+    fact = factorize(bad)
+    assert linalg._orderings[0].matches(bad)
+    assert fact.method == "superlu" and fact.n_negative is None
+    b = np.linspace(-1.0, 1.0, 100)
+    np.testing.assert_allclose(bad @ fact.solve(b), b, atol=1e-12)
 
 
 def test_zero_diagonal_falls_back_to_pivoted_lu():
