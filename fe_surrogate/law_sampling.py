@@ -19,13 +19,19 @@ How samples are reached (continuation only, never cold starts):
    is mirror-symmetric (`Design.is_mirror_symmetric`), landing on the
    grid values eps_i; each state is moved to the all-controlled BC (the full
    nodal u mapped into its reduced space; residual checked there);
-2. delta lines (one task per eps_i): delta swept from the spine's delta_f(eps_i)
-   up to delta_max and down to delta_min at gamma = 0, landing on the grid
-   values delta_k; where a line folds and hits a grid value several times, the
-   hit with the fewest negative eigenvalues seeds the next stage;
-3. gamma lines (one task per (eps_i, delta_k)): gamma swept from 0 to gamma_max
-   (and to -gamma_max unless the design is mirror-symmetric, whose law is even
-   in gamma), landing on the grid values gamma_j.
+2. gamma lines (one task per eps_i): gamma swept from 0 at the spine's own
+   opening delta_f(eps_i) up to gamma_max (and down to -gamma_max unless the
+   design is mirror-symmetric, whose law is even in gamma), landing on the
+   grid values gamma_j; where a line folds and hits a grid value several
+   times, the hit with the fewest negative eigenvalues seeds the next stage;
+3. delta lines (one task per (eps_i, gamma_j)): delta swept from there up to
+   delta_max and down to delta_min, landing on the grid values delta_k.
+
+Shear first, then the opening: this is the route on which the sheared rest
+states of the robot's design lie on the sampled sheet. Opening the hole at
+gamma = 0 first passes internal snaps of the all-controlled lattice (folds of
+the delta line), after which the shear lines start on sheets the free
+lattice never visits: its sheared rest state was missed by 21 % in gamma.
 
 Every accepted continuation point is a sample (grid points are flagged
 ``on_grid``); points past contact of hole walls are dropped and end the line.
@@ -33,10 +39,17 @@ Per line: folds (reversals of the swept control: the constrained problem has
 several sheets there), stability changes and the work-energy mismatch
 |int F dc - Delta E| / max|E| (SPEC section 4) are recorded.
 
+The loading sheet (`loading_sheet`): where a line folds, it comes back over
+controls it has swept on another stable sheet, and the samples of different
+sheets at the same (eps, gamma, delta_bar) disagree (a smooth potential cannot
+fit both). Only the stable samples a quasi-static monotone sweep would visit
+are returned (`loading_path`), and gamma lines whose seed is not one of them;
+the number of stable samples dropped is in the diagnostics.
+
 Sheet check (`branch_checks`): the free-shear equilibria of the landscape
 (sheared branch, isolated symmetric branch) are moved to the all-controlled
-BC and reached again from the spine along the grid's own route (delta, then
-gamma); the relative displacement difference says whether they lie on the
+BC and reached again from the spine along the grid's own route (gamma, then
+delta); the relative displacement difference says whether they lie on the
 sampled sheet.
 
 Resumable and parallel: each line task writes one chunk (.npz with a JSON
@@ -67,7 +80,7 @@ from .newton import NewtonOptions
 
 Log = Callable[[str], None]
 CHUNK_TAG = "crawler-law-sample-chunk"
-CHUNK_VERSION = 1
+CHUNK_VERSION = 2  # 2: gamma lines from the spine, then delta lines; per-line sample counts
 PLAN_FILE = "plan.json"
 _COLUMNS = ("eps", "gamma", "delta_bar", "w", "grad", "stable", "n_negative", "on_grid", "line")
 # Same sheet: the state reached from the spine matches the branch state to this relative |du|.
@@ -259,46 +272,46 @@ def spine(sampler: _Sampler, log: Log) -> list[tuple[dict, np.ndarray]]:
     return seeds
 
 
-def _delta_line(sampler: _Sampler, index: int, controls: dict, u: np.ndarray) -> dict:
-    """Task: delta lines at gamma = 0 through one spine state; samples plus grid seeds."""
-    targets = sampler.options.delta_bar_grid * sampler.two_r
+def _signed_gamma_grid(options: SamplingOptions, both_ways: bool) -> np.ndarray:
+    """The gamma values of the grid (ascending), mirrored to negative gamma if both_ways."""
+    grid = options.gamma_grid
+    return np.concatenate([-grid[:0:-1], grid]) if both_ways else grid
+
+
+def _line_task(sampler: _Sampler, index: int, parameter: str, controls: dict, u: np.ndarray,
+               ends: Sequence[float], targets: np.ndarray, keep_seeds: bool) -> dict:
+    """Task: sweep one control from one state to each of `ends` (first line up, then down).
+
+    Returns the samples of every line (the start state once), the line
+    summaries and, if keep_seeds, the states at the grid targets: per target
+    index the hit with the fewest negative eigenvalues (the first among equals).
+    """
     q0 = restrict(sampler.bc, u, controls)
-    lo, hi = targets[0], targets[-1]
-    d0 = float(controls["delta"])
+    start = float(controls[parameter])
     columns, lines, seeds = [], [], {}
-    for direction, end in (("up", hi), ("down", lo)):
-        if end == d0 or (end - d0) * (1 if direction == "up" else -1) < 0:
+    for end in ends:
+        if end == start:
             continue
-        branch, problem = sampler.sweep("delta", controls, q0, end, targets)
-        columns.append(sampler.record(branch, problem, index, targets))
-        lines.append({"direction": direction, **sampler.line_summary(branch, problem)})
-        for p in branch.points("target"):
+        branch, problem = sampler.sweep(parameter, controls, q0, end, targets)
+        rec = sampler.record(branch, problem, index, targets)
+        if columns and len(columns[0]["w"]):  # the start state is already the first sample
+            rec = {k: v[1:] for k, v in rec.items()}
+        columns.append(rec)
+        lines.append({"direction": "up" if end > start else "down", "samples": int(len(rec["w"])),
+                      **sampler.line_summary(branch, problem)})
+        for p in branch.points("target") if keep_seeds else ():
             k = int(np.argmin(np.abs(targets - p.lam)))
             n = int(branch.n_negative[p.index])
             rank = n if n >= 0 else 10**6
             if k not in seeds or rank < seeds[k][0]:
                 seeds[k] = (rank, n, problem.displacement(p.x, p.lam))
-    keys = sorted(seeds)
-    return {"columns": _concat(columns), "lines": lines,
-            "seed_index": np.array(keys, dtype=np.int64),
-            "seed_n_negative": np.array([seeds[k][1] for k in keys], dtype=np.int64),
-            "seed_u": np.array([seeds[k][2] for k in keys]).reshape(len(keys), -1)}
-
-
-def _gamma_line(sampler: _Sampler, index: int, controls: dict, u: np.ndarray, both_ways: bool) -> dict:
-    """Task: gamma lines at fixed (eps, delta) from gamma = 0."""
-    grid = sampler.options.gamma_grid * sampler.H
-    targets = np.concatenate([-grid[:0:-1], grid]) if both_ways else grid
-    q0 = restrict(sampler.bc, u, controls)
-    columns, lines = [], []
-    for direction, end in (("up", grid[-1]), ("down", -grid[-1]))[:2 if both_ways else 1]:
-        branch, problem = sampler.sweep("u_s", controls, q0, end, targets)
-        rec = sampler.record(branch, problem, index, targets)
-        if direction == "down":  # gamma = 0 is already in the up line
-            rec = {k: v[1:] for k, v in rec.items()}
-        columns.append(rec)
-        lines.append({"direction": direction, **sampler.line_summary(branch, problem)})
-    return {"columns": _concat(columns), "lines": lines}
+    result = {"columns": _concat(columns), "lines": lines}
+    if keep_seeds:
+        keys = sorted(seeds)
+        result.update(seed_index=np.array(keys, dtype=np.int64),
+                      seed_n_negative=np.array([seeds[k][1] for k in keys], dtype=np.int64),
+                      seed_u=np.array([seeds[k][2] for k in keys]).reshape(len(keys), -1))
+    return result
 
 
 def _concat(columns: list[dict]) -> dict[str, np.ndarray]:
@@ -317,10 +330,18 @@ def _init_worker(spec: ModelSpec, design: Design, options: SamplingOptions) -> N
 
 
 def _run_task(kind: str, index: int, controls: dict, u: np.ndarray, both_ways: bool) -> tuple[str, int, dict, float]:
+    """kind "gamma": gamma lines from a spine state (seeds kept); "delta": delta lines from a gamma seed."""
     t0 = time.perf_counter()
     sampler = _WORKER["sampler"]
-    result = (_delta_line(sampler, index, controls, u) if kind == "delta"
-              else _gamma_line(sampler, index, controls, u, both_ways))
+    o = sampler.options
+    if kind == "gamma":
+        targets = _signed_gamma_grid(o, both_ways) * sampler.H
+        ends = (targets[-1], targets[0]) if both_ways else (targets[-1],)
+        result = _line_task(sampler, index, "u_s", controls, u, ends, targets, keep_seeds=True)
+    else:
+        targets = o.delta_bar_grid * sampler.two_r
+        result = _line_task(sampler, index, "delta", controls, u, (targets[-1], targets[0]), targets,
+                            keep_seeds=False)
     return kind, index, result, time.perf_counter() - t0
 
 
@@ -386,28 +407,37 @@ def sample(spec: ModelSpec, design: Design, options: SamplingOptions, folder: st
     sampler = _Sampler(spec, design, options)
     symmetric = sampler.symmetric
     plan = {"model": sampler.model.describe(), "design": design.describe(), "sampling": options.plan(),
-            "mirror_symmetric": symmetric, "bc": "bonded; u_a, u_s, delta (spread opening) controlled"}
+            "mirror_symmetric": symmetric, "bc": "bonded; u_a, u_s, delta (spread opening) controlled",
+            "route": "spine (free opening), then gamma lines, then delta lines"}
     _check_plan(folder, plan)
     log(f"sampling {design.name}: {sampler.model.mesh.n_dofs} DOFs, grid {options.n_eps} eps x "
         f"{options.n_delta} delta x {options.n_gamma} gamma ({'gamma >= 0, mirror-symmetric' if symmetric else 'both signs'}),"
         f" {options.workers} worker(s), folder {folder}")
 
     seeds = spine(sampler, log)
-    delta_tasks = [("delta", i, c, u, False) for i, (c, u) in enumerate(seeds)]
-    delta_results = _run_stage("delta lines", delta_tasks, folder, spec, design, options, log)
-
-    gamma_tasks = []
-    for i, (controls, _) in enumerate(seeds):
-        res = delta_results[i]
-        for k, n_neg, u in zip(res["seed_index"], res["seed_n_negative"], res["seed_u"]):
-            c = {**controls, "delta": float(options.delta_bar_grid[k] * sampler.two_r)}
-            gamma_tasks.append(("gamma", i * options.n_delta + int(k), c, u, not symmetric))
+    both_ways = not symmetric
+    gamma_tasks = [("gamma", i, c, u, both_ways) for i, (c, u) in enumerate(seeds)]
     gamma_results = _run_stage("gamma lines", gamma_tasks, folder, spec, design, options, log)
 
-    results = [r[i] for r in (delta_results, gamma_results) for i in sorted(r)]  # run-order independent
+    gammas = _signed_gamma_grid(options, both_ways)
+    delta_tasks = []
+    for i, (controls, _) in enumerate(seeds):
+        res = gamma_results[i]
+        for j, u in zip(res["seed_index"], res["seed_u"]):
+            c = {**controls, "u_s": float(gammas[j] * sampler.H)}
+            delta_tasks.append(("delta", i * gammas.size + int(j), c, u, both_ways))
+    delta_results = _run_stage("delta lines", delta_tasks, folder, spec, design, options, log)
+
+    results = [r[i] for r in (gamma_results, delta_results) for i in sorted(r)]  # run-order independent
     cols = _concat([r["columns"] for r in results])
-    diagnostics = _diagnostics(delta_results, gamma_results, cols)
-    log(f"sampling done: {len(cols['w'])} samples ({int(cols['stable'].sum())} stable, "
+    on_path = np.concatenate([mask for masks in loading_sheet(gamma_results, delta_results, gammas.size)
+                              for _, mask in sorted(masks.items())])
+    diagnostics = _diagnostics(gamma_results, delta_results, cols)
+    off_sheet = cols["stable"] & ~on_path
+    diagnostics["stable_samples_off_the_loading_sheet"] = int(off_sheet.sum())
+    cols = {k: v[~off_sheet] for k, v in cols.items()}
+    log(f"sampling done: {len(cols['w'])} samples ({int(cols['stable'].sum())} stable on the loading sheet, "
+        f"{diagnostics['stable_samples_off_the_loading_sheet']} stable ones of other sheets dropped, "
         f"{int(cols['on_grid'].sum())} on the grid) in {time.perf_counter() - t_start:.1f} s this run")
     metadata = {**plan, "diagnostics": diagnostics}
     return ForceSamples(cols["eps"], cols["gamma"], cols["delta_bar"], cols["w"], cols["grad"],
@@ -477,23 +507,85 @@ def _run_stage(name: str, tasks: list, folder: Path, spec, design, options, log:
     return results
 
 
-def _diagnostics(delta_results: dict, gamma_results: dict, cols: dict) -> dict:
-    everything = (*delta_results.values(), *gamma_results.values())
+def _diagnostics(seed_results: dict, line_results: dict, cols: dict) -> dict:
+    everything = (*seed_results.values(), *line_results.values())
     lines = [ln for r in everything for ln in r["lines"]]
     seconds = float(sum(r["seconds"] for r in everything))
     mism = [ln["work_energy_rel_mismatch"] for ln in lines if ln["work_energy_rel_mismatch"] is not None]
     folded = [ln for ln in lines if ln["folds"] > 0]
-    unstable_seeds = sum(int(np.sum(r["seed_n_negative"] != 0)) for r in delta_results.values())
+    unstable_seeds = sum(int(np.sum(r["seed_n_negative"] != 0)) for r in seed_results.values())
     stops = {}
     for ln in lines:
         stops[ln["stop"]] = stops.get(ln["stop"], 0) + 1
     return {"n_lines": len(lines), "n_samples": int(len(cols["w"])), "n_stable": int(cols["stable"].sum()),
             "n_on_grid": int(cols["on_grid"].sum()), "lines_with_folds": len(folded),
             "lines_with_stability_changes": sum(1 for ln in lines if ln["stability_changes"] > 0),
-            "unstable_gamma_line_seeds": unstable_seeds,
+            "unstable_delta_line_seeds": unstable_seeds,
             "work_energy_rel_mismatch_max": max(mism) if mism else None, "stop_reasons": stops,
             "task_seconds": seconds,
             "task_seconds_per_sample": seconds / max(len(cols["w"]), 1)}
+
+
+# --------------------------------------------------------------------------- the loading sheet
+
+
+def loading_path(values: np.ndarray, stable: np.ndarray, increasing: bool) -> np.ndarray:
+    """Which points of one swept line a quasi-static monotone sweep would visit.
+
+    values: the swept control along the line, in continuation order; stable:
+    the stability flags. A point is on the loading path if it is stable and
+    its control is beyond every earlier point on the path (in the sweep's
+    direction): where the line folds and comes back on another stable sheet,
+    the states it passes again at controls already swept are the ones a slowly
+    loaded lattice never reaches (it snapped past them), so they are not
+    samples of the reduced potential it feels.
+    """
+    values = np.asarray(values, dtype=float)
+    sign = 1.0 if increasing else -1.0
+    keep = np.zeros(values.size, dtype=bool)
+    reached = -np.inf
+    for i, (v, ok) in enumerate(zip(sign * values, np.asarray(stable, dtype=bool))):
+        if ok and v > reached:
+            keep[i], reached = True, v
+    return keep
+
+
+def _task_loading_path(kind: str, result: dict) -> np.ndarray:
+    """`loading_path` of each line of one task (lines stored in order, first up, then down)."""
+    cols = result["columns"]
+    axis = "gamma" if kind == "gamma" else "delta_bar"
+    keep = np.zeros(len(cols["w"]), dtype=bool)
+    start = 0
+    for line in result["lines"]:
+        part = slice(start, start + line["samples"])
+        keep[part] = loading_path(cols[axis][part], cols["stable"][part], line["direction"] == "up")
+        start = part.stop
+    return keep
+
+
+def loading_sheet(gamma_results: dict, delta_results: dict, n_gamma_signed: int) -> tuple[dict, dict]:
+    """Masks (per task index) of the samples on the loading sheet of the spine.
+
+    Gamma lines keep their loading paths (`loading_path`); a delta line keeps
+    its loading paths only if its seed, its first sample, is a sample on the
+    loading path of its gamma line (a seed of another sheet, or an unstable
+    one, starts the whole line off the sheet).
+    """
+    gamma_masks = {i: _task_loading_path("gamma", r) for i, r in gamma_results.items()}
+    delta_masks = {}
+    for index, r in delta_results.items():
+        cols = r["columns"]
+        keep = _task_loading_path("delta", r)
+        parent = gamma_results.get(index // n_gamma_signed)
+        if parent is None or not len(cols["w"]):
+            delta_masks[index] = np.zeros_like(keep)
+            continue
+        g = parent["columns"]
+        seed = gamma_masks[index // n_gamma_signed] \
+            & np.isclose(g["gamma"], cols["gamma"][0], rtol=0.0, atol=1e-12) \
+            & np.isclose(g["w"], cols["w"][0], rtol=1e-9, atol=1e-15)
+        delta_masks[index] = keep if seed.any() else np.zeros_like(keep)
+    return gamma_masks, delta_masks
 
 
 # --------------------------------------------------------------------------- sheet checks
@@ -541,13 +633,16 @@ def branch_checks(spec: ModelSpec, design: Design, options: SamplingOptions, eps
             continue
         controls, u0 = seeds[key]
         x = restrict(sampler.bc, u0, controls)
-        b, p = sampler.sweep("delta", controls, x, target["delta"], ())
-        controls = {**controls, "delta": target["delta"]}
-        x, reached = b.x[-1], b.lam[-1] == target["delta"]
-        if reached and target["u_s"] != 0.0:
-            b, p = sampler.sweep("u_s", controls, x, target["u_s"], ())
-            x, reached = b.x[-1], b.lam[-1] == target["u_s"]
-        u = p.displacement(x, b.lam[-1])
+        reached, p, lam = True, None, 0.0
+        for parameter in ("u_s", "delta"):  # the grid's route
+            if not reached or target[parameter] == controls[parameter]:
+                continue
+            b, p = sampler.sweep(parameter, controls, x, target[parameter], ())
+            x, lam, reached = b.x[-1], b.lam[-1], b.lam[-1] == target[parameter]
+            controls = {**controls, parameter: target[parameter]}
+        if p is None:
+            p, lam = sampler.problem("delta", controls), controls["delta"]
+        u = p.displacement(x, lam)
         rel = float(np.linalg.norm(u - u_t) / np.linalg.norm(u_t))
         rec = {"state": name, "eps": target["u_a"] / H, "gamma": target["u_s"] / H,
                "delta_bar": target["delta"] / two_r, "n_negative_all_controlled": n_negative(dst, q_t, lam_t),

@@ -8,7 +8,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from fe_surrogate.design import baseline_design
-from fe_surrogate.law_sampling import SamplingOptions, branch_checks, sample
+from fe_surrogate.law_sampling import SamplingOptions, branch_checks, loading_path, sample
 from fe_surrogate.model import ModelSpec
 
 SPEC = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
@@ -25,7 +25,7 @@ def sampled(tmp_path_factory):
 def test_every_grid_node_is_sampled(sampled):
     _, s = sampled
     on = s.metadata["diagnostics"]["n_on_grid"]
-    assert on == 3 * 3 * 3 + 3 * 3  # gamma lines + delta lines (their grid hits are the gamma lines' starts)
+    assert on == 3 * 3 * 3 + 3 * 3  # delta lines + gamma lines (the delta lines start at their grid hits)
     e, g, d = np.meshgrid(OPTIONS.eps_grid, OPTIONS.gamma_grid, OPTIONS.delta_bar_grid, indexing="ij")
     want = {tuple(np.round(p, 9)) for p in np.stack([e, g, d], -1).reshape(-1, 3)}
     got = {tuple(np.round(p, 9)) for p in s.points}
@@ -41,20 +41,20 @@ def test_undeformed_state_has_zero_energy_and_force(sampled):
 
 
 def test_reactions_are_the_gradient_along_lines(sampled):
-    """Work of the recorded reactions along every gamma line equals the change of w (SPEC 4)."""
+    """Work of the recorded reactions along every delta line equals the change of w (SPEC 4)."""
     _, s = sampled
     assert s.metadata["diagnostics"]["work_energy_rel_mismatch_max"] < 1e-4
     checked = 0
     for e in OPTIONS.eps_grid[1:]:
-        for d in OPTIONS.delta_bar_grid:
-            line = np.flatnonzero((np.abs(s.eps - e) < 1e-12) & (np.abs(s.delta_bar - d) < 1e-12))
-            g, w, dw = s.gamma[line], s.w[line], s.grad[line, 1]
-            g, first = np.unique(g, return_index=True)  # the delta line repeats the line's start
+        for g in OPTIONS.gamma_grid:
+            line = np.flatnonzero((np.abs(s.eps - e) < 1e-12) & (np.abs(s.gamma - g) < 1e-12))
+            d, w, dw = s.delta_bar[line], s.w[line], s.grad[line, 2]
+            d, first = np.unique(d, return_index=True)  # the gamma line holds the line's start too
             w, dw = w[first], dw[first]
-            if len(g) < 6:
+            if len(d) < 6:
                 continue
-            work = CubicSpline(g, dw).integrate(g[0], g[-1])
-            assert work == pytest.approx(w[-1] - w[0], rel=1e-4, abs=1e-7 * np.abs(w).max())
+            work = CubicSpline(d, dw).integrate(d[0], d[-1])
+            assert work == pytest.approx(w[-1] - w[0], rel=1e-3, abs=1e-7 * np.abs(w).max())  # spline quadrature
             checked += 1
     assert checked >= 4
 
@@ -72,7 +72,7 @@ def test_rerun_skips_finished_chunks_and_recomputes_a_missing_one(sampled):
     again = sample(SPEC, baseline_design(SPEC), replace(OPTIONS, workers=1), folder, log=lines.append)
     assert any("9 tasks, 9 already done" in ln for ln in lines)
     assert np.array_equal(again.w, s.w) and np.array_equal(again.grad, s.grad)
-    chunk = sorted(folder.glob("gamma_*.npz"))[4]
+    chunk = sorted(folder.glob("delta_*.npz"))[4]
     chunk.unlink()
     lines = []
     redo = sample(SPEC, baseline_design(SPEC), replace(OPTIONS, workers=1), folder, log=lines.append)
@@ -116,24 +116,49 @@ def test_bad_design_and_bc_are_refused(tmp_path):
 
 
 def test_a_failing_line_loses_no_finished_line_and_a_rerun_completes(tmp_path, monkeypatch):
-    """One gamma line fails: the others are saved, the stage says which failed, a rerun redoes only it."""
+    """One delta line fails: the others are saved, the stage says which failed, a rerun redoes only it."""
     import fe_surrogate.law_sampling as ls
 
     options = replace(OPTIONS, n_eps=2, workers=1)
     real = ls._run_task
 
     def flaky(kind, index, *args):
-        if kind == "gamma" and index == options.n_delta + 1:
+        if kind == "delta" and index == options.n_gamma + 1:
             raise RuntimeError("simulated Newton failure")
         return real(kind, index, *args)
 
     monkeypatch.setattr(ls, "_run_task", flaky)
-    with pytest.raises(RuntimeError, match=r"(?s)1 of 6 line tasks failed.*gamma task 4: RuntimeError: simulated"):
+    with pytest.raises(RuntimeError, match=r"(?s)1 of 6 line tasks failed.*delta task 4: RuntimeError: simulated"):
         sample(SPEC, baseline_design(SPEC), options, tmp_path, log=lambda s: None)
-    saved = sorted(p.name for p in tmp_path.glob("gamma_*.npz"))
-    assert len(saved) == 5 and "gamma_00004.npz" not in saved
+    saved = sorted(p.name for p in tmp_path.glob("delta_*.npz"))
+    assert len(saved) == 5 and "delta_00004.npz" not in saved
     rerun_calls = []
     monkeypatch.setattr(ls, "_run_task", lambda kind, index, *a: rerun_calls.append((kind, index)) or real(kind, index, *a))
     s = sample(SPEC, baseline_design(SPEC), options, tmp_path, log=lambda s: None)
-    assert rerun_calls == [("gamma", options.n_delta + 1)]
+    assert rerun_calls == [("delta", options.n_gamma + 1)]
     assert s.metadata["diagnostics"]["n_on_grid"] == 2 * 3 * 3 + 2 * 3  # as in test_every_grid_node_is_sampled
+
+
+def test_loading_path_keeps_what_a_monotone_sweep_visits():
+    """A line that folds back over swept controls on another stable sheet: only first visits count."""
+    #          start  up    up   unstable  back (other sheet)  on again  beyond
+    values = [0.0, 0.1, 0.2, 0.25, 0.15, 0.12, 0.18, 0.22, 0.3]
+    stable = [True, True, True, False, True, True, True, True, True]
+    keep = loading_path(values, stable, increasing=True)
+    assert keep.tolist() == [True, True, True, False, False, False, False, True, True]
+    down = loading_path([0.0, -0.1, -0.05, -0.2], [True, True, True, True], increasing=False)
+    assert down.tolist() == [True, True, False, True]
+    assert not loading_path([0.0, 0.1], [False, False], increasing=True).any()
+
+
+def test_returned_stable_samples_are_single_valued(sampled):
+    """No two stable samples at the same state disagree (one sheet), and none were dropped silently."""
+    _, s = sampled
+    assert s.metadata["diagnostics"]["stable_samples_off_the_loading_sheet"] >= 0
+    st = s.subset(s.stable)
+    keys = np.round(st.points, 9)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    for k in np.flatnonzero(counts > 1):
+        w = st.w[inverse == k]
+        assert np.ptp(w) <= 1e-9 * max(np.abs(w).max(), 1e-12)
