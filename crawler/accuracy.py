@@ -11,10 +11,10 @@ that step and reporting the change). Per run:
 * energy: positive actuation work over the cycle, pads and central bellow,
   from the in-step energy ledger (J), and its drive part (the central
   bellow alone: the pads' part, ~1% of it, comes from the landing transients
-  and converges more slowly, roughly like h^(1/2)). The ledger books one step per call
-  whose time advanced by exactly h; RK4 evaluates the passive force at
-  intermediate stage times, which restarts it, so RK4 rows have no energy
-  (NaN) and are marked as such;
+  and converges more slowly, roughly like h^(1/2)). The ledger books Euler
+  and implicit steps and, with the RK4 stage weights, RK4 steps
+  (crawler.ledger); a run whose ledger did not book every step has no energy
+  (NaN, noted);
 * wall time of the cycle (s, `mj_step` in chunks of one control period, no
   Python per substep) and its ratio to the reference run's.
 
@@ -40,8 +40,6 @@ from crawler.law import LatticeLaw
 from crawler.params import SceneParams
 from crawler.scene import CrawlerScene
 from crawler.stability import INTEGRATORS
-
-_NO_LEDGER = "RK4"  # integrators whose intermediate stages restart the ledger
 
 
 def _positive(value) -> bool:
@@ -105,7 +103,7 @@ class CycleRun:
     Attributes:
         timestep: h (s); integrator: MuJoCo integrator name.
         stride: fixtures' mean x displacement over the cycle (m); NaN if rejected.
-        energy: positive actuation work over the cycle (J); NaN without ledger or if rejected.
+        energy: positive actuation work over the cycle (J); NaN if the ledger missed steps or if rejected.
         drive_energy: the central bellow's part of it (J).
         wall: wall-clock time of the cycle (s); NaN if rejected.
         note: why the run is rejected or has no energy ("" otherwise).
@@ -142,7 +140,7 @@ class AccuracyResult:
     rows: tuple[AccuracyRow, ...]
 
     def as_dict(self) -> dict:
-        """Plain data for JSON: NaN (rejected runs, RK4 energies) becomes None."""
+        """Plain data for JSON: NaN (rejected runs, missing energies) becomes None."""
 
         def clean(value):
             if isinstance(value, dict):
@@ -200,7 +198,7 @@ def run_cycle(scene: CrawlerScene, integrator: str, options: AccuracyOptions) ->
                         f"{bool(np.isfinite(data.qpos).all())}")
     stride = float(np.mean(data.qpos[glides])) - start
     ledger = scene.ledger(data)
-    if integrator == _NO_LEDGER or ledger.steps != len(commands) * per_update:
+    if ledger.steps != len(commands) * per_update:
         return CycleRun(h, integrator, stride, math.nan, math.nan, wall, f"no energy: ledger booked {ledger.steps:.0f} of "
                         f"{len(commands) * per_update} steps")
     return CycleRun(h, integrator, stride, ledger.actuation_work_positive, ledger.drive_work_positive, wall)

@@ -7,10 +7,11 @@ GIL at every `mj_passive`, so `mj_step(m, d, nstep)` and `mujoco.rollout`
 threads apply the lattice without a Python round trip. Per call it
 
 1. finds the model in a registry (models not registered are left untouched),
-2. books the work done over the step that led to this state into
-   `d->userdata` (crawler.ledger), and
+2. adds the previous force evaluation's forces to the current step's sums
+   and, when a step ended, books its works into `d->userdata`
+   (crawler.ledger; Euler, implicit and RK4 steps, `make_core`), and
 3. adds the lattice's generalized force (crawler.coupling) to
-   `d->qfrc_passive` and remembers it for the next step's ledger entry.
+   `d->qfrc_passive` and remembers it for the next call.
 
 Reading mjData from compiled code: the cfunc gets a raw `mjData*`. The byte
 offsets of the fields it needs are found once per process by matching the
@@ -52,6 +53,14 @@ from crawler.ledger import (
     ROLE_NONE,
     ROLE_NORMAL,
     ROLE_TANGENTIAL,
+    RK4_WEIGHTS,
+    STEP_ACTUATOR,
+    STEP_BIAS,
+    STEP_CONSTRAINT,
+    STEP_ELASTIC,
+    STEP_JOINT_DAMPING,
+    STEP_LATTICE_DAMPING,
+    STEP_ROWS,
     USERDATA,
     USERDATA_SIZE,
 )
@@ -196,30 +205,100 @@ def make_core(kernel):
 
     core(c, ud, time, qpos, qvel, actuator_force, qfrc_constraint, qfrc_bias, qfrc_out):
     c is a CONSTANTS row, ud a USERDATA vector; adds the lattice force to qfrc_out.
-    The ledger books a step when time advanced by exactly one time step since
-    the last call, does nothing more for a repeated call at the same time
-    (e.g. mj_forward), and restarts (clears its accumulators) on any other jump.
+
+    Every call is one force evaluation. MuJoCo computes actuator_force,
+    qfrc_constraint and qfrc_bias after mj_passive, so at a call they still hold
+    the previous evaluation's values: a call adds the previous evaluation's
+    forces, weighted, to the current step's force sums (crawler.ledger), after
+    telling from the time advanced since it (h the time step) what it was:
+
+    * h after a step's first evaluation: an Euler or implicit step ended
+      (weight 1, joint damping -D v at the new state); the step is booked;
+    * h/2 after the 1st or 3rd, 0 after the 2nd evaluation: RK4 stages 2, 4, 3
+      (weights RK4_WEIGHTS, joint damping explicit at each stage);
+    * 0 after the 4th: the RK4 step ended (this is the next step's first
+      evaluation, at the time of stage 4); it is booked;
+    * 0 after a step's first evaluation: the same state evaluated again
+      (mj_forward, the ledger reader): nothing is booked;
+    * anything else (first call, reset, time jump): the ledger restarts,
+      clearing its accumulators.
     """
     c_nv, c_nu, c_h, c_e = CONSTANTS["nv"], CONSTANTS["nu"], CONSTANTS["timestep"], CONSTANTS["energy_scale"]
     c_r0, c_a, c_damp, c_mass = CONSTANTS["offset"], CONSTANTS["jacobian"], CONSTANTS["damping"], CONSTANTS["mass"]
     c_dd, c_role, c_adof, c_gear = (CONSTANTS[k] for k in ("dof_damping", "dof_role", "actuator_dof", "actuator_gear"))
     u = USERDATA
-    u_status, u_tprev, u_out_now, u_w, u_ke = u["status"], u["time_prev"], u["outside_now"], u["elastic_energy"], u["kinetic_energy"]
-    u_w0, u_ke0, u_steps, u_out, u_nonfin = (
-        u["elastic_energy_start"],
-        u["kinetic_energy_start"],
-        u["steps"],
-        u["outside_evaluations"],
-        u["nonfinite_evaluations"],
-    )
+    u_status, u_tprev, u_stage, u_out_now = u["status"], u["time_prev"], u["stage"], u["outside_now"]
+    u_w, u_ke, u_w0, u_ke0 = u["elastic_energy"], u["kinetic_energy"], u["elastic_energy_start"], u["kinetic_energy_start"]
+    u_steps, u_out, u_nonfin = u["steps"], u["outside_evaluations"], u["nonfinite_evaluations"]
     # the work accumulators, in the ledger's order (after steps and the two evaluation counts)
     u_el, u_ld, u_jd, u_fr, u_nrm, u_grav, u_oth = (u[k] for k in ACCUMULATORS[3:])
-    u_apos, u_anet, u_qprev, u_fel, u_fld, u_scr = (
-        u[k] for k in ("actuator_work_positive", "actuator_work_net", "qpos_prev", "force_elastic_prev", "force_damping_prev", "scratch")
+    u_apos, u_anet, u_v0, u_vprev, u_fel, u_fld, u_scr = (
+        u[k]
+        for k in (
+            "actuator_work_positive",
+            "actuator_work_net",
+            "qvel_start",
+            "qvel_prev",
+            "force_elastic_prev",
+            "force_damping_prev",
+            "scratch",
+        )
     )
+    s_el, s_ld, s_jd, s_con, s_bias, s_act = (
+        u["step_force"] + row * NV_MAX
+        for row in (STEP_ELASTIC, STEP_LATTICE_DAMPING, STEP_JOINT_DAMPING, STEP_CONSTRAINT, STEP_BIAS, STEP_ACTUATOR)
+    )
+    s_start, s_stop = u["step_force"], u["step_force"] + STEP_ROWS * NV_MAX
     acc_start, acc_stop = ACCUMULATOR_SLICE
     nvm = NV_MAX
     tangential, normal = ROLE_TANGENTIAL, ROLE_NORMAL
+    rk4 = np.array(RK4_WEIGHTS)
+
+    @numba.njit
+    def accumulate(c, ud, weight, damping_velocity, actuator_force, qfrc_constraint, qfrc_bias, nv, nu):
+        """Add `weight` x the previous evaluation's forces (N) to the step's sums; joint damping at `damping_velocity`."""
+        for j in range(nv):
+            ud[s_el + j] += weight * ud[u_fel + j]
+            ud[s_ld + j] += weight * ud[u_fld + j]
+            ud[s_jd + j] -= weight * c[c_dd + j] * damping_velocity[j]
+            ud[s_con + j] += weight * qfrc_constraint[j]
+            ud[s_bias + j] -= weight * qfrc_bias[j]
+        for i in range(nu):
+            ud[s_act + i] += weight * actuator_force[i] * c[c_gear + i]
+
+    @numba.njit
+    def book(c, ud, qvel, nv, nu, h):
+        """Book the step's force sums over the displacement h (v_k + v_{k+1}) / 2 (J) and clear them."""
+        el = ld = jd = fr = nrm = grav = oth = 0.0
+        for j in range(nv):
+            dq = 0.5 * h * (ud[u_v0 + j] + qvel[j])
+            el += ud[s_el + j] * dq
+            ld += ud[s_ld + j] * dq
+            jd += ud[s_jd + j] * dq
+            grav += ud[s_bias + j] * dq
+            work = ud[s_con + j] * dq
+            role = c[c_role + j]
+            if role == tangential:
+                fr += work
+            elif role == normal:
+                nrm += work
+            else:
+                oth += work
+        ud[u_el] += el
+        ud[u_ld] += ld
+        ud[u_jd] += jd
+        ud[u_fr] += fr
+        ud[u_nrm] += nrm
+        ud[u_grav] += grav
+        ud[u_oth] += oth
+        for i in range(nu):
+            j = int(c[c_adof + i])
+            work = ud[s_act + i] * 0.5 * h * (ud[u_v0 + j] + qvel[j])
+            ud[u_apos + i] += max(work, 0.0)
+            ud[u_anet + i] += work
+        ud[u_steps] += 1.0
+        for k in range(s_start, s_stop):
+            ud[k] = 0.0
 
     @numba.njit
     def core(c, ud, time, qpos, qvel, actuator_force, qfrc_constraint, qfrc_bias, qfrc_out):
@@ -227,41 +306,30 @@ def make_core(kernel):
         nu = int(c[c_nu])
         h = c[c_h]
         running = ud[u_status] == 1.0
+        stage = int(ud[u_stage])
         dt = time - ud[u_tprev]
+        full, half, same = abs(dt - h) <= 1e-6 * h, abs(dt - 0.5 * h) <= 1e-6 * h, dt == 0.0
         restart = False
-        if running and abs(dt - h) <= 1e-6 * h:
-            el = ld = jd = fr = nrm = grav = oth = 0.0
-            for j in range(nv):
-                dq = qpos[j] - ud[u_qprev + j]
-                el += ud[u_fel + j] * dq
-                ld += ud[u_fld + j] * dq
-                jd -= c[c_dd + j] * qvel[j] * dq
-                grav -= qfrc_bias[j] * dq
-                work = qfrc_constraint[j] * dq
-                role = c[c_role + j]
-                if role == tangential:
-                    fr += work
-                elif role == normal:
-                    nrm += work
-                else:
-                    oth += work
-            ud[u_el] += el
-            ud[u_ld] += ld
-            ud[u_jd] += jd
-            ud[u_fr] += fr
-            ud[u_nrm] += nrm
-            ud[u_grav] += grav
-            ud[u_oth] += oth
-            for i in range(nu):
-                j = int(c[c_adof + i])
-                work = actuator_force[i] * c[c_gear + i] * (qpos[j] - ud[u_qprev + j])
-                ud[u_apos + i] += max(work, 0.0)
-                ud[u_anet + i] += work
-            ud[u_steps] += 1.0
-        elif not (running and dt == 0.0):
+        starts_step = True  # this evaluation is at a step's start state
+        if running and stage == 1 and full:
+            accumulate(c, ud, 1.0, qvel, actuator_force, qfrc_constraint, qfrc_bias, nv, nu)
+            book(c, ud, qvel, nv, nu, h)
+        elif running and ((half and (stage == 1 or stage == 3)) or (same and (stage == 2 or stage == 4))):
+            damping_velocity = ud[u_vprev : u_vprev + nv]
+            accumulate(c, ud, rk4[stage - 1], damping_velocity, actuator_force, qfrc_constraint, qfrc_bias, nv, nu)
+            if stage == 4:
+                book(c, ud, qvel, nv, nu, h)
+            else:
+                ud[u_stage] = stage + 1
+                starts_step = False
+        elif not (running and same and stage == 1):
             for k in range(acc_start, acc_stop):
                 ud[k] = 0.0
             restart = True
+        if starts_step:
+            ud[u_stage] = 1.0
+            for j in range(nv):
+                ud[u_v0 + j] = qvel[j]
 
         r0, r1, r2 = c[c_r0], c[c_r0 + 1], c[c_r0 + 2]
         v0 = v1 = v2 = 0.0
@@ -289,7 +357,7 @@ def make_core(kernel):
             qfrc_out[j] += fel + fld
             ud[u_fel + j] = fel
             ud[u_fld + j] = fld
-            ud[u_qprev + j] = qpos[j]
+            ud[u_vprev + j] = qvel[j]
             ke += 0.5 * c[c_mass + j] * qvel[j] * qvel[j]
         if finite:
             ud[u_w] = e * out[0]

@@ -8,13 +8,39 @@ Two flat float64 layouts:
   roles, actuator transmissions.
 * USERDATA: `mjData.userdata` of every scene, owned by the callback: the
   energy ledger accumulated inside the physics step, plus the state it needs
-  (previous positions and lattice forces). Being part of mjData it is per
+  (the current step's force sums, the last evaluation's velocity and lattice
+  forces). Being part of mjData it is per
   simulation, so rollout threads each keep their own.
 
-Ledger convention (exact for the Euler integrator with implicit joint
-damping): over a step from q_k to q_{k+1} = q_k + h v_{k+1}, a force f_k
-held during the step does work f_k . (q_{k+1} - q_k); joint damping acts as
--D v_{k+1}. Works are in J, positive when done on the robot.
+Ledger convention. Works are in J, positive when done on the robot. Over a
+physics step from state k (velocity v_k) to state k+1 (v_{k+1}), a force
+category X (lattice elastic, lattice damping, joint damping, contact and limit
+constraint, gravity, each actuator) is booked as
+
+    work_X = F_X . h (v_k + v_{k+1}) / 2,
+
+F_X the force the integrator applied over the step, h the time step:
+
+* Euler, implicit, implicitfast (one force evaluation per step, at state k):
+  F_X = the force at state k; MuJoCo treats joint damping implicitly, so
+  F_joint_damping = -D v_{k+1};
+* RK4 (evaluations at the four stage states s = 1..4, weights
+  b = (1/6, 1/3, 1/3, 1/6)): F_X = sum_s b_s F_X(stage s), joint damping
+  -D v_s explicit at each stage.
+
+Each integrator updates v_{k+1} = v_k + h M^-1 sum_X F_X (M the constant
+diagonal mass matrix), so sum_X work_X = 1/2 v_{k+1} M v_{k+1} - 1/2 v_k M v_k
+exactly: the kinetic energy closes to round-off, and `balance_error` is only
+the quadrature error of the elastic work against the change of W (O(h^2)).
+For Euler h (v_k + v_{k+1})/2 is the centred displacement (q_{k+1} - q_{k-1})/2
+(the force at q_k acts from the half step before to the half step after); the
+forward displacement q_{k+1} - q_k = h v_{k+1} would instead over-book each
+step by 1/2 (v_{k+1} - v_k) M (v_{k+1} - v_k), which stiff or ringing dofs (the
+compression servo, pads landing) turn into ~2% of the actuation work per cycle.
+The implicit integrators may also treat affine actuator velocity terms (the
+pad bellows' damping) implicitly, which the ledger (actuator force at state k)
+does not follow; on the test-law gait cycles this moves the balance by less
+than 1e-8 J.
 """
 
 from __future__ import annotations
@@ -30,6 +56,12 @@ NU_MAX = 4  # most actuators a crawler scene may have
 ROLE_NONE = 0.0  # no contact acts on it (delta)
 ROLE_TANGENTIAL = 1.0  # glides and the compression slide: contact friction
 ROLE_NORMAL = 2.0  # pad slides: contact normal force and stroke limits
+
+RK4_WEIGHTS = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)  # MuJoCo's RK4 tableau B, stages 1..4
+
+# rows of the per-step force sums (USERDATA "step_force"), each (NV_MAX,) by dof, in N
+STEP_ELASTIC, STEP_LATTICE_DAMPING, STEP_JOINT_DAMPING, STEP_CONSTRAINT, STEP_BIAS, STEP_ACTUATOR = range(6)
+STEP_ROWS = 6  # STEP_ACTUATOR holds actuator_force x gear per actuator (first nu entries)
 
 
 def _offsets(fields: tuple[tuple[str, int], ...]) -> tuple[dict[str, int], int]:
@@ -75,6 +107,7 @@ USERDATA, USERDATA_SIZE = _offsets(
     (
         ("status", 1),  # 0: not started, 1: running
         ("time_prev", 1),  # mjData.time at the last callback (s)
+        ("stage", 1),  # force evaluations so far in the current step (RK4: its stage 1..4)
         ("outside_now", 1),  # 1 if the last law evaluation was outside its domain
         ("elastic_energy", 1),  # W at the last callback's state (J)
         ("kinetic_energy", 1),  # KE at the last callback's state (J)
@@ -83,13 +116,15 @@ USERDATA, USERDATA_SIZE = _offsets(
         *((name, 1) for name in ACCUMULATORS),
         ("actuator_work_positive", NU_MAX),
         ("actuator_work_net", NU_MAX),
-        ("qpos_prev", NV_MAX),
-        ("force_elastic_prev", NV_MAX),
-        ("force_damping_prev", NV_MAX),
+        ("step_force", STEP_ROWS * NV_MAX),  # weighted force sums of the current step, rows STEP_* (N)
+        ("qvel_start", NV_MAX),  # v_k at the current step's start state (m/s)
+        ("qvel_prev", NV_MAX),  # velocity at the last evaluation (m/s)
+        ("force_elastic_prev", NV_MAX),  # lattice elastic force at the last evaluation (N)
+        ("force_damping_prev", NV_MAX),  # lattice damping force at the last evaluation (N)
         ("scratch", 4),  # kernel output (w, dw/deps, dw/dgamma, dw/ddbar)
     )
 )
-ACCUMULATOR_SLICE = (USERDATA[ACCUMULATORS[0]], USERDATA["qpos_prev"])  # [start, stop) cleared on restart
+ACCUMULATOR_SLICE = (USERDATA[ACCUMULATORS[0]], USERDATA["qvel_start"])  # [start, stop) cleared on restart
 
 
 @dataclass(frozen=True)
@@ -109,8 +144,8 @@ class EnergyLedger:
         work_joint_damping: glide and pad slide damping (J, <= 0).
         work_lattice_damping: lattice viscous damping (J, <= 0).
         work_gravity: gravity on the pads (J).
-        work_lattice_elastic: -sum grad W . dq, minus the elastic energy change
-            up to the time-discretisation error (J).
+        work_lattice_elastic: -grad W booked as above, minus the elastic energy change
+            up to the quadrature error (J).
         work_other_constraint: constraint work on dofs without a contact role (J, 0).
         elastic_energy, elastic_energy_start: lattice strain energy W now and at the start (J).
         kinetic_energy, kinetic_energy_start: kinetic energy now and at the start (J).
@@ -211,8 +246,8 @@ class EnergyLedger:
         """External work minus the change of elastic and kinetic energy (J).
 
         External work: actuators, friction, normal forces, damping, gravity and
-        other constraints. Zero for an exact integrator; for Euler it is the
-        time-discretisation error.
+        other constraints. The kinetic part closes exactly (module docstring),
+        so it is the quadrature error of the elastic work, O(h^2).
         """
         external = (
             self.actuation_work_net

@@ -313,8 +313,9 @@ class SceneParams:
         gait: "local" (active nudging: pads and the central bellow) or "global"
             (pads and the compression drive; the central bellow is absent).
         timestep: physics time step (s).
-        integrator: "Euler" (default; the energy ledger is exact for it) or
-            "implicitfast".
+        integrator: "Euler" (default) or "implicitfast" (the energy ledger
+            books each step's forces against the centred displacement
+            h (v_k + v_k+1) / 2, so it closes for both; see crawler.ledger).
         contact_time_constant: solref time constant of the pad-worktop contact
             (s), at least twice the time step.
         contact_impedance: solimp impedance of the pad-worktop contact, in (0, 1);

@@ -13,7 +13,7 @@ The time step and integrator are changed on the compiled model directly
 (SceneParams rejects time steps above its contact and pad-bellow limits, which
 is what is measured here); MuJoCo clamps the contact time constant to at least
 2 h by itself. The lattice forces are unaffected; the energy ledger is not
-booked for a changed time step (it restarts every step) and is not used.
+used here.
 """
 
 from __future__ import annotations

@@ -6,8 +6,9 @@ import math
 
 import pytest
 
-from crawler.accuracy import AccuracyOptions, accuracy_table, table
+from crawler.accuracy import AccuracyOptions, accuracy_table, run_cycle, table
 from crawler.params import SceneParams
+from crawler.scene import CrawlerScene
 from crawler.testing import AnalyticTestLaw
 from envs import lease
 
@@ -37,6 +38,18 @@ def test_table_lists_every_run(euler_result):
     lines = table(euler_result).splitlines()
     assert len(lines) == 4 + len(euler_result.rows)
     assert [line.split()[:2] for line in lines[4:]] == [["0.25", "Euler"], ["1", "Euler"], ["2", "Euler"]]
+
+
+def test_rk4_runs_have_ledger_energies_close_to_euler():
+    """RK4 steps are booked with its stage weights: energies like Euler's at 1 ms (measured: drive 6e-4
+    apart, total 4e-3, Euler's pad landing work being the slow part to converge)."""
+    options = AccuracyOptions(**SHORT)
+    with lease.suspended():
+        scene = CrawlerScene(SceneParams(), LAW)
+        euler, rk4 = (run_cycle(scene, name, options) for name in ("Euler", "RK4"))
+    assert euler.note == rk4.note == ""
+    assert rk4.energy == pytest.approx(euler.energy, rel=1e-2)
+    assert rk4.drive_energy == pytest.approx(euler.drive_energy, rel=2e-3)
 
 
 def test_a_time_step_the_scene_rejects_is_a_rejected_row():

@@ -1,5 +1,7 @@
 """The in-step energy ledger: each term against an independent per-step sum, and the
-energy balance over a scripted switch cycle at the default time step."""
+energy balance over a scripted switch cycle at the default time step, for Euler and RK4."""
+
+from contextlib import contextmanager
 
 import mujoco
 import numpy as np
@@ -18,6 +20,17 @@ def scene():
     return CrawlerScene(SceneParams(), LAW.lattice_law())
 
 
+@contextmanager
+def integrator(scene, name):
+    """The scene's model switched to MuJoCo integrator `name` for the block."""
+    saved = scene.model.opt.integrator
+    scene.model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{name.upper()}")
+    try:
+        yield
+    finally:
+        scene.model.opt.integrator = saved
+
+
 @pytest.fixture(scope="module")
 def cycle(scene):
     start = scene.make_data().ctrl.copy()
@@ -25,8 +38,9 @@ def cycle(scene):
 
 
 def test_ledger_terms_equal_independent_per_step_sums(scene, cycle):
-    """Work = force held during the step x displacement over the step, summed in Python."""
+    """Euler: work = force held during the step x h (v_k + v_{k+1}) / 2, summed in Python."""
     model, data = scene.model, scene.make_data()
+    h = model.opt.timestep
     dof = {name: index.dof for name, index in scene.joints.items()}
     act_dof = [dof[model.joint(model.actuator_trnid[i, 0]).name] for i in range(model.nu)]
     positive, net = np.zeros(model.nu), np.zeros(model.nu)
@@ -36,9 +50,9 @@ def test_ledger_terms_equal_independent_per_step_sums(scene, cycle):
     with scene.lattice():
         for ctrl in cycle[:8000]:
             data.ctrl[:] = ctrl
-            before = data.qpos.copy()
+            before = data.qvel.copy()
             mujoco.mj_step(model, data)
-            dq = data.qpos - before
+            dq = 0.5 * h * (before + data.qvel)
             work = data.actuator_force * dq[act_dof]
             positive += np.maximum(work, 0.0)
             net += work
@@ -56,15 +70,17 @@ def test_ledger_terms_equal_independent_per_step_sums(scene, cycle):
     assert ledger.actuator("bellow")[0] > 1e-3  # the push did work (J)
 
 
-def test_energy_balance_closes_over_a_switch_cycle(scene, cycle):
+@pytest.mark.parametrize("name", ["Euler", "RK4"])
+def test_energy_balance_closes_over_a_switch_cycle(scene, cycle, name):
+    """The kinetic energy closes exactly; what is left is the elastic quadrature error (measured 2.6e-5)."""
     data = scene.make_data()
-    with scene.lattice():
+    with scene.lattice(), integrator(scene, name):
         for ctrl in cycle:
             data.ctrl[:] = ctrl
             mujoco.mj_step(scene.model, data)
     ledger = scene.ledger(data)
     assert ledger.steps == len(cycle)
-    assert abs(ledger.balance_error) < 0.01 * ledger.actuation_work_positive
+    assert abs(ledger.balance_error) < 1e-4 * ledger.actuation_work_positive
     # a full cycle returns to the symmetric rest state: the net drive work was dissipated
     assert ledger.elastic_energy == pytest.approx(ledger.elastic_energy_start, rel=1e-6)
     assert ledger.kinetic_energy < 1e-9
@@ -72,9 +88,10 @@ def test_energy_balance_closes_over_a_switch_cycle(scene, cycle):
     assert ledger.drive_work_net == pytest.approx(ledger.dissipated - ledger.pad_work_net, rel=0.02)
 
 
-def test_forward_calls_between_steps_do_not_double_count(scene, cycle):
+@pytest.mark.parametrize("name", ["Euler", "RK4"])
+def test_forward_calls_between_steps_do_not_double_count(scene, cycle, name):
     plain, probed = scene.make_data(), scene.make_data()
-    with scene.lattice():
+    with scene.lattice(), integrator(scene, name):
         for k, ctrl in enumerate(cycle[:3000]):
             for data in (plain, probed):
                 data.ctrl[:] = ctrl

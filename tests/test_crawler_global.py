@@ -107,3 +107,19 @@ def test_bad_global_hardware_raises():
     SceneParams(robot=stiff, gait="local")  # the local robot has no compression servo
     with pytest.raises(ValueError, match="too large for the compression servo"):
         SceneParams(robot=stiff, gait="global")
+
+
+def test_energy_balance_closes_over_a_global_cycle_at_the_default_time_step():
+    """The stiff compression servo rings at omega h ~ 1 and the pads land hard: the ledger's
+    centred displacement keeps that from booking spurious work (forward displacements: 2.0%)."""
+    gait = GlobalGait()
+    env = CrawlerEnv(law=PitchforkTestLaw().lattice_law(), gait="global", compression=gait.compression_low)
+    try:
+        assert env.model.opt.timestep == SceneParams().timestep
+        result = run_gait(gait, n_cycles=1, env=env, warmup_cycles=0)
+        ledger = env.scene.ledger(env.data)
+    finally:
+        env.close()
+    assert result.switched.all() and ledger.steps == result.steps_per_cycle * env.frame_skip
+    print(f"balance error {ledger.balance_error:.3e} J of {ledger.actuation_work_positive:.4e} J positive actuation work")
+    assert abs(ledger.balance_error) < 0.01 * ledger.actuation_work_positive
