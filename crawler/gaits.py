@@ -43,6 +43,10 @@ from typing import ClassVar
 
 import numpy as np
 
+from crawler.law import LatticeLaw
+from crawler.law_states import StateSearch, local_switching
+from crawler.params import LatticeParams
+
 ACTION_NAMES = ("drive", "pad_top", "pad_bottom")  # CrawlerEnv action order
 GAIT_FORMAT = "crawler-gait"
 GAIT_VERSION = 1
@@ -258,6 +262,8 @@ class LocalGait(_GaitData):
     Attributes:
         push_force: opening force demand of stroke 1 (N, > 0).
         pull_force: closing force magnitude of stroke 2 (N, >= 0; applied as -pull_force).
+            The 6 N defaults suit the analytic TEST law (switching forces +-2.7 N at
+            eps = 0.06); `for_law` derives both from a law's switching forces.
         bellow_ramp: time of each bellow force ramp (s, >= 0).
         bellow_hold: time the bellow force is held after each ramp (s, >= 0);
             bellow_ramp + bellow_hold > 0.
@@ -284,6 +290,58 @@ class LocalGait(_GaitData):
         self._check_timing_and_signs()
         if self.bellow_ramp + self.bellow_hold <= 0.0:
             raise ValueError("LocalGait needs bellow_ramp + bellow_hold > 0 s")
+
+    @classmethod
+    def for_law(
+        cls,
+        law: LatticeLaw,
+        lattice: LatticeParams = LatticeParams(),
+        push_margin: float = 1.5,
+        pull_margin: float = 2.0,
+        symmetric_start: tuple[float, float] | None = None,
+        search: StateSearch = StateSearch(),
+        **fields,
+    ) -> LocalGait:
+        """The local gait whose bellow forces are margins over the law's switching forces.
+
+        `crawler.law_states.local_switching(law, lattice.compression, symmetric_start)` gives the
+        forward switching force f_fwd > 0 and the return one f_ret < 0 (dimensionless,
+        f = dw/ddelta_bar); at robot scale a hole force f is the bellow force
+        F = f E / (2 r) (N), E = lattice.energy_scale = mu L^2 depth (J) and
+        r = lattice.hole_radius (m). Then push_force = push_margin F_fwd and
+        pull_force = pull_margin |F_ret| (N), and shear_sign is the sign of gamma in the
+        law's sheared state.
+
+        Args:
+            law: the robot's force law (a `crawler.law.LatticeLaw`).
+            lattice: the robot's lattice: its compression (eps) and the scale of the forces.
+            push_margin, pull_margin: factors (> 1) over the switching forces.
+            symmetric_start: guess of the symmetric rest state for a law whose natural
+                rest path does not reach it (see `crawler.law_states.local_switching`).
+            search: numerical settings of the law's state computations.
+            **fields: the other LocalGait fields (timing, direction).
+
+        Raises:
+            ValueError: a margin is not a finite number > 1, `fields` names a field
+                derived from the law, or the law has no switching cycle at the
+                compression (the message of `local_switching`).
+        """
+        derived = sorted({"push_force", "pull_force", "shear_sign"} & set(fields))
+        if derived:
+            raise ValueError(f"LocalGait.for_law derives {derived} from the law; pass the other fields only")
+        for name, margin in (("push_margin", push_margin), ("pull_margin", pull_margin)):
+            if isinstance(margin, bool) or not isinstance(margin, int | float) or not (math.isfinite(margin) and margin > 1.0):
+                raise ValueError(f"LocalGait.for_law {name} must be a finite number > 1, got {margin!r}")
+        if not isinstance(lattice, LatticeParams):
+            raise ValueError(f"LocalGait.for_law lattice must be a LatticeParams, got {type(lattice).__name__}")
+        switching = local_switching(law, lattice.compression, symmetric_start, options=search)
+        newtons = lattice.energy_scale / (2.0 * lattice.hole_radius)  # N per unit hole force f
+        return cls(
+            push_force=push_margin * switching.forward.force * newtons,
+            pull_force=pull_margin * abs(switching.back.force) * newtons,
+            shear_sign=switching.shear_sign,
+            **fields,
+        )
 
     def strokes(self) -> tuple[Stroke, Stroke]:
         ramp, duration = self.bellow_ramp, self.bellow_ramp + self.bellow_hold

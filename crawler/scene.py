@@ -33,7 +33,8 @@ import numpy as np
 
 from crawler.callback import LatticeCallback, lattice_callback
 from crawler.coupling import LatticeCoupling
-from crawler.law import LatticeLaw, rest_state
+from crawler.law import LatticeLaw
+from crawler.law_states import rest_state
 from crawler.ledger import USERDATA, USERDATA_SIZE, EnergyLedger
 from crawler.mjcf import HOME_KEY, HomePose, scene_mjcf
 from crawler.params import SceneParams

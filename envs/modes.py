@@ -13,7 +13,9 @@ Classification (thresholds in `ModeThresholds`):
     otherwise delta_bar <= symmetric_delta_bar -> symmetric
     otherwise                                  -> unbuckled
 
-A state between two wells (mid-snap) is classified by the same rule.
+A state between two wells (mid-snap) is classified by the same rule. The
+default thresholds are fixed numbers; `ModeThresholds.from_rest_states` and
+`ModeThresholds.for_law` place them between a law's rest states instead.
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
+
+from crawler.law import LatticeLaw
+from crawler.law_states import StateSearch, local_switching
 
 
 class LatticeMode(StrEnum):
@@ -50,6 +55,40 @@ class ModeThresholds:
             raise ValueError(f"ModeThresholds.sheared_gamma must be positive, got {self.sheared_gamma}")
         if not (math.isfinite(self.symmetric_delta_bar) and self.symmetric_delta_bar < 0.0):
             raise ValueError(f"ModeThresholds.symmetric_delta_bar must be negative, got {self.symmetric_delta_bar}")
+
+    @classmethod
+    def from_rest_states(cls, symmetric: tuple[float, float], sheared: tuple[float, float]) -> ModeThresholds:
+        """Thresholds halfway between rest states (gamma, delta_bar) of one compression.
+
+        sheared_gamma = (|gamma_symmetric| + |gamma_sheared|) / 2, halfway between the
+        symmetric and the sheared state's shear; symmetric_delta_bar =
+        delta_bar_symmetric / 2, halfway between the undeformed hole (delta_bar = 0) and
+        the symmetric state's squashed one. For the analytic TEST law at eps = 0.06
+        (symmetric (0, -0.06), sheared (0.15, 0.09)): 0.075 and -0.03.
+
+        Raises:
+            ValueError: the sheared state is not sheared more than the symmetric one, or
+                the symmetric state's hole is not squashed (delta_bar >= 0).
+        """
+        (gamma_0, delta_0), (gamma_1, _) = symmetric, sheared
+        if not abs(gamma_1) > abs(gamma_0):
+            raise ValueError(f"the sheared rest state {sheared} must have a larger |gamma| than the symmetric one {symmetric}")
+        if not delta_0 < 0.0:
+            raise ValueError(f"the symmetric rest state {symmetric} must have a squashed hole (delta_bar < 0)")
+        return cls(sheared_gamma=0.5 * (abs(gamma_0) + abs(gamma_1)), symmetric_delta_bar=0.5 * delta_0)
+
+    @classmethod
+    def for_law(
+        cls,
+        law: LatticeLaw,
+        eps: float,
+        symmetric_start: tuple[float, float] | None = None,
+        search: StateSearch = StateSearch(),
+    ) -> ModeThresholds:
+        """`from_rest_states` of the law's symmetric and sheared rest states at compression eps
+        (`crawler.law_states.local_switching`; symmetric_start as there). ValueError as there."""
+        switching = local_switching(law, eps, symmetric_start, options=search)
+        return cls.from_rest_states(switching.symmetric, switching.sheared)
 
     def classify(self, gamma: float, delta_bar: float) -> LatticeMode:
         """The mode of a lattice state (gamma, delta_bar)."""

@@ -2,7 +2,8 @@
 
 The law is fitted (fe_surrogate.force_fit) to samples of the analytic TEST law,
 so its equilibria are known to the fit accuracy; the point is the plumbing:
-`LatticeLaw.from_force_law` -> `make_kernel` inside the physics step.
+`LatticeLaw.from_force_law` -> `make_kernel` inside the physics step, and the
+law's states (crawler.law) computed from a real `ForceLaw`.
 """
 
 import mujoco
@@ -10,7 +11,8 @@ import numpy as np
 import pytest
 
 from crawler.gaits import control_table, switch_cycle
-from crawler.law import LatticeLaw, rest_state
+from crawler.law import LatticeLaw
+from crawler.law_states import local_switching, rest_state
 from crawler.params import SceneParams
 from crawler.scene import CrawlerScene
 from crawler.testing import AnalyticTestLaw
@@ -59,3 +61,16 @@ def test_stride_is_the_fitted_law_sheared_rest_state(scene):
     stride = (sheared - scene.home.gamma) * lattice.length
     assert -scene.qpos(data, "glide_bottom") == pytest.approx(stride, rel=0.01)
     assert scene.warnings(data) == {} and scene.ledger(data).outside_evaluations == 0
+
+
+def test_fitted_law_switching_matches_the_analytic_one(scene):
+    """The fit's (4, 10, 6) cubic intervals give the switching forces to ~2.4% and the states to ~1e-4;
+    its symmetric well is unstable at eps < 0.02 (the analytic law has no shear stiffness at eps = 0),
+    which the natural rest path passes through."""
+    eps = scene.params.robot.lattice.compression
+    s = local_switching(scene.law, eps)
+    g, f = TEST_LAW.sheared_gamma(eps), TEST_LAW.switch_force_bar(eps)
+    assert s.symmetric == pytest.approx((0.0, TEST_LAW.rest_delta_bar(eps, 0.0)), abs=1e-4)
+    assert s.sheared == pytest.approx((g, TEST_LAW.rest_delta_bar(eps, g)), abs=1e-4)
+    assert s.forward.force == pytest.approx(f, rel=0.03) and s.back.force == pytest.approx(-f, rel=0.03)
+    assert (scene.home.gamma, scene.home.delta_bar) == s.symmetric  # the scene's home is the natural rest state

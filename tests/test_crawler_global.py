@@ -9,7 +9,7 @@ import pytest
 
 from crawler.gait_run import run_gait
 from crawler.gaits import GlobalGait
-from crawler.law import rest_state
+from crawler.law_states import rest_state
 from crawler.params import CompressionParams, LatticeParams, RobotParams, SceneParams
 from crawler.scene import CrawlerScene, shear_biased
 from crawler.testing import PitchforkTestLaw

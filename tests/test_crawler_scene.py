@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from crawler.law import rest_state
+from crawler.law_states import rest_state
 from crawler.params import SceneParams
 from crawler.scene import CrawlerScene
 from crawler.testing import AnalyticTestLaw
@@ -71,7 +71,8 @@ def test_home_keyframe_is_the_law_rest_state(scene):
         # the lattice's shear force balances the bias: dw/dgamma = bias (of the unbiased law), dw/ddbar = 0
         _, _, w_gamma, w_dbar, _ = LAW.evaluate(eps, gamma, dbar)
         assert (float(w_gamma), float(w_dbar)) == pytest.approx((bias, 0.0), abs=1e-12)
-        assert np.sign(gamma) == np.sign(bias) and 0.0 < abs(gamma) < 1e-3
+        # compressed from eps = 0 with the bias, the lattice follows the well on the bias side
+        assert np.sign(gamma) == np.sign(bias)
     assert data.joint("delta").qpos[0] == pytest.approx(dbar * 2 * lattice.hole_radius)
     assert scene.home.pad_top < 0.0 and scene.home.pad_bottom < 0.0  # pressed into the soft contact
     assert data.ctrl[scene.actuators["pad_top"]] == 1.0 and data.act[scene.actuators["pad_top"]] == 1.0

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from crawler.law import rest_state
+from crawler.law_states import rest_state
 from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
 
 LAW = AnalyticTestLaw()

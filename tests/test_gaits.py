@@ -9,7 +9,7 @@ import pytest
 
 from crawler.gait_run import POINT_KEYS, GaitResult, evaluate_point, robot_mass, run_gait
 from crawler.gaits import ACTION_NAMES, GlobalGait, LocalGait, gait_from_json, load_gait
-from crawler.params import STANDARD_GRAVITY, RobotParams
+from crawler.params import STANDARD_GRAVITY, LatticeParams, RobotParams
 from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
 from envs.crawler_v0 import CrawlerEnv
 
@@ -101,6 +101,30 @@ def test_cycle_runs_from_rest_to_rest_and_releases_the_pad_of_the_travel_directi
         LocalGait(pad_time=0.005).cycle_actions(dt)
 
 
+def test_for_law_sets_the_bellow_forces_by_margins_over_the_switching_forces():
+    gait = LocalGait.for_law(LAW.lattice_law(), bellow_hold=0.8, direction=-1)
+    # the analytic TEST law switches at +-f_switch both ways
+    assert gait.push_force == pytest.approx(1.5 * _switch_force(), rel=1e-8)
+    assert gait.pull_force == pytest.approx(2.0 * _switch_force(), rel=1e-8)
+    assert (gait.shear_sign, gait.bellow_hold, gait.direction) == (1, 0.8, -1)
+    thin = LatticeParams(depth=0.05)  # forces scale with the depth: half the force, twice the margin
+    assert LocalGait.for_law(LAW.lattice_law(), thin, push_margin=3.0).push_force == pytest.approx(gait.push_force, rel=1e-8)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"push_margin": 1.0}, "push_margin must be a finite number > 1"),
+        ({"pull_margin": math.inf}, "pull_margin"),
+        ({"push_force": 3.0}, "derives \\['push_force'\\] from the law"),
+        ({"lattice": 0.06}, "lattice must be a LatticeParams"),
+    ],
+)
+def test_for_law_rejects_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        LocalGait.for_law(LAW.lattice_law(), **kwargs)
+
+
 def test_with_period_scales_every_duration():
     gait = GlobalGait().with_period(2.4)
     assert gait.period == pytest.approx(2.4)
@@ -122,6 +146,14 @@ def test_slow_local_gait_crawls_the_analytic_stride_in_its_direction(env, direct
     assert summary["switches_ok"] and summary["slip_max_m"] < 1e-6
     assert summary["speed_m_s"] == pytest.approx(summary["stride_m"] / result.period, rel=1e-12)
     assert not summary["law_outside_domain"] and not summary["unstable"]
+
+
+def test_law_derived_local_gait_crawls_the_analytic_stride(env):
+    # near the switching forces the snap comes late (slow passage of the fold): a 3 s hold lets the
+    # lattice settle before the pad presses (1 s leaves the stride 1% long)
+    summary = run_gait(LocalGait.for_law(LAW.lattice_law(), bellow_hold=3.0), n_cycles=1, env=env).summary()
+    assert summary["switches_ok"] and not summary["unstable"]
+    assert summary["stride_m"] == pytest.approx(LAW.sheared_gamma(EPS) * env.options.scene.robot.lattice.length, rel=0.01)
 
 
 @pytest.mark.parametrize("factor, switches", [(0.9, False), (1.1, True)])
