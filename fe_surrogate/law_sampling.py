@@ -40,11 +40,12 @@ several sheets there), stability changes and the work-energy mismatch
 |int F dc - Delta E| / max|E| (SPEC section 4) are recorded.
 
 The loading sheet (`loading_sheet`): where a line folds, it comes back over
-controls it has swept on another stable sheet, and the samples of different
-sheets at the same (eps, gamma, delta_bar) disagree (a smooth potential cannot
-fit both). Only the stable samples a quasi-static monotone sweep would visit
-are returned (`loading_path`), and gamma lines whose seed is not one of them;
-the number of stable samples dropped is in the diagnostics.
+controls it has swept on another sheet, and the samples of different sheets at
+the same (eps, gamma, delta_bar) disagree (a smooth potential cannot fit both).
+Lines therefore end at their first fold (`ContinuationOptions.stop_at_fold`),
+only their stable samples before it are returned (`loading_path`), and delta
+lines whose seed is not one of those are dropped; the number of stable samples
+dropped is in the diagnostics.
 
 Sheet check (`branch_checks`): the free-shear equilibria of the landscape
 (sheared branch, isolated symmetric branch) are moved to the all-controlled
@@ -190,7 +191,7 @@ class _Sampler:
         return ContinuationOptions(ds=o.ds if lam_end > lam0 else -o.ds, ds_min=1e-6, ds_max=o.ds_max,
                                    max_steps=o.max_steps, lam_min=lo, lam_max=hi,
                                    targets=tuple(float(t) for t in targets if lo <= t <= hi),
-                                   detect=False, newton=self.newton)
+                                   detect=False, stop_at_fold=True, newton=self.newton)
 
     def sweep(self, parameter: str, controls: dict, q0: np.ndarray, lam_end: float, targets) -> tuple[Branch, LatticeProblem]:
         """Continuation in one control from (q0, controls[parameter]) towards lam_end."""
@@ -408,7 +409,7 @@ def sample(spec: ModelSpec, design: Design, options: SamplingOptions, folder: st
     symmetric = sampler.symmetric
     plan = {"model": sampler.model.describe(), "design": design.describe(), "sampling": options.plan(),
             "mirror_symmetric": symmetric, "bc": "bonded; u_a, u_s, delta (spread opening) controlled",
-            "route": "spine (free opening), then gamma lines, then delta lines"}
+            "route": "spine (free opening), then gamma lines, then delta lines; lines end at their first fold"}
     _check_plan(folder, plan)
     log(f"sampling {design.name}: {sampler.model.mesh.n_dofs} DOFs, grid {options.n_eps} eps x "
         f"{options.n_delta} delta x {options.n_gamma} gamma ({'gamma >= 0, mirror-symmetric' if symmetric else 'both signs'}),"
@@ -530,23 +531,20 @@ def _diagnostics(seed_results: dict, line_results: dict, cols: dict) -> dict:
 
 
 def loading_path(values: np.ndarray, stable: np.ndarray, increasing: bool) -> np.ndarray:
-    """Which points of one swept line a quasi-static monotone sweep would visit.
+    """Which points of one swept line lie on the sheet connected to its start.
 
     values: the swept control along the line, in continuation order; stable:
-    the stability flags. A point is on the loading path if it is stable and
-    its control is beyond every earlier point on the path (in the sweep's
-    direction): where the line folds and comes back on another stable sheet,
-    the states it passes again at controls already swept are the ones a slowly
-    loaded lattice never reaches (it snapped past them), so they are not
-    samples of the reduced potential it feels.
+    the stability flags. A point is kept if it is stable and comes before the
+    line's first fold (the first step against the sweep direction,
+    `increasing`). Past a fold the line is on another sheet of the
+    all-controlled lattice: a slowly loaded lattice snaps there, and its
+    states overlap controls already swept with other energies and reactions,
+    which no single smooth potential can fit.
     """
-    values = np.asarray(values, dtype=float)
-    sign = 1.0 if increasing else -1.0
-    keep = np.zeros(values.size, dtype=bool)
-    reached = -np.inf
-    for i, (v, ok) in enumerate(zip(sign * values, np.asarray(stable, dtype=bool))):
-        if ok and v > reached:
-            keep[i], reached = True, v
+    v = np.asarray(values, dtype=float) * (1.0 if increasing else -1.0)
+    back = np.flatnonzero(np.diff(v) < 0)
+    keep = np.array(stable, dtype=bool)
+    keep[back[0] + 1 if back.size else v.size:] = False
     return keep
 
 

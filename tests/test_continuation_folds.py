@@ -57,6 +57,19 @@ def bratu_fold(n):
     return fold, branch
 
 
+def test_stop_at_fold_ends_the_branch_at_the_first_reversal_of_lam():
+    """lam rises from -1 to the fold at 0 and then falls: the branch ends at the first falling step."""
+    opts = ContinuationOptions(ds=0.1, ds_max=0.3, lam_min=-1.0, detect=False, stop_at_fold=True)
+    branch = continuation(ParabolaFold(), np.array([-1.0]), -1.0, opts)
+    assert branch.stop_reason == "fold"
+    dlam = np.diff(branch.lam)
+    assert np.all(dlam[:-1] > 0) and dlam[-1] < 0  # the point past the fold is the last
+    assert branch.lam[-2] <= 0.0 and branch.x[-1][0] > 0.0
+    free = continuation(ParabolaFold(), np.array([-1.0]), -1.0, ContinuationOptions(ds=0.1, ds_max=0.3, lam_min=-1.0,
+                                                                                   detect=False))
+    assert free.stop_reason == "lam_min" and len(free) > len(branch)
+
+
 def test_bratu_fold_converges_to_continuous_value():
     (f1, b1), (f2, _) = bratu_fold(63), bratu_fold(127)
     e1, e2 = f1.lam - BRATU_LAM_C, f2.lam - BRATU_LAM_C

@@ -139,15 +139,15 @@ def test_a_failing_line_loses_no_finished_line_and_a_rerun_completes(tmp_path, m
     assert s.metadata["diagnostics"]["n_on_grid"] == 2 * 3 * 3 + 2 * 3  # as in test_every_grid_node_is_sampled
 
 
-def test_loading_path_keeps_what_a_monotone_sweep_visits():
-    """A line that folds back over swept controls on another stable sheet: only first visits count."""
-    #          start  up    up   unstable  back (other sheet)  on again  beyond
-    values = [0.0, 0.1, 0.2, 0.25, 0.15, 0.12, 0.18, 0.22, 0.3]
-    stable = [True, True, True, False, True, True, True, True, True]
+def test_loading_path_keeps_the_stable_part_before_the_first_fold():
+    """A line that folds back over swept controls (another sheet): nothing past the fold counts."""
+    #          start  up    up  unstable  up   fold back (other sheet)  up again
+    values = [0.0, 0.1, 0.2, 0.25, 0.28, 0.15, 0.12, 0.3]
+    stable = [True, True, True, False, True, True, True, True]
     keep = loading_path(values, stable, increasing=True)
-    assert keep.tolist() == [True, True, True, False, False, False, False, True, True]
+    assert keep.tolist() == [True, True, True, False, True, False, False, False]
     down = loading_path([0.0, -0.1, -0.05, -0.2], [True, True, True, True], increasing=False)
-    assert down.tolist() == [True, True, False, True]
+    assert down.tolist() == [True, True, False, False]
     assert not loading_path([0.0, 0.1], [False, False], increasing=True).any()
 
 

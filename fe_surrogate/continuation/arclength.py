@@ -157,6 +157,7 @@ def trace(problem: ResolvedProblem, points: list[Point], options: ContinuationOp
         p.release()
     ds = min(abs(options.ds), options.ds_max)
     steps, stop_reason = 0, None
+    heading = 0.0  # sign of the first nonzero change of lam (for stop_at_fold)
     while stop_reason is None:
         if steps >= options.max_steps:
             stop_reason = "max_steps"
@@ -201,6 +202,12 @@ def trace(problem: ResolvedProblem, points: list[Point], options: ContinuationOp
         reason = problem.stop(N.x, N.lam)
         if reason is not None and stop_reason is None:
             stop_reason = str(reason)
+        if options.stop_at_fold and stop_reason is None:
+            turn = math.copysign(1.0, N.lam - P.lam) if N.lam != P.lam else 0.0
+            if heading == 0.0:
+                heading = turn
+            elif turn == -heading:
+                stop_reason = "fold"
         if callback is not None:
             callback(dict(step=steps, lam=N.lam, s=N.s, ds=N.ds, n_negative=N.n_negative,
                           iterations=N.iterations, chord_iterations=N.chord_iterations,

@@ -31,6 +31,10 @@ class ContinuationOptions:
     lam_min, lam_max: the branch ends exactly on these values of lam.
     targets: values of lam to land on exactly (recorded as special points "target").
     detect: detect, pinpoint and classify folds and bifurcation points.
+    stop_at_fold: end the branch at the first step that reverses the direction
+        in which lam moves (a fold in lam, stop reason "fold"; the point past
+        the fold ends the branch). For sweeps whose states past a fold belong
+        to another sheet.
     pinpoint: which detected points are pinpointed: "all"; "stability",
         only those where the number of negative eigenvalues changes to or
         from 0 (the branch loses or gains stability; points of unknown
@@ -72,6 +76,7 @@ class ContinuationOptions:
     lam_max: float = math.inf
     targets: tuple[float, ...] = ()
     detect: bool = True
+    stop_at_fold: bool = False
     pinpoint: str = "all"
     pinpoint_tol: float = 1e-10
     pinpoint_max_iter: int = 60
