@@ -40,8 +40,10 @@ from typing import Any
 import numpy as np
 
 from crawler.gaits import ACTION_NAMES, Gait, GlobalGait, LocalGait, gait_from_dict
-from crawler.params import GAITS, STANDARD_GRAVITY, RobotParams
+from crawler.params import GAITS, STANDARD_GRAVITY, LatticeParams, RobotParams
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
+from envs.laws import resolve_law
+from envs.options import is_fitted_law
 
 SERIES = ("t", "x_top", "x_bottom", "gamma", "delta_bar", "eps")  # t (s), x (m), reduced coordinates (1)
 _OBS = {name: OBSERVATION_NAMES.index(name) for name in SERIES[1:]}
@@ -60,6 +62,39 @@ def robot_mass(robot: RobotParams, gait: str) -> float:
         raise ValueError(f"gait must be one of {GAITS}, got {gait!r}")
     servo = robot.compression_drive.rail_mass if gait == "global" else 0.0
     return 2.0 * (robot.fixture_mass + robot.carriage_mass + robot.pad.mass) + robot.lattice.mass + servo
+
+
+#: LocalGait timing (s) of fitted laws: the fitted robot law's sheared state is only shallowly
+#: stable (return switching force ~ -0.08 N against +1.1 N forward), so a bellow released before
+#: the snap has settled lets the overshoot carry the lattice back (LocalGait's 0.5 s ramp / 1 s
+#: hold, tuned to the TEST law, does so with force_law_robot_v2). These are the settling times of
+#: crawler.gaits.switch_cycle, the accuracy study's cycle.
+FITTED_LAW_TIMING = {"bellow_ramp": 1.0, "bellow_hold": 4.0, "pad_time": 0.5}
+_LAW_DERIVED = ("push_force", "pull_force", "shear_sign")  # LocalGait.for_law's fields
+
+
+def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields) -> LocalGait:
+    """The local gait a force law runs by default: bellow forces and timing matched to the law.
+
+    A fitted law (`envs.options.is_fitted_law`: a shipped name, a force-law file or a
+    LatticeLaw): `FITTED_LAW_TIMING` and `LocalGait.for_law(law, lattice)`, i.e. push and pull
+    1.5 and 2 times the law's forward and return switching forces at lattice.compression (N)
+    and the law's shear sign; any of these given in `fields` wins (given all of push_force,
+    pull_force and shear_sign, the law's switching cycle is not computed). A TEST fixture
+    (crawler.testing, e.g. AnalyticTestLaw()): `LocalGait(**fields)`, whose 6 N defaults and
+    timing are tuned to the analytic TEST law.
+
+    Raises:
+        ValueError: a fitted law with no switching cycle at lattice.compression when it is
+            needed (the message of `crawler.law_states.local_switching`), or invalid `fields`.
+    """
+    if not is_fitted_law(law):
+        return LocalGait(**fields)
+    fields = {**FITTED_LAW_TIMING, **fields}
+    given = {name: fields.pop(name) for name in _LAW_DERIVED if name in fields}
+    if len(given) == len(_LAW_DERIVED):
+        return LocalGait(**fields, **given)
+    return dataclasses.replace(LocalGait.for_law(resolve_law(law), lattice, **fields), **given)
 
 
 def _mean_std(values: np.ndarray) -> tuple[float, float]:
@@ -370,11 +405,12 @@ def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int
 # -- sweeps ------------------------------------------------------------------------------
 POINT_KEYS = {
     "gait": '"local" (default) or "global"',
-    "compression": "local: the env's compression eps (default CrawlerEnv's); global: compression_high (default GlobalGait's)",
+    "compression": "local: the env's compression eps (default LatticeParams'); global: compression_high (default GlobalGait's)",
     "compression_low": "global only: compression_low, where the env starts (default GlobalGait's)",
-    "bellow_push_N": "local only: push_force (N, default LocalGait's)",
-    "bellow_pull_N": "local only: pull_force (N, default LocalGait's)",
-    "period_s": "cycle period (s); all phase durations scaled (default: the gait's own)",
+    "bellow_push_N": "local only: push_force (N, default local_gait_for's)",
+    "bellow_pull_N": "local only: pull_force (N, default local_gait_for's)",
+    "shear_sign": "local only: sign of gamma in the law's sheared state, +1 or -1 (default local_gait_for's)",
+    "period_s": "cycle period (s); all phase durations scaled (default: local_gait_for's or GlobalGait's)",
     "pad_friction": "pad-worktop friction coefficient, PadParams.friction (default PadParams')",
     "direction": "+1 or -1 (default +1)",
     "law": 'force law: shipped name or path, or an object CrawlerEnv takes (default "robot")',
@@ -382,19 +418,25 @@ POINT_KEYS = {
     "warmup_cycles": "warm-up cycles (default 1)",
     "timestep": "physics time step (s, default CrawlerEnv's)",
 }
-_LOCAL_ONLY, _GLOBAL_ONLY = ("bellow_push_N", "bellow_pull_N"), ("compression_low",)
+_LOCAL_ONLY, _GLOBAL_ONLY = ("bellow_push_N", "bellow_pull_N", "shear_sign"), ("compression_low",)
+_LOCAL_GIVEN = {"bellow_push_N": "push_force", "bellow_pull_N": "pull_force", "shear_sign": "shear_sign"}
 
 
 def evaluate_point(point: dict[str, Any]) -> dict[str, float | int | bool]:
     """`run_gait(...).summary()` of one sweep point (module level, picklable for worker pools).
 
     `point` keys, all optional (POINT_KEYS): gait, compression, compression_low,
-    bellow_push_N, bellow_pull_N, period_s, pad_friction, direction, law,
+    bellow_push_N, bellow_pull_N, shear_sign, period_s, pad_friction, direction, law,
     n_cycles, warmup_cycles, timestep.
+
+    Local gait: `local_gait_for(law, lattice at the point's compression)` with the given bellow
+    forces and shear sign (a fitted law's switching cycle there is computed only for the ones
+    not given).
 
     Raises:
         ValueError: unknown keys (the message lists the allowed ones), keys of the
-            other gait, or invalid values (from the gait and parameter classes).
+            other gait, invalid values (from the gait and parameter classes), or a fitted
+            law with no switching cycle at the compression when a local gait field is not given.
     """
     unknown = sorted(set(point) - set(POINT_KEYS))
     if unknown:
@@ -413,14 +455,10 @@ def evaluate_point(point: dict[str, Any]) -> dict[str, float | int | bool]:
         env["timestep"] = point["timestep"]
     direction = point.get("direction", 1)
     if kind == "local":
-        defaults = LocalGait()
-        gait: Gait = LocalGait(
-            push_force=point.get("bellow_push_N", defaults.push_force),
-            pull_force=point.get("bellow_pull_N", defaults.pull_force),
-            direction=direction,
-        )
-        if "compression" in point:
-            env["compression"] = point["compression"]
+        env["compression"] = point.get("compression", robot.lattice.compression)
+        lattice = dataclasses.replace(robot.lattice, compression=env["compression"])
+        given = {field: point[key] for key, field in _LOCAL_GIVEN.items() if key in point}
+        gait: Gait = local_gait_for(env["law"], lattice, direction=direction, **given)
     else:
         defaults = GlobalGait()
         gait = GlobalGait(

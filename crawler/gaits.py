@@ -335,7 +335,7 @@ class LocalGait(_GaitData):
         if not isinstance(lattice, LatticeParams):
             raise ValueError(f"LocalGait.for_law lattice must be a LatticeParams, got {type(lattice).__name__}")
         switching = local_switching(law, lattice.compression, symmetric_start, options=search)
-        newtons = lattice.energy_scale / (2.0 * lattice.hole_radius)  # N per unit hole force f
+        newtons = lattice.hole_force_scale  # N per unit hole force f
         return cls(
             push_force=push_margin * switching.forward.force * newtons,
             pull_force=pull_margin * abs(switching.back.force) * newtons,

@@ -120,6 +120,12 @@ class LatticeParams:
         return self.shear_modulus * self.length**2 * self.depth
 
     @property
+    def hole_force_scale(self) -> float:
+        """Bellow force (N) per unit dimensionless hole force f = dw/ddelta_bar: mu L^2 depth / (2 r)
+        (f > 0 opens the hole)."""
+        return self.energy_scale / (2.0 * self.hole_radius)
+
+    @property
     def compressed_height(self) -> float:
         """Distance between the fixtures' lattice edges, H (1 - eps) (m)."""
         return self.length * (1.0 - self.compression)

@@ -10,9 +10,12 @@ figures show. Sections:
    the FE energy of local against global switching.
 2. Simulated, in this run (MuJoCo, the fitted force law): both gaits over
    several cycles (fixture positions, a picture of the scene, energy per cycle
-   and cost of transport), simulated against FE stride and switch energy, a
-   small sweep over compression and bellow amplitude, and run time against
-   error (FE reference cost against the force law at several time steps).
+   and cost of transport), simulated against FE stride and switch energy (and
+   against the law's own quasi-static stride), a small sweep over compression
+   and bellow force (multiples of the law's switching forces), and run time
+   against error (FE reference cost against the force law at several time steps).
+   The local gait's bellow forces follow the law (crawler.gait_run.local_gait_for:
+   margins over a fitted law's switching forces; the fixed defaults for a TEST law).
 
 Every FE number carries the command that built its asset, read from
 `assets/fe/MANIFEST.json` ("source: <path>" when the manifest does not list
@@ -110,7 +113,9 @@ class ReportOptions:
     Attributes:
         n_cycles: gait cycles per simulated run (the first is reported apart from the steady ones).
         sweep_compressions: compressions eps of the sweep grid.
-        sweep_amplitudes: bellow amplitudes of the sweep grid (N; push = pull).
+        sweep_force_factors: bellow force factors k of the sweep grid (1): push k F_fwd and pull
+            k |F_ret|, F_fwd > 0 and F_ret < 0 the law's forward and return switching forces (N) at
+            the robot's compression (LatticeParams().compression), so k < 1 does not switch there.
         sweep_cycles: measured cycles per sweep point (after 1 warm-up).
         timesteps: physics time steps (s) of the run-time-against-error study; each divides 4 ms.
         reference_timestep: its small-step Euler reference (s).
@@ -122,7 +127,7 @@ class ReportOptions:
 
     n_cycles: int = 3
     sweep_compressions: tuple[float, ...] = (0.05, 0.06, 0.07)
-    sweep_amplitudes: tuple[float, ...] = (1.5, 3.0, 6.0)
+    sweep_force_factors: tuple[float, ...] = (0.75, 1.25, 1.75)
     sweep_cycles: int = 2
     timesteps: tuple[float, ...] = (2.5e-4, 5e-4, 1e-3, 2e-3)
     reference_timestep: float = 6.25e-5
@@ -136,7 +141,7 @@ class ReportOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"ReportOptions.{name} must be an integer >= 1, got {value!r}")
-        for name in ("sweep_compressions", "sweep_amplitudes", "timesteps"):
+        for name in ("sweep_compressions", "sweep_force_factors", "timesteps"):
             values = getattr(self, name)
             if not values or not all(isinstance(v, int | float) and math.isfinite(v) and v > 0 for v in values):
                 raise ValueError(f"ReportOptions.{name} must be a non-empty tuple of positive numbers, got {values!r}")
@@ -371,22 +376,51 @@ def _law_label(law: Any) -> str:
     return "analytic TEST law (not fitted to FE)" if not isinstance(law, str | Path) else str(law)
 
 
-def sweep_point(point: dict, law: Any) -> dict:
-    """Sweep evaluator of the report: the local gait at one (compression, bellow amplitude), push = pull.
+def sweep_point(point: dict, law: Any, cycle: Mapping[str, float]) -> dict:
+    """Sweep evaluator of the report: the local gait at one (compression, bellow force factor k).
 
-    Module level so that sweep workers can unpickle it (with `functools.partial` binding the law).
+    cycle: the law's `law_cycle` at the robot's compression; the gait pushes k forward_N and pulls
+    k |return_N| (N) with its shear_sign. Module level so that sweep workers can unpickle it (with
+    `functools.partial` binding the law and its cycle).
     """
     from crawler.gait_run import evaluate_point
 
+    k = point["bellow_force_factor"]
     # "cycles", not evaluate_point's "n_cycles": its summary has an n_cycles metric, which the sweep
     # table refuses beside a parameter of the same name.
-    amplitude = point["bellow_amplitude_N"]
-    return evaluate_point({"gait": "local", "compression": point["compression"], "bellow_push_N": amplitude,
-                           "bellow_pull_N": amplitude, "n_cycles": point["cycles"], "law": law})
+    return evaluate_point({"gait": "local", "compression": point["compression"], "bellow_push_N": k * cycle["forward_N"],
+                           "bellow_pull_N": k * abs(cycle["return_N"]), "shear_sign": cycle["shear_sign"],
+                           "n_cycles": point["cycles"], "law": law})
 
 
-def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None) -> dict:
-    """The per-gait numbers of report.json (SI, stride in mm) from a GaitResult."""
+def law_cycle(law: Any, lattice: LatticeParams) -> dict[str, float]:
+    """The law's own local switching cycle at lattice.compression, at robot scale
+    (crawler.law_states.local_switching via the cached envs.options.law_switching).
+
+    Keys: forward_N (> 0) and return_N (< 0), the bellow forces at which it switches (N, + opens
+    the hole); shear_sign, the sign of gamma in its sheared rest state; stride_mm, its
+    quasi-static stride |gamma_sheared| H (mm).
+
+    Raises:
+        ValueError: the law has no local switching cycle at that compression.
+    """
+    from envs.laws import resolve_law
+    from envs.options import law_switching
+
+    switching = law_switching(resolve_law(law), lattice.compression)
+    newtons = lattice.hole_force_scale
+    return {"forward_N": switching.forward.force * newtons, "return_N": switching.back.force * newtons,
+            "shear_sign": switching.shear_sign, "stride_mm": 1e3 * abs(switching.sheared[0]) * lattice.length}
+
+
+def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, law_stride_mm: float | None) -> dict:
+    """The per-gait numbers of report.json (SI, stride in mm) from a GaitResult.
+
+    Strides: simulated (`stride_mm`), FE (`fe_stride_mm`, from the shipped design record: the same
+    for every law) and the law's own quasi-static prediction (`stride_law_mm`); the errors
+    simulated vs FE, simulated vs law (the dynamics) and law vs FE (the fit) are relative to the
+    second one named.
+    """
     from crawler.gaits import ACTION_NAMES
 
     summary = result.summary()
@@ -409,6 +443,9 @@ def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None) 
         "wall_ms_per_cycle": summary["wall_ms_per_cycle"],
         "fe_stride_mm": fe_stride_mm,
         "stride_rel_err_vs_fe": rel_err(stride_mm, fe_stride_mm),
+        "stride_law_mm": law_stride_mm,
+        "stride_rel_err_vs_law": rel_err(stride_mm, law_stride_mm),
+        "law_stride_rel_err_vs_fe": rel_err(law_stride_mm, fe_stride_mm),
         "fe_energy_per_cycle_J": fe_energy_J,
         "energy_rel_err_vs_fe": rel_err(summary["energy_positive_J_drive"], fe_energy_J),
         "per_cycle": {"stride_mm": (1e3 * result.stride[k:]).tolist(),
@@ -436,19 +473,24 @@ def _global_gait_law(law: Any) -> tuple[Any, str]:
 def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, Any]) -> tuple[list[Section], dict]:
     """Both gaits over several cycles: crawl traces, energy per cycle and cost of transport, simulated
     against FE; returns the sections and the per-gait records."""
-    from crawler.gait_run import run_gait
-    from crawler.gaits import GlobalGait, LocalGait
+    from crawler.gait_run import local_gait_for, run_gait
+    from crawler.gaits import GlobalGait
 
+    lattice = LatticeParams()
     global_law, global_note = _global_gait_law(law)
-    gaits = {"local": LocalGait(), "global": GlobalGait(compression_low=GLOBAL_COMPRESSION_LOW,
-                                                        compression_high=GLOBAL_COMPRESSION_HIGH)}
+    local = local_gait_for(law, lattice)
+    gaits = {"local": local, "global": GlobalGait(compression_low=GLOBAL_COMPRESSION_LOW,
+                                                  compression_high=GLOBAL_COMPRESSION_HIGH)}
     laws = {"local": law, "global": global_law}
+    cycle = law_cycle(law, lattice)
+    law_strides = {"local": cycle["stride_mm"], "global": None}
     results = {name: run_gait(g, n_cycles=options.n_cycles, env={"law": laws[name]}) for name, g in gaits.items()}
-    records = {name: _gait_record(r, fe["stride_mm"].get(name), fe["energy_J"].get(name)) for name, r in results.items()}
+    records = {name: _gait_record(r, fe["stride_mm"].get(name), fe["energy_J"].get(name), law_strides[name])
+               for name, r in results.items()}
 
     crawl = Section("sim_crawl", "Simulated crawl: fixture positions over several cycles")
     crawl.sources.append(f"this run: crawler.gait_run.run_gait, {options.n_cycles} measured cycles after 1 warm-up, "
-                         f"default LocalGait, force law {_law_label(law)}; GlobalGait(compression_low="
+                         f"{_local_gait_label(law, local)}, force law {_law_label(law)}; GlobalGait(compression_low="
                          f"{GLOBAL_COMPRESSION_LOW}, compression_high={GLOBAL_COMPRESSION_HIGH}), {global_note}")
     traces = {name: {k: r.series[k] for k in ("t", "x_top", "x_bottom")} for name, r in results.items()}
     crawl.figures.append(figs.fixture_traces(out / "sim_crawl.png", traces, "fixture x against time (warm-up cycle "
@@ -484,17 +526,25 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, 
     compare.sources += fe["sources"]
     compare.notes += fe["notes"]
     for name, rec in records.items():
-        for key in ("stride_mm", "fe_stride_mm", "stride_rel_err_vs_fe", "fe_energy_per_cycle_J", "energy_rel_err_vs_fe"):
+        for key in ("stride_mm", "fe_stride_mm", "stride_rel_err_vs_fe", "stride_law_mm", "stride_rel_err_vs_law",
+                    "law_stride_rel_err_vs_fe", "fe_energy_per_cycle_J", "energy_rel_err_vs_fe"):
             compare.put(f"{name}_{key}", rec[key], "mm" if key.endswith("_mm") else "J" if key.endswith("_J") else "")
         compare.put(f"{name}_drive_energy_per_cycle", rec["energy_per_cycle_J_by_actuator"]["drive"], "J")
+    compare.put("law_forward_switching_force", cycle["forward_N"], "N")
+    compare.put("law_return_switching_force", cycle["return_N"], "N")
+    compare.put("local_push_force", local.push_force, "N")
+    compare.put("local_pull_force", local.pull_force, "N")
+    compare.notes.append(f"stride_law_mm: the law's own quasi-static stride, |gamma| of its sheared rest state at eps = "
+                         f"{lattice.compression} times H (crawler.law_states.local_switching): law_stride_rel_err_vs_fe "
+                         "is the error of the fit, stride_rel_err_vs_law that of the dynamics (n/a for the global gait)")
     compare.figures.append(figs.grouped_bars(
         out / "sim_vs_fe.png",
-        [("stride per cycle (mm)", {g: {"simulated": records[g]["stride_mm"], "FE": _nan(records[g]["fe_stride_mm"])}
-                                    for g in records}),
+        [("stride per cycle (mm)", {g: {"simulated": records[g]["stride_mm"], "law": _nan(records[g]["stride_law_mm"]),
+                                        "FE": _nan(records[g]["fe_stride_mm"])} for g in records}),
          ("drive energy per cycle (J)", {g: {"simulated": records[g]["energy_per_cycle_J_by_actuator"]["drive"],
                                              "FE quasi-static": _nan(records[g]["fe_energy_per_cycle_J"])}
                                          for g in records})],
-        "simulated against FE (missing FE bars: no FE value, see notes)").name)
+        "simulated against the law's quasi-static stride and FE (missing bars: no value, see notes)").name)
     both = all(rec["switches_ok"] and rec["stride_mm"] > 0 for rec in records.values())
     energy.put("both_gaits_switch_and_advance", both)
     if not both:
@@ -506,6 +556,14 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, 
     return [crawl, energy, compare], {"gaits": records, "energy_ratio_local_to_global": ratio,
                                       "energy_ratio_local_to_global_drive_only": ratio_drive,
                                       "both_gaits_switch_and_advance": both}
+
+
+def _local_gait_label(law: Any, gait: Any) -> str:
+    """How the local gait was chosen (crawler.gait_run.local_gait_for) and its bellow forces."""
+    from envs.options import is_fitted_law
+
+    rule = "LocalGait.for_law" if is_fitted_law(law) else "default LocalGait (TEST law)"
+    return f"{rule}: push {gait.push_force:.4g} N, pull {gait.pull_force:.4g} N"
 
 
 def rel_ratio(a: float | None, b: float | None) -> float | None:
@@ -548,13 +606,13 @@ def _design_max_gamma(nudging: Section) -> float:
 
 def scene_section(law: Any, out: Path) -> Section:
     """A picture of the scene (offscreen EGL render of Crawler-v0): home, and after the first stroke."""
-    from crawler.gaits import LocalGait
+    from crawler.gait_run import local_gait_for
     from envs.crawler_v0 import CrawlerEnv
 
     sec = Section("sim_scene", "The scene (MuJoCo offscreen render)")
+    gait = local_gait_for(law)
     env = CrawlerEnv(law=law, gait="local", render_mode="rgb_array", width=480, height=360)
     try:
-        gait = LocalGait()
         env.reset(seed=0)
         frames = {"home: both pads on, lattice symmetric": env.render()}
         actions = gait.cycle_actions(env.dt)
@@ -565,55 +623,66 @@ def scene_section(law: Any, out: Path) -> Section:
     finally:
         env.close()
     sec.put("gamma_after_stroke_1", gamma)
-    sec.sources.append("this run: Crawler-v0 render_mode='rgb_array' (envs.rendering, EGL), default LocalGait")
+    sec.sources.append(f"this run: Crawler-v0 render_mode='rgb_array' (envs.rendering, EGL), {_local_gait_label(law, gait)}")
     sec.figures.append(figs.image_panels(out / "sim_scene.png", frames).name)
     return sec
 
 
 def sweep_section(law: Any, out: Path, options: ReportOptions, log: Log) -> Section:
-    """Speed and energy per cycle of the local gait on a small (compression, bellow amplitude) grid."""
+    """Speed and energy per cycle of the local gait on a small (compression, bellow force factor) grid.
+
+    The factor k scales the law's own switching forces at the robot's compression (`law_cycle`):
+    push k forward_N, pull k |return_N| (N).
+    """
     from functools import partial
 
     from crawler.sweep import run_sweep
     from crawler.sweep_spec import SweepSpec
 
-    sec = Section("sim_sweep", "Sweep maps: local gait over compression and bellow amplitude")
+    sec = Section("sim_sweep", "Sweep maps: local gait over compression and bellow force factor")
+    lattice = LatticeParams()
+    cycle = law_cycle(law, lattice)
     table = out / "sweep.csv"
     table.unlink(missing_ok=True)  # every number is computed in this run: never resume an older table
     spec = SweepSpec(grid={"compression": list(options.sweep_compressions),
-                           "bellow_amplitude_N": list(options.sweep_amplitudes)},
+                           "bellow_force_factor": list(options.sweep_force_factors)},
                      fixed={"cycles": options.sweep_cycles})
-    rows = run_sweep(spec, evaluate=partial(sweep_point, law=law), out=table, workers=options.workers,
+    rows = run_sweep(spec, evaluate=partial(sweep_point, law=law, cycle=cycle), out=table, workers=options.workers,
                      progress=log)
-    x, y = np.array(options.sweep_compressions), np.array(options.sweep_amplitudes)
+    x, y = np.array(options.sweep_compressions), np.array(options.sweep_force_factors)
     speed, energy = np.full((len(y), len(x)), math.nan), np.full((len(y), len(x)), math.nan)
     best, best_cot, table_rows = None, math.inf, []
     for row in rows:
-        i, j = list(y).index(row["bellow_amplitude_N"]), list(x).index(row["compression"])
+        k = row["bellow_force_factor"]
+        i, j = list(y).index(k), list(x).index(row["compression"])
         ok = row["status"] == "ok" and row.get("switches_ok") is True and row.get("stride_m", 0) > 0
         if ok:
             speed[i, j], energy[i, j] = 1e3 * row["speed_m_s"], row["energy_positive_J"]
             if row["cost_of_transport"] < best_cot:
                 best, best_cot = (float(x[j]), float(y[i])), row["cost_of_transport"]
-        table_rows.append([row["compression"], row["bellow_amplitude_N"], row["status"], row.get("switches_ok"),
-                           _scaled(row.get("speed_m_s"), 1e3), row.get("energy_positive_J"),
+        table_rows.append([row["compression"], k, k * cycle["forward_N"], k * abs(cycle["return_N"]), row["status"],
+                           row.get("switches_ok"), _scaled(row.get("speed_m_s"), 1e3), row.get("energy_positive_J"),
                            row.get("cost_of_transport"), row["error"]])
     sec.sources.append(f"this run: crawler.sweep.run_sweep over crawler.gait_run.evaluate_point, table {table.name}")
-    sec.data["tables"] = [{"columns": ["compression", "bellow amplitude (N)", "status", "switches ok",
+    sec.data["tables"] = [{"columns": ["compression", "force factor k", "push (N)", "pull (N)", "status", "switches ok",
                                        "speed (mm/s)", "energy per cycle (J)", "cost of transport", "error"],
                            "rows": table_rows}]
-    sec.data["grid"] = {"compression": x.tolist(), "bellow_amplitude_N": y.tolist(),
+    sec.data["grid"] = {"compression": x.tolist(), "bellow_force_factor": y.tolist(),
                         "speed_mm_s": _plain(speed.tolist()), "energy_per_cycle_J": _plain(energy.tolist())}
     sec.put("points", len(rows))
     sec.put("points_switching", int(np.isfinite(speed).sum()))
+    sec.put("law_forward_switching_force", cycle["forward_N"], "N")
+    sec.put("law_return_switching_force", cycle["return_N"], "N")
     sec.put("best_compression", None if best is None else best[0])
-    sec.put("best_bellow_amplitude", None if best is None else best[1], "N")
+    sec.put("best_bellow_force_factor", None if best is None else best[1])
     sec.put("best_cost_of_transport", None if best is None else best_cot)
     sec.notes.append("best = lowest cost of transport among points where every switch happened; crossed cells "
-                     "failed or did not switch; push = pull = bellow amplitude")
+                     f"failed or did not switch; push = k x {cycle['forward_N']:.4g} N, pull = k x "
+                     f"{abs(cycle['return_N']):.4g} N: the law's forward and return switching forces at eps = "
+                     f"{lattice.compression}")
     sec.figures.append(figs.sweep_maps(out / "sim_sweep.png", x, y, [("speed (mm/s)", speed),
                                                                       ("energy per cycle (J)", energy)], best,
-                                       r"compression $\varepsilon$", "bellow amplitude (N)",
+                                       r"compression $\varepsilon$", "bellow force factor k (x switching force)",
                                        "local gait sweep").name)
     return sec
 
@@ -626,14 +695,18 @@ def accuracy_section(law: Any, out: Path, options: ReportOptions, fe: Mapping[st
                      fe_costs: Mapping[str, float]) -> Section:
     """Run time against error: FE reference cost (asset wall times) and the force law in MuJoCo per time step."""
     from crawler.accuracy import AccuracyOptions, accuracy_table
+    from crawler.gait_run import local_gait_for
     from envs.laws import resolve_law
 
     sec = Section("sim_accuracy", "Run time against error")
-    accuracy = accuracy_table(resolve_law(law), replace_accuracy(AccuracyOptions(), options))
+    gait = local_gait_for(law)
+    defaults = AccuracyOptions(push_force=gait.push_force, pull_force=gait.pull_force)
+    accuracy = accuracy_table(resolve_law(law), replace_accuracy(defaults, options))
     ref = accuracy.reference
     fe_stride = fe["stride_mm"].get("local")
     sec.sources.append("this run: crawler.accuracy.accuracy_table (one scripted local switch cycle per time step "
-                       "and integrator, against a small-step Euler reference)")
+                       f"and integrator, against a small-step Euler reference; bellow forces of the "
+                       f"{_local_gait_label(law, gait)})")
     sec.sources += [f"FE cost: {k} wall time {v:.0f} s" for k, v in fe_costs.items()]
     sec.put("cycle_duration", accuracy.cycle_duration, "s")
     sec.put("reference_timestep", ref.timestep, "s")
@@ -782,7 +855,7 @@ def build_report(out: str | Path, *, law: Any = "robot", assets: str | Path = AS
     fe = fe_reference(by_key, lattice)
     sim_law, top = _law_object(law), {"gaits": {}, "energy_ratio_local_to_global": None}
     try:
-        resolved = resolve_law(sim_law)
+        resolve_law(sim_law)  # a missing law file: one section saying so instead of every simulated one failing
     except FileNotFoundError as error:
         sections.append(missing_section("sim", "Simulated gaits", f"missing asset: {error}"))
     else:
@@ -798,7 +871,7 @@ def build_report(out: str | Path, *, law: Any = "robot", assets: str | Path = AS
             sections.append(_guarded("sim_scene", "The scene", lambda: scene_section(sim_law, out), log))
         sections.append(_guarded("sim_sweep", "Sweep maps", lambda: sweep_section(sim_law, out, options, log), log))
         sections.append(_guarded("sim_accuracy", "Run time against error",
-                                 lambda: accuracy_section(resolved, out, options, fe, _fe_costs(by_key)), log))
+                                 lambda: accuracy_section(sim_law, out, options, fe, _fe_costs(by_key)), log))
     fe_energy = by_key["fe_energy"]
     command = REPORT_COMMAND.format(out=out) + ("" if law == "robot" else f" --law {law}" if isinstance(law, str | Path)
                                                  else " (law object)")

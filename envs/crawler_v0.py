@@ -21,7 +21,7 @@ from crawler.scene import CrawlerScene
 from envs import lease
 from envs.laws import resolve_law
 from envs.modes import ModeThresholds
-from envs.options import EnvOptions, RewardWeights
+from envs.options import EnvOptions, RewardWeights, is_fitted_law, law_mode_thresholds
 from envs.rendering import OffscreenRenderer, WindowRenderer
 from envs.scenes import shared_scene
 from envs.sketch import capsule_frames, lattice_segments
@@ -80,7 +80,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
 
     | Num | Action | Min | Max | Actuator | Unit |
     |-----|--------|-----|-----|----------|------|
-    | 0 | local: central bellow force demand; + opens the hole, - closes it (vacuum). The applied force follows it with the pneumatic time constant (default 0.05 s) | -close_force (-10) | open_force (10) | `bellow` | N |
+    | 0 | local: central bellow force demand; + opens the hole, - closes it (vacuum). The applied force follows it with the pneumatic time constant (default 0.05 s). The range (RobotParams.bellow) must hold the law's switching forces (with a fitted law the env warns when it does not) | -close_force (-10) | open_force (10) | `bellow` | N |
     | 0 | global: target compression eps of the compression servo; the servo (stiffness 1e6 N/m) tracks the target through a first-order command filter, time constant `command_time_constant` (default 0.1 s), so a step in eps settles in ~0.5 s | min_compression (0.001) | max_compression (0.12) | `compress` | 1 |
     | 1 | top pad bellow inflation command: 0 deflated (pad lifted `stroke` = 3 mm, fixture free), 1 inflated (pad pressed with `press_force` = 10 N, fixture held by friction); in between, the bellow's free extension stroke (1 - 2c) moves linearly, so the pad touches down at c = 0.5 and the pressing force rises from 0 at c = 0.5 to press_force at c = 1 | 0 | 1 | `pad_top` | 1 |
     | 2 | bottom pad bellow inflation command, as action 1 | 0 | 1 | `pad_bottom` | 1 |
@@ -166,7 +166,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     | `pad_energy_cost_weight` | float | `1e3` | w_pad (1/W) |
     | `reset_noise_scale` | float | `0.0` | reset noise half width (m) |
     | `max_speed` | float | `10.0` | joint speed treated as an instability (m/s) |
-    | `mode_thresholds` | ModeThresholds | defaults | lattice mode classification |
+    | `mode_thresholds` | ModeThresholds or None | None | lattice mode classification; None: for a fitted law (name, file or LatticeLaw) in the local gait halfway between the law's rest states at `compression` (`ModeThresholds.for_law`, computed once per law and compression: envs.options.law_mode_thresholds; the fixed `ModeThresholds()` with a warning if the law has no switching cycle there), else (TEST fixtures, global gait) `ModeThresholds()` |
     | `render_mode` | str or None | None | `"rgb_array"`, `"depth_array"` (offscreen; MUJOCO_GL defaults to egl) or `"human"` (window) |
     | `width`, `height` | int | `480` | image size (pixels) |
     | `default_camera_config` | dict or None | top view | mjvCamera attributes (lookat, distance, elevation, azimuth) |
@@ -228,7 +228,10 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             max_speed=max_speed,
             modes=mode_thresholds if mode_thresholds is not None else ModeThresholds(),
         )
-        self.scene: CrawlerScene = shared_scene(self.options.scene, resolve_law(law))
+        resolved = resolve_law(law)
+        if mode_thresholds is None and gait == "local" and is_fitted_law(law):
+            self.options = dataclasses.replace(self.options, modes=law_mode_thresholds(resolved, robot))
+        self.scene: CrawlerScene = shared_scene(self.options.scene, resolved)
         self.model = self.scene.model
         self.data = self.scene.make_data()
         self.frame_skip = frame_skip

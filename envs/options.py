@@ -1,11 +1,25 @@
-"""Options of the crawler environment (frozen, checked), built from its keyword arguments."""
+"""Options of the crawler environment (frozen, checked), built from its keyword arguments, and
+what the env derives from a fitted force law: its local switching cycle and mode thresholds.
+
+Fitted laws (`is_fitted_law`: a shipped name, a force-law file or a `crawler.law.LatticeLaw`)
+set the local gait's defaults from the law itself (`law_switching`, computed once per law
+and compression per process); the TEST fixtures of `crawler.testing` (objects with
+`lattice_law()`) keep the fixed defaults (`ModeThresholds()`, `LocalGait()`), which the
+tests are written against.
+"""
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
 
-from crawler.params import SceneParams
+from crawler.law import LatticeLaw
+from crawler.law_states import LocalSwitching, local_switching
+from crawler.params import LatticeParams, RobotParams, SceneParams
 
 from envs.modes import ModeThresholds
 
@@ -45,7 +59,8 @@ class EnvOptions:
         reset_noise_scale: half width (m) of the uniform noise added on reset to
             the two glide positions and delta (0: start exactly at home).
         max_speed: any joint speed above it (m/s) is an instability (terminates).
-        modes: lattice mode classification thresholds.
+        modes: lattice mode classification thresholds (CrawlerEnv's default for a fitted law:
+            `law_mode_thresholds`).
     """
 
     scene: SceneParams = field(default_factory=SceneParams)
@@ -71,3 +86,50 @@ class EnvOptions:
         """Duration of one env step (s)."""
         return self.frame_skip * self.scene.timestep
 
+
+def is_fitted_law(law: Any) -> bool:
+    """Whether `law`, as CrawlerEnv takes it (envs.laws), is a fitted force law: a shipped law's name,
+    a force-law file or a LatticeLaw. False for the TEST fixtures (crawler.testing objects with
+    `lattice_law()`), whose gaits and mode thresholds keep their fixed defaults."""
+    return isinstance(law, str | Path | LatticeLaw)
+
+
+@lru_cache(maxsize=64)
+def law_switching(law: LatticeLaw, compression: float) -> LocalSwitching:
+    """`crawler.law_states.local_switching(law, compression)`, computed once per (law, compression)
+    per process (a LatticeLaw hashes by identity; envs.laws loads each law once).
+
+    Raises:
+        ValueError: the law has no local switching cycle at that compression (the message of
+            `local_switching` says why; failures are not cached).
+    """
+    return local_switching(law, compression)
+
+
+def law_mode_thresholds(law: LatticeLaw, robot: RobotParams) -> ModeThresholds:
+    """The local gait's default mode thresholds for a fitted law at the robot's compression.
+
+    `ModeThresholds.from_rest_states` of the law's symmetric and sheared rest states
+    (`law_switching`, so the same as `ModeThresholds.for_law` but computed once): halfway between
+    them. The fixed `ModeThresholds()`, with a UserWarning naming the reason, when the law has no
+    switching cycle there or its rest states do not bound modes (a "symmetric" state sheared as
+    much as the sheared one, or with an open hole: a poor fit). Also warns when the bellow's range
+    [-close_force, open_force] (N) cannot reach the law's forward or return switching force
+    (F = f `LatticeParams.hole_force_scale`): that env cannot switch.
+    """
+    compression, bellow = robot.lattice.compression, robot.bellow
+    try:
+        switching = law_switching(law, compression)
+        thresholds = ModeThresholds.from_rest_states(switching.symmetric, switching.sheared)
+    except ValueError as exc:
+        warnings.warn(f"CrawlerEnv: no mode thresholds from the local switching cycle of {law.name!r} at compression "
+                      f"{compression} ({exc}); falling back to the fixed {ModeThresholds()}; pass mode_thresholds= "
+                      "to set them", stacklevel=3)
+        return ModeThresholds()
+    newtons = robot.lattice.hole_force_scale
+    forward, back = switching.forward.force * newtons, switching.back.force * newtons
+    if forward >= bellow.open_force or -back >= bellow.close_force:
+        warnings.warn(f"CrawlerEnv: force law {law.name!r} switches at {forward:.4g} N forward and {back:.4g} N back "
+                      f"(compression {compression}), beyond the bellow's range [-{bellow.close_force}, "
+                      f"{bellow.open_force}] N (RobotParams.bellow): the lattice cannot switch", stacklevel=3)
+    return thresholds

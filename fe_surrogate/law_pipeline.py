@@ -9,7 +9,8 @@
 3. choice by measurement: the cheapest candidate (scalar evaluation time)
    whose held-out forces meet the goal (RMS <= force_rms_goal and max <=
    force_max_goal, relative to the force scale, every component); if none
-   does, the one with the smallest worst-component RMS;
+   does, the one nearest the goal: the smallest worst ratio of its held-out
+   RMS and max to their goals;
 4. the chosen law refitted on all stable samples, with metadata (material,
    geometry, nudge, FE mesh, held-out errors, the command, format version),
    saved as ``assets/force_law_<design>.json`` (or ``asset_path``).
@@ -29,7 +30,7 @@ from .law_sampling import SamplingOptions, branch_checks, sample
 from .model import ModelSpec
 
 Log = Callable[[str], None]
-DEFAULT_CANDIDATES = (("bspline3", 6), ("bspline3", 8), ("bspline3", 10), ("bspline3", 12),
+DEFAULT_CANDIDATES = (("bspline3", 6), ("bspline3", 8), ("bspline3", 10), ("bspline3", 12), ("bspline3", 14),
                       ("poly", 6), ("poly", 8), ("poly", 10))
 
 
@@ -77,7 +78,7 @@ def choose(records: list[CVRecord], rms_goal: float, max_goal: float) -> tuple[C
     meets = [r for r in records if max(r.force_rms) <= rms_goal and max(r.force_max) <= max_goal]
     if meets:
         return min(meets, key=lambda r: r.us_scalar), True
-    return min(records, key=lambda r: max(r.force_rms)), False
+    return min(records, key=lambda r: max(max(r.force_rms) / rms_goal, max(r.force_max) / max_goal)), False
 
 
 ROBOT_DESIGN = ASSETS_DIR / "robot_design"

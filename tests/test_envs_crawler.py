@@ -11,9 +11,11 @@ from gymnasium.utils.env_checker import check_env
 
 import envs
 from crawler.gaits import control_table, switch_cycle
-from crawler.testing import AnalyticTestLaw
+from crawler.params import BellowParams, RobotParams
+from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
 from envs.modes import LatticeMode, ModeThresholds
+from envs.options import law_switching
 
 LAW = AnalyticTestLaw()
 EPS = 0.06
@@ -220,3 +222,34 @@ def test_bad_options_raise(kwargs, match):
     with pytest.raises((ValueError, TypeError), match=match):
         CrawlerEnv(**{"law": LAW, **kwargs})
     assert mujoco.get_mjcb_passive() is None
+
+
+def test_mode_thresholds_default_to_the_fitted_laws_rest_states_computed_once():
+    """A LatticeLaw counts as fitted: its local env's thresholds are ModeThresholds.for_law, cached per
+    (law, compression); the TEST fixture object, the global gait and explicit values keep theirs."""
+    law = LAW.lattice_law()
+    law_switching.cache_clear()
+    first, second = CrawlerEnv(law=law), CrawlerEnv(law=law)
+    try:
+        assert first.options.modes == second.options.modes == ModeThresholds.for_law(law, EPS)
+        assert first.options.modes.sheared_gamma == pytest.approx(0.5 * LAW.sheared_gamma(EPS), rel=1e-6)
+        assert law_switching.cache_info().misses == 1 and law_switching.cache_info().hits == 1
+    finally:
+        first.close(), second.close()
+    explicit = ModeThresholds(sheared_gamma=0.05)
+    for kwargs, modes in (({"law": LAW}, ModeThresholds()), ({"law": law, "gait": "global"}, ModeThresholds()),
+                          ({"law": law, "mode_thresholds": explicit}, explicit)):
+        env = CrawlerEnv(**kwargs)
+        assert env.options.modes == modes
+        env.close()
+
+
+def test_a_fitted_law_without_a_switching_cycle_or_beyond_the_bellow_warns():
+    no_cycle = PitchforkTestLaw().lattice_law()  # its hole opening does not couple to shear: no local switch
+    with pytest.warns(UserWarning, match="no mode thresholds from the local switching cycle.*mode_thresholds="):
+        env = CrawlerEnv(law=no_cycle)
+    assert env.options.modes == ModeThresholds()
+    env.close()
+    weak = RobotParams(bellow=BellowParams(open_force=1.0, close_force=1.0))  # the TEST law switches at 2.7 N
+    with pytest.warns(UserWarning, match="beyond the bellow's range"):
+        CrawlerEnv(law=LAW.lattice_law(), robot=weak).close()

@@ -25,7 +25,11 @@ def test_choose_takes_the_cheapest_candidate_that_meets_the_goal():
     best, meets = choose(records, 0.01, 0.03)
     assert meets and best.size == "8"
     best, meets = choose(records, 0.001, 0.03)
-    assert not meets and best.size == "12"  # none meets: the smallest worst-component RMS
+    assert not meets and best.size == "12"  # none meets: the nearest to the goal (RMS ratio 2, max 1/3)
+    # the robot design's case: a lower RMS does not win with a max further from its goal
+    records = [_record("bspline3", 12, 0.0045, 0.045, 14.0), _record("bspline3", 14, 0.0035, 0.052, 14.0)]
+    best, meets = choose(records, 0.01, 0.03)
+    assert not meets and best.size == "12"
 
 
 def test_design_names_resolve():

@@ -14,7 +14,7 @@ from crawler.report import ASSETS, Provenance, ReportOptions, build_report, rel_
 from crawler.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
-SMALL = ReportOptions(n_cycles=1, sweep_compressions=(0.05, 0.06), sweep_amplitudes=(4.0,), sweep_cycles=1,
+SMALL = ReportOptions(n_cycles=1, sweep_compressions=(0.05, 0.06), sweep_force_factors=(1.5,), sweep_cycles=1,
                       timesteps=(5e-4, 1e-3), reference_timestep=2.5e-4, accuracy_hold=1.0, accuracy_ramp=0.5,
                       workers=1)
 
@@ -105,11 +105,38 @@ def test_local_gait_strides_the_test_laws_sheared_gamma_times_H(built):
 def test_sweep_grid_and_best_point_come_from_its_rows(built):
     _, report = built
     sweep = report["sections"]["sim_sweep"]
-    assert sweep["numbers"]["points"] == len(SMALL.sweep_compressions) * len(SMALL.sweep_amplitudes)
+    assert sweep["numbers"]["points"] == len(SMALL.sweep_compressions) * len(SMALL.sweep_force_factors)
     rows = sweep["tables"][0]["rows"]
-    ok = [r for r in rows if r[2] == "ok" and r[3] is True]
+    ok = [r for r in rows if r[4] == "ok" and r[5] is True]
     assert sweep["numbers"]["points_switching"] == len(ok) > 0
-    assert sweep["numbers"]["best_cost_of_transport"] == min(r[6] for r in ok)
+    assert sweep["numbers"]["best_cost_of_transport"] == min(r[8] for r in ok)
+
+
+def test_sweep_forces_are_multiples_of_the_laws_switching_forces(built):
+    _, report = built
+    sweep = report["sections"]["sim_sweep"]
+    lattice = LatticeParams()
+    force = LAW.switch_force_bar(lattice.compression) * lattice.energy_scale / (2 * lattice.hole_radius)
+    assert sweep["numbers"]["law_forward_switching_force"] == pytest.approx(force, rel=1e-4)
+    assert sweep["numbers"]["law_return_switching_force"] == pytest.approx(-force, rel=1e-4)
+    for compression, k, push, pull, *_ in sweep["tables"][0]["rows"]:
+        assert push == pull == pytest.approx(k * force, rel=1e-4)
+
+
+def test_law_stride_is_reported_beside_the_fe_stride(built):
+    """stride_law_mm: the law's sheared gamma x H, so the errors of the fit and of the dynamics show apart;
+    the FE stride is the design record's, whatever the law."""
+    _, report = built
+    lattice = LatticeParams()
+    local = report["gaits"]["local"]
+    assert local["stride_law_mm"] == pytest.approx(1e3 * LAW.sheared_gamma(lattice.compression) * lattice.length,
+                                                   rel=1e-6)
+    assert local["stride_rel_err_vs_law"] == pytest.approx(rel_err(local["stride_mm"], local["stride_law_mm"]))
+    assert local["law_stride_rel_err_vs_fe"] == pytest.approx(rel_err(local["stride_law_mm"], local["fe_stride_mm"]))
+    assert local["fe_stride_mm"] == report["sections"]["fe_nudging"]["numbers"]["fe_stride_robot"]
+    assert report["gaits"]["global"]["stride_law_mm"] is None
+    compare = report["sections"]["sim_vs_fe"]["numbers"]
+    assert compare["local_push_force"] == compare["local_pull_force"] == 6.0  # the TEST law keeps LocalGait()
 
 
 def test_provenance_names_manifest_commands_and_falls_back_to_the_path(tmp_path):
