@@ -86,12 +86,21 @@ def _fit(args: argparse.Namespace) -> int:
 
         result = run_report(designs, Path(args.report), log=print)
         return 0 if all(r["all_goals_met"] for r in result["designs"].values()) else 1
-    from .law_pipeline import run_fit
+    from .law_pipeline import PipelineOptions, run_fit
 
     if len(designs) > 1 and (args.work is not None or args.asset is not None):
         raise SystemExit("--work and --asset name one design's files: fit one design at a time with them")
+    options = PipelineOptions()
+    if args.candidate is not None:
+        family, _, size = args.candidate.partition(":")
+        if not size.isdigit():
+            raise SystemExit(f"--candidate must be FAMILY:SIZE (e.g. bspline3:12), got {args.candidate!r}")
+        try:
+            options = PipelineOptions(candidate=(family, int(size)))
+        except ValueError as exc:
+            raise SystemExit(f"--candidate: {exc}") from exc
     for name in designs:
-        run_fit(name, out_dir=args.work, asset_path=args.asset, log=print)
+        run_fit(name, out_dir=args.work, asset_path=args.asset, options=options, log=print)
     return 0
 
 
@@ -163,6 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--work", default=None,
                    help="resumable work folder for the samples (default out/force_law_<design>_work)")
     p.add_argument("--asset", default=None, help="law file to write (default assets/force_law_<design>.json)")
+    p.add_argument("--candidate", default=None, metavar="FAMILY:SIZE",
+                   help="fit this cross-validated candidate (e.g. bspline3:12) instead of the one nearest the "
+                        "held-out goal")
     p.set_defaults(run=_fit)
 
     p = sub.add_parser("bench", help="mesh table: elements, DOFs, eps_B1, sigma_B1, error, time")

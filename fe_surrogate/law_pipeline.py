@@ -43,7 +43,10 @@ class PipelineOptions:
     size) pairs cross-validated. holdout_fraction, seed: the held-out split.
     force_rms_goal, force_max_goal: held-out force errors relative to the
     force scale that a candidate must meet. check_eps: grid strains of the
-    branch sheet checks (empty: none).
+    branch sheet checks (empty: none). candidate: (family, size), one of the
+    candidates, to fit instead of the one the held-out errors choose (for a
+    choice made on another measurement, e.g. the switching forces of `fit
+    --report`); None: by the held-out errors.
     """
 
     spec: ModelSpec = field(default_factory=lambda: ModelSpec.default(bc="bonded"))
@@ -55,6 +58,7 @@ class PipelineOptions:
     force_rms_goal: float = 0.01
     force_max_goal: float = 0.03
     check_eps: tuple[float, ...] = (0.06, 0.08, 0.1)
+    candidate: tuple[str, int] | None = None
 
     def __post_init__(self):
         if self.spec.bc != "bonded":
@@ -69,6 +73,8 @@ class PipelineOptions:
         if not (0 < self.force_rms_goal <= self.force_max_goal):
             raise ValueError(f"need 0 < force_rms_goal <= force_max_goal, got "
                              f"{self.force_rms_goal}, {self.force_max_goal}")
+        if self.candidate is not None and tuple(self.candidate) not in self.candidates:
+            raise ValueError(f"candidate {self.candidate!r} is not one of the candidates {self.candidates}")
         if any(not 0 < e <= self.sampling.eps_max for e in self.check_eps):
             raise ValueError(f"check_eps must lie in (0, sampling.eps_max], got {self.check_eps}")
 
@@ -125,6 +131,13 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
     table = format_cv_table(records)
     log(table)
     best, meets = choose(records, options.force_rms_goal, options.force_max_goal)
+    command = BUILD_COMMAND.format(name=name)
+    if options.candidate is not None:
+        family, size = options.candidate
+        log(f"held-out errors choose {best.family} size {best.size}; fitting the given candidate {family} {size}")
+        best = next(r for r in records if (r.family, int(r.size)) == (family, int(size)))
+        meets = max(best.force_rms) <= options.force_rms_goal and max(best.force_max) <= options.force_max_goal
+        command += f" --candidate {family}:{size}"
     log(f"chosen: {best.family} size {best.size} (held-out force RMS {max(best.force_rms):.2%}, "
         f"max {max(best.force_max):.2%} of the force scale; goal {options.force_rms_goal:.0%} / "
         f"{options.force_max_goal:.0%}: {'met' if meets else 'NOT met'})")
@@ -138,7 +151,7 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
         "design": name, "design_record": design.name, "nudge": meta["design"]["nudge"], "material": meta["model"]["material"],
         "geometry": meta["model"]["geometry"], "fe_mesh": meta["model"]["mesh"], "bc": meta["bc"],
         "held_out_errors": held_out, "goal_met": meets, "sheet_checks": checks,
-        "build_command": BUILD_COMMAND.format(name=name), "format_version": FORMAT_VERSION})
+        "build_command": command, "format_version": FORMAT_VERSION})
     law.save(asset)
     summary = {"design": name, "asset": str(asset), "n_samples": len(samples),
                "n_stable": int(samples.stable.sum()), "sampling_seconds_this_run": t_sample,

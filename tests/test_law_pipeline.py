@@ -40,6 +40,8 @@ def test_design_names_resolve():
         PipelineOptions(spec=ModelSpec.default(bc="sliding", order=2, level=1, arc_factor=2))
     with pytest.raises(ValueError, match="candidate"):
         PipelineOptions(spec=SPEC, candidates=(("spline", 4),))
+    with pytest.raises(ValueError, match="not one of the candidates"):
+        PipelineOptions(spec=SPEC, candidate=("bspline3", 99))
 
 
 def test_run_fit_writes_a_loadable_law_that_reproduces_the_samples(tmp_path):
@@ -66,3 +68,15 @@ def test_run_fit_writes_a_loadable_law_that_reproduces_the_samples(tmp_path):
         mirrored = law.evaluate(0.04, 0.1, -0.1).w, law.evaluate(0.04, -0.1, -0.1).w
     assert abs(v.w) < 1e-12 and max(abs(v.dw_deps), abs(v.dw_dgamma), abs(v.dw_ddelta_bar)) < 1e-10
     assert mirrored[0] == pytest.approx(mirrored[1], rel=1e-12)
+
+
+def test_a_given_candidate_is_fitted_and_named_in_the_build_command(tmp_path):
+    sampling = SamplingOptions(eps_max=0.08, n_eps=3, delta_bar_range=(-0.3, 0.1), n_delta=3, gamma_max=0.2,
+                               n_gamma=3, ds_max=0.6, workers=1)
+    options = PipelineOptions(spec=SPEC, sampling=sampling, candidates=(("bspline3", 4), ("poly", 4)),
+                              check_eps=(), candidate=("poly", 4))
+    summary = run_fit("baseline", out_dir=tmp_path / "work", asset_path=tmp_path / "law.json", options=options,
+                      log=lambda s: None)
+    law = ForceLaw.load(tmp_path / "law.json")
+    assert summary["chosen"]["family"] == "poly" and law.metadata["held_out_errors"]["family"] == "poly"
+    assert law.metadata["build_command"].endswith("fit --design baseline --candidate poly:4")
