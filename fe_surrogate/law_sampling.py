@@ -43,9 +43,9 @@ The loading sheet (`loading_sheet`): where a line folds, it comes back over
 controls it has swept on another sheet, and the samples of different sheets at
 the same (eps, gamma, delta_bar) disagree (a smooth potential cannot fit both).
 Lines therefore end at their first fold (`ContinuationOptions.stop_at_fold`),
-only their first run of stable samples (before the first fold or unstable
-point) is returned (`loading_path`), and delta lines whose seed is not one of
-those are dropped; the number of stable samples dropped is in the diagnostics.
+only their stable samples before it are returned (`loading_path`), and delta
+lines whose seed is not one of those are dropped; the number of stable samples
+dropped is in the diagnostics.
 
 Sheet check (`branch_checks`): the free-shear equilibria of the landscape
 (sheared branch, isolated symmetric branch) are moved to the all-controlled
@@ -531,21 +531,20 @@ def _diagnostics(seed_results: dict, line_results: dict, cols: dict) -> dict:
 
 
 def loading_path(values: np.ndarray, stable: np.ndarray, increasing: bool) -> np.ndarray:
-    """Which points of one swept line lie on the stable sheet connected to its start.
+    """Which points of one swept line lie on the sheet connected to its start.
 
     values: the swept control along the line, in continuation order; stable:
-    the stability flags. The kept points are the line's first run of stable
-    points: up to its first unstable point or its first fold (the first step
-    against the sweep direction, `increasing`), whichever comes first. There a
-    slowly loaded lattice snaps or bifurcates onto another sheet; states the
-    line reaches past it (again stable after an unstable stretch, or folded
-    back over controls already swept) have other energies and reactions at
-    the same controls, which no single smooth potential can fit.
+    the stability flags. A point is kept if it is stable and comes before the
+    line's first fold (the first step against the sweep direction,
+    `increasing`). Past a fold the line is on another sheet of the
+    all-controlled lattice: a slowly loaded lattice snaps there, and its
+    states overlap controls already swept with other energies and reactions,
+    which no single smooth potential can fit.
     """
     v = np.asarray(values, dtype=float) * (1.0 if increasing else -1.0)
+    back = np.flatnonzero(np.diff(v) < 0)
     keep = np.array(stable, dtype=bool)
-    ends = np.concatenate([np.flatnonzero(np.diff(v) < 0) + 1, np.flatnonzero(~keep), [v.size]])
-    keep[int(ends.min()):] = False
+    keep[back[0] + 1 if back.size else v.size:] = False
     return keep
 
 

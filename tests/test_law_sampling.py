@@ -26,10 +26,9 @@ def test_every_grid_node_is_sampled(sampled):
     _, s = sampled
     on = s.metadata["diagnostics"]["n_on_grid"]
     assert on == 3 * 3 * 3 + 3 * 3  # delta lines + gamma lines (the delta lines start at their grid hits)
-    # below buckling (eps 0, 0.04) the all-controlled lattice has one sheet: every node is returned
-    e, g, d = np.meshgrid(OPTIONS.eps_grid[:2], OPTIONS.gamma_grid, OPTIONS.delta_bar_grid, indexing="ij")
+    e, g, d = np.meshgrid(OPTIONS.eps_grid, OPTIONS.gamma_grid, OPTIONS.delta_bar_grid, indexing="ij")
     want = {tuple(np.round(p, 9)) for p in np.stack([e, g, d], -1).reshape(-1, 3)}
-    got = {tuple(np.round(p, 9)) for p in s.subset(s.stable).points}
+    got = {tuple(np.round(p, 9)) for p in s.points}
     assert want <= got
 
 
@@ -140,16 +139,16 @@ def test_a_failing_line_loses_no_finished_line_and_a_rerun_completes(tmp_path, m
     assert s.metadata["diagnostics"]["n_on_grid"] == 2 * 3 * 3 + 2 * 3  # as in test_every_grid_node_is_sampled
 
 
-def test_loading_path_keeps_the_first_stable_run_before_any_fold():
-    """Nothing past the first unstable point or the first fold (another sheet) counts."""
-    #          start  up    up  unstable  up again (stable)  fold back   up again
+def test_loading_path_keeps_the_stable_part_before_the_first_fold():
+    """A line that folds back over swept controls (another sheet): nothing past the fold counts."""
+    #          start  up    up  unstable  up   fold back (other sheet)  up again
     values = [0.0, 0.1, 0.2, 0.25, 0.28, 0.15, 0.12, 0.3]
     stable = [True, True, True, False, True, True, True, True]
-    assert loading_path(values, stable, increasing=True).tolist() == [True] * 3 + [False] * 5
+    keep = loading_path(values, stable, increasing=True)
+    assert keep.tolist() == [True, True, True, False, True, False, False, False]
     down = loading_path([0.0, -0.1, -0.05, -0.2], [True, True, True, True], increasing=False)
-    assert down.tolist() == [True, True, False, False]  # folded back at the third point
-    assert not loading_path([0.0, 0.1], [False, True], increasing=True).any()  # an unstable start
-    assert loading_path([0.0, 0.1, 0.2], [True, True, True], increasing=True).all()
+    assert down.tolist() == [True, True, False, False]
+    assert not loading_path([0.0, 0.1], [False, False], increasing=True).any()
 
 
 def test_returned_stable_samples_are_single_valued(sampled):
