@@ -53,7 +53,9 @@ FALLBACK_COMMANDS = {
     "fe/energy/energy.json": "python -m fe_surrogate energy --out out/energy",
     "robot_design.json": "python -m fe_surrogate design",
     "robot_design_cusp/cusp.json": "python -m fe_surrogate design",
+    "fe/robot_switching/robot_fe_reference.json": "python -m fe_surrogate fit --design robot --report out/fit_report",
 }
+ROBOT_SWITCHING = "fe/robot_switching/robot_fe_reference.json"
 Log = Callable[[str], None]
 
 
@@ -250,6 +252,28 @@ def switch_work(states: Mapping[str, Mapping[str, float]]) -> dict[str, float] |
     return {"forward_J_per_m": forward, "return_J_per_m": back, "cycle_J_per_m": forward + back}
 
 
+def robot_switch_work(prov: Provenance, lattice: LatticeParams) -> dict[str, float]:
+    """Direct-FE quasi-static bellow work of the robot design's switches (ROBOT_SWITCHING), at the robot scale.
+
+    The asset's fe.work_bar holds the positive bellow work of one forward and one return switch
+    along the FE active path as w = W / (mu L^2) per unit depth (dimensionless; L = (n_cols + 1) a,
+    the FE block width, 50.2 mm at scale 1). At the robot, W (J) = w mu L_robot^2 depth =
+    w x LatticeParams.energy_scale. Returns work_bar_forward, work_bar_return (dimensionless),
+    forward_J, return_J, cycle_J (J, forward + return), eps_active and fe_width_mm (mm).
+    MissingAsset when the file is absent; ValueError when its FE width is not the lattice's L.
+    """
+    record = prov.json(ROBOT_SWITCHING)
+    fe, geometry = record["fe"], record["key"]["spec"]["geometry"]
+    width_mm = (geometry["n_cols"] + 1) * geometry["a"]
+    if not math.isclose(1e-3 * width_mm * lattice.scale, lattice.length, rel_tol=1e-9):
+        raise ValueError(f"{ROBOT_SWITCHING}: FE width {width_mm} mm at scale 1 is not the lattice's "
+                         f"L = {1e3 * lattice.length / lattice.scale} mm")
+    fwd, ret = fe["work_bar"]["forward"], fe["work_bar"]["return"]
+    scale = lattice.energy_scale
+    return {"work_bar_forward": fwd, "work_bar_return": ret, "forward_J": fwd * scale, "return_J": ret * scale,
+            "cycle_J": (fwd + ret) * scale, "eps_active": fe["eps_active"], "fe_width_mm": width_mm}
+
+
 def nudging_section(prov: Provenance, out: Path, lattice: LatticeParams) -> Section:
     sec = Section("fe_nudging", "Passive nudging: B1 locus, cusp and the robot design (FE, bonded BCs)")
     cusp_rel, design_rel = "robot_design_cusp/cusp.json", "robot_design.json"
@@ -275,8 +299,7 @@ def nudging_section(prov: Provenance, out: Path, lattice: LatticeParams) -> Sect
     sec.put("fe_stride_robot", 1e3 * gamma_es1 * lattice.length, "mm")
     work = switch_work(switching)
     if work is None:
-        sec.notes.append("The design record holds no energies at its switching states (EP1, NB1, ES0, ES1, NLP1, "
-                         "EP0), so the FE quasi-static switch energy of the robot design is not available.")
+        _robot_switching_numbers(sec, prov, lattice)
     else:
         for k, v in work.items():
             sec.put(f"switch_work_{k}", v, "J/m")
@@ -292,6 +315,31 @@ def nudging_section(prov: Provenance, out: Path, lattice: LatticeParams) -> Sect
                                         "eps": cusp["eps_cusp"]},
         sym["eta"], sym["closure_pct"], "B1 locus of the symmetric-mode nudge (bonded): the cusp and the robot design").name)
     return sec
+
+
+def _robot_switching_numbers(sec: Section, prov: Provenance, lattice: LatticeParams) -> None:
+    """Put the robot design's FE switch work (robot_switch_work) into sec, or a note when the asset is missing."""
+    try:
+        fe = robot_switch_work(prov, lattice)
+    except MissingAsset as error:
+        sec.notes.append(f"The design record holds no energies at its switching states, and {error}: the FE "
+                         "quasi-static switch energy of the robot design is not available.")
+        return
+    sec.sources.append(f"{ROBOT_SWITCHING}: {prov.command(ROBOT_SWITCHING)}")
+    sec.put("switch_work_bar_forward", fe["work_bar_forward"], "W/(mu L^2 depth)")
+    sec.put("switch_work_bar_return", fe["work_bar_return"], "W/(mu L^2 depth)")
+    sec.put("switch_work_forward_robot", fe["forward_J"], "J")
+    sec.put("switch_work_return_robot", fe["return_J"], "J")
+    sec.put("switch_work_cycle_robot", fe["cycle_J"], "J")
+    sec.put("switch_work_eps_active", fe["eps_active"])
+    sec.notes.append(f"switch work: direct FE of the robot design ({ROBOT_SWITCHING}, fe.work_bar), positive bellow "
+                     f"work of one forward and one return switch along the FE active path at eps = "
+                     f"{fe['eps_active']}, w = W/(mu L^2) per depth with L = {fe['fe_width_mm']:.4g} mm; robot: "
+                     f"W = w mu L^2 depth = w x {lattice.energy_scale:.4g} J (L = {1e3 * lattice.length:.4g} mm, "
+                     f"depth {lattice.depth} m); cycle = forward + return")
+    if abs(fe["eps_active"] - lattice.compression) > 1e-12:
+        sec.notes.append(f"the FE switch work is at eps = {fe['eps_active']}, the robot's compression is "
+                         f"{lattice.compression}")
 
 
 ACTIVE_PATHS = ("symmetric_up", "symmetric_down", "sheared")
@@ -419,7 +467,9 @@ def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, 
     Strides: simulated (`stride_mm`), FE (`fe_stride_mm`, from the shipped design record: the same
     for every law) and the law's own quasi-static prediction (`stride_law_mm`); the errors
     simulated vs FE, simulated vs law (the dynamics) and law vs FE (the fit) are relative to the
-    second one named.
+    second one named. Energy: `energy_per_cycle_J` is the total positive work per cycle (J, drive +
+    pads); `energy_rel_err_vs_fe` compares only the bellow (drive) positive work per cycle (J) with
+    `fe_energy_J`, the FE quasi-static bellow work of one switch cycle (J).
     """
     from crawler.gaits import ACTION_NAMES
 
@@ -591,9 +641,13 @@ def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dic
                         f"{1e3 * lattice.length:.4g} mm (robot design at eps = {numbers['rest_eps']})")
     if "switch_work_cycle_robot" in numbers:
         ref["energy_J"]["local"] = numbers["switch_work_cycle_robot"]
+        ref["notes"].append("local energy_rel_err_vs_fe: the simulated BELLOW (drive actuator) positive work per "
+                            "cycle against the FE quasi-static bellow work of one forward + one return switch "
+                            "(fe_energy_per_cycle_J); the pads' work is not compared (energy_per_cycle_J is the "
+                            "total of drive and pads)")
     else:
-        ref["notes"].append("no FE switch energy of the robot design (the design record holds no energies at "
-                            "EP1, NB1, ES0, ES1, NLP1, EP0): local energy_rel_err_vs_fe is n/a")
+        ref["notes"].append("no FE switch energy of the robot design (no energies in the design record, no "
+                            f"{ROBOT_SWITCHING}): local energy_rel_err_vs_fe is n/a")
     ref["notes"].append("global gait: the FE assets hold no robot-design global switching (the design's natural path "
                         f"stays symmetric, |gamma| <= {_design_max_gamma(nudging):.3g} up to eps = 0.1), so its FE "
                         "stride and energy are n/a")

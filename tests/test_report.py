@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from crawler.params import LatticeParams
-from crawler.report import ASSETS, Provenance, ReportOptions, build_report, rel_err, switch_work
+from crawler.report import (ASSETS, ROBOT_SWITCHING, Provenance, ReportOptions, build_report, fe_reference,
+                            nudging_section, rel_err, robot_switch_work, switch_work)
 from crawler.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
@@ -19,15 +20,15 @@ SMALL = ReportOptions(n_cycles=1, sweep_compressions=(0.05, 0.06), sweep_force_f
                       workers=1)
 
 
-def _assets_without_energy(root: Path) -> Path:
-    """A copy of assets/ (symlinks) without the FE energy asset."""
+def _assets_without(root: Path, name: str) -> Path:
+    """A copy of assets/ (symlinks) without assets/fe/<name>."""
     assets = root / "assets"
     (assets / "fe").mkdir(parents=True)
     for item in ASSETS.iterdir():
         if item.name != "fe":
             (assets / item.name).symlink_to(item)
     for item in (ASSETS / "fe").iterdir():
-        if item.name != "energy":
+        if item.name != name:
             (assets / "fe" / item.name).symlink_to(item)
     return assets
 
@@ -36,7 +37,7 @@ def _assets_without_energy(root: Path) -> Path:
 def built(tmp_path_factory):
     root = tmp_path_factory.mktemp("report")
     out = root / "out"
-    report = build_report(out, law=LAW, assets=_assets_without_energy(root), options=SMALL, log=lambda line: None)
+    report = build_report(out, law=LAW, assets=_assets_without(root, "energy"), options=SMALL, log=lambda line: None)
     return out, report
 
 
@@ -189,3 +190,48 @@ def test_bar_figures_leave_out_non_finite_values(tmp_path):
 
     panels = [("cost of transport", {"local": {"simulated": 2.0, "FE": math.nan}, "global": {"simulated": math.inf}})]
     assert grouped_bars(tmp_path / "bars.png", panels, "bars").stat().st_size > 1000
+
+
+
+
+def test_robot_switch_work_is_work_bar_times_mu_L2_depth(tmp_path):
+    """w = W/(mu L^2) per depth -> W (J) = w x 24e3 Pa x (2.5 x 50.2 mm)^2 x 0.1 m = w x 37.8006 J."""
+    (tmp_path / "fe" / "robot_switching").mkdir(parents=True)
+    record = {"key": {"spec": {"geometry": {"a": 12.55, "n_cols": 3}}},
+              "fe": {"eps_active": 0.06, "work_bar": {"forward": 2e-5, "return": 1e-6}}}
+    (tmp_path / ROBOT_SWITCHING).write_text(json.dumps(record))
+    work = robot_switch_work(Provenance(tmp_path), LatticeParams())
+    assert LatticeParams().energy_scale == pytest.approx(37.8006, rel=1e-6)
+    assert work["forward_J"] == pytest.approx(2e-5 * 37.8006, rel=1e-6)
+    assert work["return_J"] == pytest.approx(1e-6 * 37.8006, rel=1e-6)
+    assert work["cycle_J"] == pytest.approx(21e-6 * 37.8006, rel=1e-6)
+    record["key"]["spec"]["geometry"]["a"] = 10.0  # an FE width that is not the lattice's L
+    (tmp_path / ROBOT_SWITCHING).write_text(json.dumps(record))
+    with pytest.raises(ValueError, match="FE width"):
+        robot_switch_work(Provenance(tmp_path), LatticeParams())
+
+
+def test_local_fe_energy_is_the_shipped_switch_work_against_the_bellow_work(built):
+    _, report = built
+    work_bar = json.loads((ASSETS / ROBOT_SWITCHING).read_text())["fe"]["work_bar"]
+    fe_energy = (work_bar["forward"] + work_bar["return"]) * LatticeParams().energy_scale
+    nudging = report["sections"]["fe_nudging"]
+    assert nudging["numbers"]["switch_work_cycle_robot"] == pytest.approx(fe_energy, rel=1e-12)
+    manifest = json.loads((ASSETS / "fe" / "MANIFEST.json").read_text())["entries"]["robot_switching"]
+    assert any(manifest["command"] in s for s in nudging["sources"])
+    local = report["gaits"]["local"]
+    assert local["fe_energy_per_cycle_J"] == pytest.approx(fe_energy, rel=1e-12)
+    drive = local["energy_per_cycle_J_by_actuator"]["drive"]
+    assert local["energy_rel_err_vs_fe"] == pytest.approx(rel_err(drive, fe_energy))
+    assert report["gaits"]["global"]["fe_energy_per_cycle_J"] is None
+    assert any("BELLOW" in n for n in report["sections"]["sim_vs_fe"]["notes"])
+
+
+def test_missing_robot_switching_asset_is_a_note(tmp_path):
+    assets = _assets_without(tmp_path, "robot_switching")
+    lattice = LatticeParams()
+    sec = nudging_section(Provenance(assets), tmp_path, lattice)
+    assert "switch_work_cycle_robot" not in sec.numbers and "fe_stride_robot" in sec.numbers
+    assert any("missing asset" in n and "robot_fe_reference.json" in n and "--design robot" in n for n in sec.notes)
+    ref = fe_reference({"fe_nudging": sec}, lattice)
+    assert "local" not in ref["energy_J"] and any("n/a" in n for n in ref["notes"])
