@@ -42,20 +42,29 @@ extrapolated freely; with ``p`` the nearest point of the box and ``d = x - p``
 it returns the C1 extension
 
     w_ext(x) = sum_{S subset of axes} (prod_{i in S} phi_i(d_i)) d^S w(p)
-               + 1/2 sum_i k_i d_i^2,
-    phi_i(d) = l_i tanh(d / l_i),   l_i = SATURATION_FRACTION * (hi_i - lo_i),
+               + sum_i k_i psi_i(d_i),
+    phi_i(d) = l_i tanh(d / l_i),   psi_i(d) = d^2 / 2 - l_i^2 ln cosh(d / l_i),
+    l_i = SATURATION_FRACTION * (hi_i - lo_i),
 
 where ``d^S`` is the mixed derivative taking each axis in ``S`` once (near the
 box: the first-order Taylor expansion in each crossed axis, applied axis after
 axis; ``phi`` saturates it so it stays bounded far away) and ``k =
 outside_stiffness`` (one per axis, stored with the law; the fitter sets ``k_i``
-to the largest ``|d^2 w / dx_i^2|`` found over the box). Value and gradient are
-continuous everywhere, also across the edge and corner regions; the gradient
-is the exact gradient of ``w_ext`` (energy-consistent) and equals a bounded
-term plus the restoring spring ``k_i d_i``: forces grow linearly with the
-distance from the box, and the energy quadratically. Every outside evaluation
-is flagged, and the first one warns (`OutOfDomainWarning`, once per law
-object).
+to the largest ``|d^2 w / dx_i^2|`` found over the box). The spring ``psi``
+takes over what ``phi`` gives up: ``psi' = d - phi`` and ``psi'' = tanh^2(d /
+l) = 1 - phi'``, so along a crossed axis the spring's stiffness rises smoothly
+from 0 at the face to ``k_i`` beyond about ``l_i``, where the law's own face
+force has faded. It never jumps to ``k_i`` at the face: ``k_i`` is the stiffest
+curvature anywhere in the box (empty occupancy cells included) and can exceed
+the law's stiffness near a face many times over (the robot law: ~50x in
+delta_bar), and a jump by that factor is an impact that an explicit physics
+step resolving the law does not resolve (its state rattles and runs away).
+Value and gradient are continuous everywhere, also across the edge and corner
+regions; the gradient is the exact gradient of ``w_ext`` (energy-consistent)
+and equals a bounded term plus the restoring spring ``k_i (d_i - phi_i(d_i))``:
+forces grow linearly with the distance from the box (as ``k_i (|d_i| - l_i)``
+far away), and the energy quadratically. Every outside evaluation is flagged,
+and the first one warns (`OutOfDomainWarning`, once per law object).
 
 File format
 -----------
@@ -488,6 +497,15 @@ def _as_points(eps, gamma, delta_bar) -> tuple[np.ndarray, tuple]:
     return points, arrays[0].shape
 
 
+def _spring_profile(x: np.ndarray) -> np.ndarray:
+    """x^2 / 2 - ln cosh(x) = psi(d) / l^2 at x = d / l: accurate near 0 (cosh x - 1 = 2 sinh^2(x / 2)),
+    and +inf, never inf - inf, where x^2 overflows."""
+    a = np.abs(x)
+    near = 0.5 * a * a - np.log1p(2.0 * np.sinh(0.5 * np.minimum(a, 1.0)) ** 2)
+    far = a * (0.5 * a - 1.0) + (math.log(2.0) - np.log1p(np.exp(-2.0 * a)))
+    return np.where(a < 1.0, near, far)
+
+
 def _require_finite(points: np.ndarray, finite: np.ndarray) -> None:
     """Raise ValueError where a finite state gave a non-finite result: so far outside the
     box (|d| ~ 1e150 box widths) that the extension's quadratic well overflows float64."""
@@ -595,13 +613,15 @@ class ForceLaw:
         """Second derivatives, shape broadcast(inputs) + (3, 3), axes (eps, gamma, delta_bar).
 
         Exact from the fitted function inside the box; outside, the exact
-        Hessian of the extension (so its diagonal jumps at the box faces to
-        about k_i for a crossed axis).
+        Hessian of the extension (a crossed axis' diagonal: the saturated
+        first-order term's curvature plus the spring's k_i tanh^2(d_i / l_i)).
         """
         points, shape = _as_points(eps, gamma, delta_bar)
         p = self.domain.project(points)
         with np.errstate(over="ignore"):
-            phi, dphi, ddphi = self._saturation(points - p)
+            d = points - p
+            phi, dphi, ddphi = self._saturation(d)
+            spring = self._spring(d, phi)[2]
         jet = self._jet(p, 2)
         weights = [np.stack([np.ones(len(p)), phi[:, a]], axis=1) for a in range(3)]
         hess = np.empty((len(points), 3, 3))
@@ -620,7 +640,7 @@ class ForceLaw:
                 index[i] = 1
                 others = [weights[a][crossed] for a in range(3) if a != i]
                 first = _contract(jet[crossed][(slice(None), *index)], others)
-                hess[crossed, i, i] = ddphi[crossed, i] * first + self.outside_stiffness[i]
+                hess[crossed, i, i] = ddphi[crossed, i] * first + spring[crossed, i]
         _require_finite(points, np.isfinite(hess).all(axis=(1, 2)))
         self._warn_if_outside(~self.domain.contains(points))
         return hess.reshape(shape + (3, 3))
@@ -642,21 +662,33 @@ class ForceLaw:
         if out.size:
             d = points[out] - p[out]
             phi, dphi, _ = self._saturation(d)
+            energy, force, _ = self._spring(d, phi)
             j = jet[out]
             weights = [np.stack([np.ones(len(d)), phi[:, a]], axis=1) for a in range(3)]
-            k = np.array(self.outside_stiffness)
-            w[out] = _contract(j, weights) + 0.5 * (d * d) @ k
-            grad[out, 0] = _contract(j[:, 1], weights[1:]) * dphi[:, 0] + k[0] * d[:, 0]
-            grad[out, 1] = _contract(j[:, :, 1], [weights[0], weights[2]]) * dphi[:, 1] + k[1] * d[:, 1]
-            grad[out, 2] = _contract(j[:, :, :, 1], weights[:2]) * dphi[:, 2] + k[2] * d[:, 2]
+            w[out] = _contract(j, weights) + energy.sum(axis=1)
+            grad[out, 0] = _contract(j[:, 1], weights[1:]) * dphi[:, 0] + force[:, 0]
+            grad[out, 1] = _contract(j[:, :, 1], [weights[0], weights[2]]) * dphi[:, 1] + force[:, 1]
+            grad[out, 2] = _contract(j[:, :, :, 1], weights[:2]) * dphi[:, 2] + force[:, 2]
         return w, grad
+
+    @property
+    def _saturation_length(self) -> np.ndarray:
+        """l_i of the outside extension, (3,)."""
+        return SATURATION_FRACTION * (self.domain.hi_array - self.domain.lo_array)
 
     def _saturation(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """phi(d), phi'(d), phi''(d) of the outside extension, each (n, 3)."""
-        length = SATURATION_FRACTION * (self.domain.hi_array - self.domain.lo_array)
+        length = self._saturation_length
         tanh = np.tanh(d / length)
         dphi = 1.0 - tanh * tanh
         return length * tanh, dphi, -2.0 * tanh * dphi / length
+
+    def _spring(self, d: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """k psi(d), k psi'(d) = k (d - phi) and k psi''(d) = k (phi / l)^2 of the outside extension,
+        each (n, 3); ``phi`` is `_saturation`'s phi(d)."""
+        length, k = self._saturation_length, np.array(self.outside_stiffness)
+        energy = k * length**2 * _spring_profile(d / length)
+        return energy, k * (d - phi), k * (phi / length) ** 2
 
     def _warn_if_outside(self, outside: np.ndarray, stacklevel: int = 3) -> None:
         if outside.any() and not self._warned[0]:
@@ -682,7 +714,7 @@ class ForceLaw:
             np.array(b.origin, np.float64), 1.0 / np.array(b.spacing, np.float64),
             np.array(b.n_intervals, np.int64), self.domain.lo_array, self.domain.hi_array,
             np.array(self.outside_stiffness, np.float64),
-            SATURATION_FRACTION * (self.domain.hi_array - self.domain.lo_array), np.ascontiguousarray(occ, dtype=np.uint8),
+            self._saturation_length, np.ascontiguousarray(occ, dtype=np.uint8),
         )
 
     # ----------------------------------------------------------- file format

@@ -39,6 +39,15 @@ def _span(x, origin, inv_h, n_int, b0, b1):
     return int(i)
 
 
+@njit(cache=True, inline="always")
+def _spring_profile(x):
+    """x^2 / 2 - ln cosh(x) as `fe_surrogate.force_law._spring_profile` computes it."""
+    a = abs(x)
+    if a < 1.0:
+        return 0.5 * a * a - math.log1p(2.0 * math.sinh(0.5 * a) ** 2)
+    return a * (0.5 * a - 1.0) + (math.log(2.0) - math.log1p(math.exp(-2.0 * a)))
+
+
 @njit(cache=True)
 def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation, occupancy,
                    eps, gamma, dbar, out):
@@ -99,13 +108,18 @@ def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiff
         out[2] = jet[0, 1, 0]
         out[3] = jet[0, 0, 1]
         return outside
-    # Outside extension: sum over subsets S of prod_{S} phi(d_i) d^S w(p) + 1/2 sum k_i d_i^2.
+    # Outside extension: sum over subsets S of prod_{S} phi(d_i) d^S w(p) + sum_i k_i psi(d_i).
     phi = np.empty(3)
     dphi = np.empty(3)
+    energy = 0.0
+    spring = np.empty(3)
     for a in range(3):
-        th = math.tanh(d[a] / saturation[a])
+        x = d[a] / saturation[a]
+        th = math.tanh(x)
         phi[a] = saturation[a] * th
         dphi[a] = 1.0 - th * th
+        energy += stiffness[a] * (saturation[a] * saturation[a]) * _spring_profile(x)
+        spring[a] = stiffness[a] * (d[a] - phi[a])
     w = 0.0
     g0 = 0.0
     g1 = 0.0
@@ -124,10 +138,10 @@ def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiff
                     g1 += jv * f0 * f2
                 if oc:
                     g2 += jv * f0 * f1
-    out[0] = w + 0.5 * (stiffness[0] * d[0] * d[0] + stiffness[1] * d[1] * d[1] + stiffness[2] * d[2] * d[2])
-    out[1] = g0 * dphi[0] + stiffness[0] * d[0]
-    out[2] = g1 * dphi[1] + stiffness[1] * d[1]
-    out[3] = g2 * dphi[2] + stiffness[2] * d[2]
+    out[0] = w + energy
+    out[1] = g0 * dphi[0] + spring[0]
+    out[2] = g1 * dphi[1] + spring[1]
+    out[3] = g2 * dphi[2] + spring[2]
     return outside
 
 

@@ -146,15 +146,30 @@ def test_single_axis_exit_is_the_documented_extension(spline_law):
     dist = 0.03
     length = force_law.SATURATION_FRACTION * WIDTH[0]
     phi, dphi = length * np.tanh(dist / length), 1.0 - np.tanh(dist / length) ** 2
+    psi = 0.5 * dist**2 - length**2 * np.log(np.cosh(dist / length))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OutOfDomainWarning)
         out = law.evaluate(p[0] + dist, p[1], p[2])
+        hess_out = law.hessian(p[0] + dist, p[1], p[2])
     at_p, hess_p = law.evaluate(*p), law.hessian(*p)
     assert out.outside and not at_p.outside
-    assert out.w == pytest.approx(at_p.w + at_p.dw_deps * phi + 0.5 * k[0] * dist**2, rel=1e-13)
-    expected = [at_p.dw_deps * dphi + k[0] * dist, at_p.dw_dgamma + hess_p[0, 1] * phi,
+    assert out.w == pytest.approx(at_p.w + at_p.dw_deps * phi + k[0] * psi, rel=1e-13)
+    expected = [at_p.dw_deps * dphi + k[0] * (dist - phi), at_p.dw_dgamma + hess_p[0, 1] * phi,
                 at_p.dw_ddelta_bar + hess_p[0, 2] * phi]
     np.testing.assert_allclose(out[1:4], expected, rtol=1e-12)
+    ddphi = -2.0 * np.tanh(dist / length) * dphi / length
+    assert hess_out[0, 0] == pytest.approx(at_p.dw_deps * ddphi + k[0] * np.tanh(dist / length) ** 2, rel=1e-12)
+
+
+def test_spring_stiffness_rises_from_zero_at_the_face_to_k(spline_law):
+    """The spring's stiffness k_i tanh^2(d / l_i): no jump to k_i at the face, k_i far out (module docstring)."""
+    k, length = np.array(spline_law.outside_stiffness), force_law.SATURATION_FRACTION * WIDTH
+    p = np.array([0.5 * (LO[0] + HI[0]), 0.1, HI[2]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OutOfDomainWarning)
+        near, far = (spline_law.hessian(*(p + [0.0, 0.0, dist]))[2, 2] for dist in (1e-9, 100.0 * length[2]))
+    assert abs(near) < 1e-6 * k[2]
+    assert far == pytest.approx(k[2], rel=1e-9)
 
 
 @pytest.mark.parametrize("name", ["spline_law", "poly_law"])
@@ -186,8 +201,8 @@ def test_extension_forces_are_a_bounded_term_plus_the_restoring_spring(spline_la
         x = HI * 0.5 + t * direction
         w, g = value_and_grad(spline_law, x[None])
         d = x - np.clip(x, LO, HI)
-        bounded.append(np.linalg.norm(g[0] - k * d))
-        assert w[0] > 0.5 * (k * d) @ d - 1.0  # the quadratic well dominates the energy
+        bounded.append(np.linalg.norm(g[0] - k * d))  # the Taylor terms and k phi(d), |phi| <= l
+        assert w[0] > 0.5 * (k * d) @ d - k @ (force_law.SATURATION_FRACTION * WIDTH * np.abs(d)) - 1.0
     assert max(bounded) < 2 * bounded[0] and max(bounded) < 10 * np.abs(value_and_grad(spline_law, LO[None])[1]).max()
 
 

@@ -13,7 +13,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fe_surrogate.force_law import BSpline3Basis, Domain, ForceLaw, ForceLawFormatError, OutOfDomainWarning
+from fe_surrogate.force_law import (
+    SATURATION_FRACTION,
+    BSpline3Basis,
+    Domain,
+    ForceLaw,
+    ForceLawFormatError,
+    OutOfDomainWarning,
+)
 from fe_surrogate.force_law_kernel import make_kernel
 
 LO, HI = (0.0, -0.3, -0.5), (0.1, 0.3, 0.5)
@@ -44,7 +51,7 @@ def _quiet(law, *x):
 
 @pytest.mark.parametrize("distance", [1e3, 1e50, 1e100])
 def test_far_outside_is_flagged_finite_and_dominated_by_the_restoring_spring(law, kernel, distance):
-    """|d| up to 1e100 box widths: finite, flagged, gradient = bounded term + k d (module docstring)."""
+    """|d| up to 1e100 box widths: finite, flagged, gradient = bounded term + k (d - phi(d)) (module docstring)."""
     direction = np.array([1.0, -2.0, 0.5]) / math.sqrt(5.25)
     x = 0.5 * (np.array(LO) + np.array(HI)) + distance * direction
     v = _quiet(law, *x)
@@ -53,13 +60,14 @@ def test_far_outside_is_flagged_finite_and_dominated_by_the_restoring_spring(law
     spring = np.array(STIFFNESS) * d
     bounded = np.array(v[1:4]) - spring
     assert np.abs(bounded).max() < 1e3  # the saturated Taylor terms: O(|coefficients| / spacing)
-    assert v.w == pytest.approx(0.5 * (np.array(STIFFNESS) * d) @ d, rel=1e-6)
+    length = SATURATION_FRACTION * (np.array(HI) - np.array(LO))
+    assert v.w == pytest.approx(np.array(STIFFNESS) @ (0.5 * d * d - length * np.abs(d)), rel=1e-6)
     out = np.zeros(4)
     assert kernel(*x, out) and np.allclose(out, v[:4], rtol=1e-12, atol=1e-9)
 
 
 def test_overflowing_extension_raises_clearly_and_the_kernel_reports_non_finite(law, kernel):
-    """Beyond ~1e150 box widths 1/2 k d^2 overflows float64: a clear error, never a silent inf."""
+    """Beyond ~1e150 box widths the spring energy (~ k d^2 / 2) overflows float64: a clear error, no silent inf."""
     for x in [(1e200, 0.0, 0.0), (0.0, -1e300, 0.0), (0.05, 0.0, 1.7e308)]:
         with pytest.raises(ValueError, match="overflows"):
             _quiet(law, *x)
