@@ -24,6 +24,11 @@ import numpy as np
 from crawler.law import LatticeLaw
 
 
+# Newton steps shorter than this (in gamma, delta_bar) on a positive definite Hessian are taken
+# without the energy line search of `_descend`.
+_LOCAL_NEWTON_STEP = 1e-4
+
+
 @dataclass(frozen=True)
 class StateSearch:
     """Numerical settings of the law's state computations (all dimensionless).
@@ -230,6 +235,11 @@ def _descend(law: LatticeLaw, eps: float, x: np.ndarray, force: float, options: 
             return x
         shift = 0.0 if low > 0.0 else 1e-3 * abs(high) - low
         p = -np.linalg.solve(hessian + shift * np.eye(2), g)
+        if low > 0.0 and np.linalg.norm(p) < _LOCAL_NEWTON_STEP:
+            # near a minimum: plain Newton (the energy decrease of such a step is below the
+            # round-off of w, so the line search below could only stall)
+            x = x + p
+            continue
         p *= min(1.0, options.max_jump / np.linalg.norm(p))
         a, e0 = 1.0, energy(x)
         while energy(x + a * p) > e0 + 1e-4 * a * (g @ p) and a > 1e-12:

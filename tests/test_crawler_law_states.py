@@ -2,6 +2,7 @@
 with analytic answers, and the mode thresholds derived from them (envs.modes)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -59,6 +60,16 @@ def test_rest_state_from_a_guess_relaxes_into_its_basin():
     g = LAW.sheared_gamma(EPS)
     start = (0.55 * g, LAW.rest_delta_bar(EPS, 0.55 * g))  # just past the barrier top at g / 2
     assert rest_state(LAW.lattice_law(), EPS, start) == pytest.approx((g, LAW.rest_delta_bar(EPS, g)), abs=1e-10)
+
+
+def test_switching_converges_where_energy_decreases_are_below_round_off():
+    """A robot-design law fitted during development (tests/data), on which the landing search
+    stalled: near the minimum a step's energy decrease is below the round-off of w, so a line
+    search on w cannot accept it (|grad w| stayed at 1.1e-12). Plain Newton steps finish it."""
+    law = LatticeLaw.load(Path(__file__).parent / "data" / "robot_law_line_search_stall.json")
+    switching = local_switching(law, EPS)
+    assert switching.forward.force > 0 > switching.back.force
+    assert switching.sheared[0] == pytest.approx(0.143, abs=2e-3)
 
 
 @pytest.mark.parametrize(
