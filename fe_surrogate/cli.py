@@ -85,7 +85,7 @@ def _fit(args: argparse.Namespace) -> int:
         from .law_report import run_report
 
         result = run_report(designs, Path(args.report), log=print)
-        return 0 if all(r["all_goals_met"] for r in result["designs"].values()) else 1
+        return 0 if not result["failed"] and all(r["all_goals_met"] for r in result["designs"].values()) else 1
     from .law_pipeline import PipelineOptions, run_fit
 
     if len(designs) > 1 and (args.work is not None or args.asset is not None):

@@ -878,7 +878,8 @@ def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions =
     """The report for the named designs from their laws (default the shipped
     ``assets/force_law_<name>.json``; ``laws`` maps a name to another file): writes
     ``out/fit_report.json``, ``out/fit_report.md`` and ``out/<name>_paths.png``; returns the
-    JSON record ``{"designs": {name: record}, ...}``."""
+    JSON record ``{"designs": {name: record}, "failed": {name: why}, ...}`` (a design whose
+    direct FE reference fails is named in "failed", the others are still compared)."""
     if not designs:
         raise ValueError("no design to report on")
     bad = [d for d in designs if d not in DESIGNS and d not in (laws or {})]
@@ -887,7 +888,7 @@ def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions =
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    records, mj_us, mj_note = {}, None, None
+    records, mj_us, mj_note, failed = {}, None, None, {}
     for name in designs:
         t0 = time.perf_counter()
         law = ForceLaw.load((laws or {}).get(name, name))
@@ -901,8 +902,13 @@ def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions =
             raise ValueError(f"{name}: eps_active = {eps0:g} lies outside the law's eps range [{lo:g}, {hi:g}]")
         log(f"[{name}] FE reference on the law's mesh ({dofs} DOFs), eps_active = {eps0:g}, "
             f"eps samples {eps_values}")
-        fe = _cached_fe_reference(out / f"{name}_fe_reference.json", design, spec, eps0, eps_values,
-                                  _half_angle(law), options, log)
+        try:
+            fe = _cached_fe_reference(out / f"{name}_fe_reference.json", design, spec, eps0, eps_values,
+                                      _half_angle(law), options, log)
+        except RuntimeError as exc:  # one design's FE failure must not lose the others' comparisons
+            failed[name] = f"direct FE reference failed: {exc}"
+            log(f"[{name}] {failed[name]}")
+            continue
         if dofs is not None and fe["dofs"] != dofs:
             raise ValueError(f"{name}: rebuilt FE model has {fe['dofs']} DOFs, the law's metadata says {dofs}")
         if mj_us is None and mj_note is None:
@@ -919,9 +925,10 @@ def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions =
     kept = _other_designs(out / "fit_report.json", designs, log)
     records = {**kept, **records}
     clean = {**kept, **clean}
-    result = {"designs": clean, "goals": dict(GOALS), "mj_step": mj_note, "options": asdict(options),
-              "wall_time_s": time.perf_counter() - t_start}
+    result = {"designs": clean, "failed": failed, "goals": dict(GOALS), "mj_step": mj_note,
+              "options": asdict(options), "wall_time_s": time.perf_counter() - t_start}
     write_json(out / "fit_report.json", result)
-    (out / "fit_report.md").write_text(markdown(records))
+    (out / "fit_report.md").write_text(markdown(records)
+                                       + "".join(f"\n## {n}: not compared\n\n{why}\n" for n, why in failed.items()))
     log(f"wrote {out}/fit_report.json, fit_report.md and " + ", ".join(f"{n}_paths.png" for n in records))
     return result

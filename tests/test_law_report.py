@@ -173,3 +173,16 @@ def test_the_fe_reference_is_reused_only_for_the_same_comparison(tmp_path, monke
     np.testing.assert_array_equal(again["_curves"]["path"]["F_bar"], first["_curves"]["path"]["F_bar"])
     lr._cached_fe_reference(path, design, spec, 0.07, (0.05, 0.08), 15.0, opts, lambda s: None)
     assert calls == [0.06, 0.07]
+
+
+def test_a_failing_fe_reference_is_reported_and_loses_no_other_design(tmp_path, monkeypatch):
+    import fe_surrogate.law_report as lr
+
+    def failing(*args, **kwargs):
+        raise RuntimeError("no limit point in delta on the return from ES1 (NDLP2)")
+
+    monkeypatch.setattr(lr, "fe_reference", failing)
+    result = run_report(["robot"], tmp_path, log=lambda s: None)
+    assert "NDLP2" in result["failed"]["robot"] and result["designs"] == {}
+    assert "robot: not compared" in (tmp_path / "fit_report.md").read_text()
+    assert json.loads((tmp_path / "fit_report.json").read_text())["failed"] == result["failed"]
