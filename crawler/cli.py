@@ -17,11 +17,16 @@ from pathlib import Path
 from crawler.sweep import DEFAULT_EVALUATOR
 
 
-def _law(path: str | None):
+_LAW_HELP = ("force law: 'robot' (default, the shipped law), 'baseline', a force-law JSON path, "
+             "or 'test' (the analytic TEST law)")
+
+
+def _law(name: str):
+    """"test": the analytic TEST law; else a shipped law's name ("robot", "baseline") or a force-law file."""
     from crawler.law import LatticeLaw
     from crawler.testing import AnalyticTestLaw
 
-    return AnalyticTestLaw().lattice_law() if path is None else LatticeLaw.load(path)
+    return AnalyticTestLaw().lattice_law() if name == "test" else LatticeLaw.load(name)
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -95,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     bench = commands.add_parser("bench", help="time bare mj_step, the compiled lattice and the Python reference path")
     bench.add_argument("--json", metavar="FILE", help="also save the numbers as JSON")
-    bench.add_argument("--law", metavar="PATH", help="fitted force law (default: the analytic TEST law)")
+    bench.add_argument("--law", default="robot", help=_LAW_HELP)
     bench.add_argument("--steps", type=int, default=20_000, help="physics steps per timed run (default 20000)")
     bench.add_argument("--frame-skip", type=int, default=10, help="physics steps per mj_step call (default 10)")
     bench.add_argument("--repeats", type=int, default=3, help="timed runs, best kept (default 3)")
@@ -103,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     bench.set_defaults(handler=_bench)
     stability = commands.add_parser("stability", help="largest stable time step per integrator, by bisection")
     stability.add_argument("--json", metavar="FILE", help="also save the rows as JSON")
-    stability.add_argument("--law", metavar="PATH", help="fitted force law (default: the analytic TEST law)")
+    stability.add_argument("--law", default="robot", help=_LAW_HELP)
     stability.add_argument("--gait", choices=("local", "global"), default="local", help="scene gait (default local)")
     stability.add_argument("--integrators", nargs="+", default=["Euler", "RK4", "implicit", "implicitfast"],
                            choices=["Euler", "RK4", "implicit", "implicitfast"], help="integrators to map (default all)")
@@ -112,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     stability.set_defaults(handler=_stability)
     accuracy = commands.add_parser("accuracy", help="time step and integrator against error of one gait cycle")
     accuracy.add_argument("--json", metavar="FILE", help="also save the result as JSON")
-    accuracy.add_argument("--law", metavar="PATH", help="fitted force law (default: the analytic TEST law)")
+    accuracy.add_argument("--law", default="robot", help=_LAW_HELP)
     accuracy.add_argument("--timesteps", nargs="+", type=float, default=[2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3],
                           help="physics time steps in s (default 2.5e-4 5e-4 1e-3 2e-3 4e-3)")
     accuracy.add_argument("--integrators", nargs="+", default=["Euler", "implicitfast", "RK4"],
@@ -152,8 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     sweep.set_defaults(handler=_sweep)
     report = commands.add_parser("report", help="FE figures from the shipped assets and simulated gaits, as HTML + JSON")
     report.add_argument("--out", required=True, metavar="DIR", help="folder for index.html, report.json and the PNGs")
-    report.add_argument("--law", default="robot",
-                        help="force law: 'robot' (default), 'baseline', a force-law JSON path, or 'test' (analytic TEST law)")
+    report.add_argument("--law", default="robot", help=_LAW_HELP)
     report.add_argument("--cycles", type=int, default=3, help="gait cycles per simulated run (default 3)")
     report.add_argument("--workers", type=int, default=None, help="sweep worker processes (default: one per core)")
     report.add_argument("--no-render", action="store_true", help="skip the offscreen picture of the scene")
