@@ -644,7 +644,11 @@ def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dic
         ref["notes"].append("local energy_rel_err_vs_fe: the simulated BELLOW (drive actuator) positive work per "
                             "cycle against the FE quasi-static bellow work of one forward + one return switch "
                             "(fe_energy_per_cycle_J); the pads' work is not compared (energy_per_cycle_J is the "
-                            "total of drive and pads)")
+                            "total of drive and pads). The FE work is displacement-controlled (SPEC 1, actuation "
+                            "energy: delta prescribed, the lattice does not snap under it); the bellow is "
+                            "force-controlled, so at each snap it does the work F x (jump of delta) at constant "
+                            "force, which a quasi-static delta control never pays: the simulated work is expected "
+                            "to exceed the FE work by that")
     else:
         ref["notes"].append("no FE switch energy of the robot design (no energies in the design record, no "
                             f"{ROBOT_SWITCHING}): local energy_rel_err_vs_fe is n/a")
