@@ -269,9 +269,43 @@ def robot_switch_work(prov: Provenance, lattice: LatticeParams) -> dict[str, flo
         raise ValueError(f"{ROBOT_SWITCHING}: FE width {width_mm} mm at scale 1 is not the lattice's "
                          f"L = {1e3 * lattice.length / lattice.scale} mm")
     fwd, ret = fe["work_bar"]["forward"], fe["work_bar"]["return"]
+    fc = force_controlled_work_bar(fe, width_mm, 2.0 * geometry["r"], record["key"]["spec"]["material"]["mu"])
     scale = lattice.energy_scale
     return {"work_bar_forward": fwd, "work_bar_return": ret, "forward_J": fwd * scale, "return_J": ret * scale,
-            "cycle_J": (fwd + ret) * scale, "eps_active": fe["eps_active"], "fe_width_mm": width_mm}
+            "cycle_J": (fwd + ret) * scale, "eps_active": fe["eps_active"], "fe_width_mm": width_mm,
+            **{f"force_control_{k}_J": v * scale for k, v in fc.items()}}
+
+
+def _integral(x: np.ndarray, y: np.ndarray, a: float, b: float) -> float:
+    """Exact integral from a to b of the piecewise-linear interpolant of y(x) (x increasing)."""
+    lo, hi = min(a, b), max(a, b)
+    xs = np.concatenate([[lo], x[(x > lo) & (x < hi)], [hi]])
+    value = float(np.sum(0.5 * (np.interp(xs[1:], x, y) + np.interp(xs[:-1], x, y)) * np.diff(xs)))
+    return value if b >= a else -value
+
+
+def force_controlled_work_bar(fe: Mapping[str, Any], width_mm: float, two_r_mm: float, mu: float) -> dict[str, float]:
+    """Quasi-static work of a force-controlled bellow that pushes just to NB1's force and pulls just
+    to NLP1's, as w = W/(mu L^2) per depth, from the FE record of `fe_surrogate.law_report`.
+
+    The FE delta-controlled path F_n(delta) (fe._curves.active.up, delta in mm increasing,
+    F_n in N/mm: EP1 -> NB1 -> NLP1 -> ES1 -> ES0) is single-valued in delta. Under force control:
+    forward = int_EP1^NB1 F_n d delta + F_NB1 (delta_ES0 - delta_NB1) (the snap to ES0 at
+    constant force); return = int_ES1^NLP1 F_n d delta + F_NLP1 (delta_EP0 - delta_NLP1); the
+    releases (ES0 -> ES1, EP0 -> EP1) do no positive work. Returns forward, return and cycle.
+    Unlike the displacement-controlled FE work (fe.work_bar), this pays for each snap.
+    """
+    path = fe["_curves"]["active"]["up"]
+    x, y = np.asarray(path["delta"], dtype=float), np.asarray(path["F_n"], dtype=float)
+    if x.size < 2 or np.any(np.diff(x) <= 0):
+        raise ValueError("the FE active path is not single-valued in delta: no force-controlled work")
+    states, mu_L = fe["states"], mu * width_mm
+    delta = {k: v["delta_bar"] * two_r_mm for k, v in states.items()}
+    force = {k: v["F_bar"] * mu_L for k, v in states.items()}
+    forward = _integral(x, y, delta["EP1"], delta["NB1"]) + force["NB1"] * (delta["ES0"] - delta["NB1"])
+    back = _integral(x, y, delta["ES1"], delta["NLP1"]) + force["NLP1"] * (delta["EP0"] - delta["NLP1"])
+    scale = mu * width_mm**2  # N: W per depth (N mm / mm) -> w
+    return {"forward": forward / scale, "return": back / scale, "cycle": (forward + back) / scale}
 
 
 def nudging_section(prov: Provenance, out: Path, lattice: LatticeParams) -> Section:
@@ -331,6 +365,7 @@ def _robot_switching_numbers(sec: Section, prov: Provenance, lattice: LatticePar
     sec.put("switch_work_forward_robot", fe["forward_J"], "J")
     sec.put("switch_work_return_robot", fe["return_J"], "J")
     sec.put("switch_work_cycle_robot", fe["cycle_J"], "J")
+    sec.put("switch_work_force_control_cycle_robot", fe["force_control_cycle_J"], "J")
     sec.put("switch_work_eps_active", fe["eps_active"])
     sec.notes.append(f"switch work: direct FE of the robot design ({ROBOT_SWITCHING}, fe.work_bar), positive bellow "
                      f"work of one forward and one return switch along the FE active path at eps = "
@@ -461,7 +496,8 @@ def law_cycle(law: Any, lattice: LatticeParams) -> dict[str, float]:
             "shear_sign": switching.shear_sign, "stride_mm": 1e3 * abs(switching.sheared[0]) * lattice.length}
 
 
-def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, law_stride_mm: float | None) -> dict:
+def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, law_stride_mm: float | None,
+                 fe_energy_force_control_J: float | None = None) -> dict:
     """The per-gait numbers of report.json (SI, stride in mm) from a GaitResult.
 
     Strides: simulated (`stride_mm`), FE (`fe_stride_mm`, from the shipped design record: the same
@@ -469,7 +505,9 @@ def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, 
     simulated vs FE, simulated vs law (the dynamics) and law vs FE (the fit) are relative to the
     second one named. Energy: `energy_per_cycle_J` is the total positive work per cycle (J, drive +
     pads); `energy_rel_err_vs_fe` compares only the bellow (drive) positive work per cycle (J) with
-    `fe_energy_J`, the FE quasi-static bellow work of one switch cycle (J).
+    `fe_energy_J`, the FE quasi-static bellow work of one switch cycle (J, displacement control:
+    SPEC 1), and `energy_rel_err_vs_fe_force_control` with `fe_energy_force_control_J`, the same
+    cycle under force control at the switching forces (J; `force_controlled_work_bar`).
     """
     from crawler.gaits import ACTION_NAMES
 
@@ -498,6 +536,8 @@ def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, 
         "law_stride_rel_err_vs_fe": rel_err(law_stride_mm, fe_stride_mm),
         "fe_energy_per_cycle_J": fe_energy_J,
         "energy_rel_err_vs_fe": rel_err(summary["energy_positive_J_drive"], fe_energy_J),
+        "fe_energy_force_control_per_cycle_J": fe_energy_force_control_J,
+        "energy_rel_err_vs_fe_force_control": rel_err(summary["energy_positive_J_drive"], fe_energy_force_control_J),
         "per_cycle": {"stride_mm": (1e3 * result.stride[k:]).tolist(),
                       "energy_positive_J": result.energy_positive[k:].tolist(),
                       "switched": result.switched[k:].tolist()},
@@ -535,8 +575,8 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, 
     cycle = law_cycle(law, lattice)
     law_strides = {"local": cycle["stride_mm"], "global": None}
     results = {name: run_gait(g, n_cycles=options.n_cycles, env={"law": laws[name]}) for name, g in gaits.items()}
-    records = {name: _gait_record(r, fe["stride_mm"].get(name), fe["energy_J"].get(name), law_strides[name])
-               for name, r in results.items()}
+    records = {name: _gait_record(r, fe["stride_mm"].get(name), fe["energy_J"].get(name), law_strides[name],
+                                  fe["energy_force_control_J"].get(name)) for name, r in results.items()}
 
     crawl = Section("sim_crawl", "Simulated crawl: fixture positions over several cycles")
     crawl.sources.append(f"this run: crawler.gait_run.run_gait, {options.n_cycles} measured cycles after 1 warm-up, "
@@ -629,7 +669,7 @@ def _nan(value: float | None) -> float:
 
 def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dict:
     """FE stride and quasi-static switch energy of each gait at the robot scale, where the assets hold them."""
-    ref: dict[str, Any] = {"stride_mm": {}, "energy_J": {}, "sources": [], "notes": []}
+    ref: dict[str, Any] = {"stride_mm": {}, "energy_J": {}, "energy_force_control_J": {}, "sources": [], "notes": []}
     nudging = sections.get("fe_nudging")
     if nudging is None or nudging.missing:
         ref["notes"].append("no robot design record: no FE stride or switch energy")
@@ -639,6 +679,8 @@ def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dic
     ref["stride_mm"]["local"] = numbers["fe_stride_robot"]
     ref["notes"].append(f"FE stride of the local gait: gamma_ES1 x H = {numbers['ES1_gamma']:.5g} x "
                         f"{1e3 * lattice.length:.4g} mm (robot design at eps = {numbers['rest_eps']})")
+    if "switch_work_force_control_cycle_robot" in numbers:
+        ref["energy_force_control_J"]["local"] = numbers["switch_work_force_control_cycle_robot"]
     if "switch_work_cycle_robot" in numbers:
         ref["energy_J"]["local"] = numbers["switch_work_cycle_robot"]
         ref["notes"].append("local energy_rel_err_vs_fe: the simulated BELLOW (drive actuator) positive work per "
@@ -648,7 +690,9 @@ def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dic
                             "energy: delta prescribed, the lattice does not snap under it); the bellow is "
                             "force-controlled, so at each snap it does the work F x (jump of delta) at constant "
                             "force, which a quasi-static delta control never pays: the simulated work is expected "
-                            "to exceed the FE work by that")
+                            "to exceed the FE work by that. energy_rel_err_vs_fe_force_control compares it with the "
+                            "FE cycle under force control at the switching forces (the snaps paid; the gait pushes "
+                            "and pulls beyond them by its margins)")
     else:
         ref["notes"].append("no FE switch energy of the robot design (no energies in the design record, no "
                             f"{ROBOT_SWITCHING}): local energy_rel_err_vs_fe is n/a")

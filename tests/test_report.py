@@ -197,14 +197,22 @@ def test_bar_figures_leave_out_non_finite_values(tmp_path):
 def test_robot_switch_work_is_work_bar_times_mu_L2_depth(tmp_path):
     """w = W/(mu L^2) per depth -> W (J) = w x 24e3 Pa x (2.5 x 50.2 mm)^2 x 0.1 m = w x 37.8006 J."""
     (tmp_path / "fe" / "robot_switching").mkdir(parents=True)
-    record = {"key": {"spec": {"geometry": {"a": 12.55, "n_cols": 3}}},
-              "fe": {"eps_active": 0.06, "work_bar": {"forward": 2e-5, "return": 1e-6}}}
+    mu, L, two_r = 0.024, 50.2, 10.92  # MPa, mm, mm
+    x, f = [-1.0, 0.0, 1.0, 1.5, 2.0, 3.0], [-1.0, 0.0, 2.0, -0.5, 0.0, 2.0]  # mm, N/mm
+    states = {"EP1": (0.0, 0.0), "NB1": (1.0, 2.0), "NLP1": (1.5, -0.5), "ES1": (2.0, 0.0), "ES0": (3.0, 2.0),
+              "EP0": (-0.5, -0.5)}
+    record = {"key": {"spec": {"geometry": {"a": 12.55, "n_cols": 3, "r": two_r / 2}, "material": {"mu": mu}}},
+              "fe": {"eps_active": 0.06, "work_bar": {"forward": 2e-5, "return": 1e-6},
+                     "_curves": {"active": {"up": {"delta": x, "F_n": f}}},
+                     "states": {k: {"delta_bar": d / two_r, "F_bar": F / (mu * L)} for k, (d, F) in states.items()}}}
     (tmp_path / ROBOT_SWITCHING).write_text(json.dumps(record))
     work = robot_switch_work(Provenance(tmp_path), LatticeParams())
     assert LatticeParams().energy_scale == pytest.approx(37.8006, rel=1e-6)
     assert work["forward_J"] == pytest.approx(2e-5 * 37.8006, rel=1e-6)
     assert work["return_J"] == pytest.approx(1e-6 * 37.8006, rel=1e-6)
     assert work["cycle_J"] == pytest.approx(21e-6 * 37.8006, rel=1e-6)
+    # force control (test_force_controlled_switch_work_pays_the_snaps): 6.125 N mm/mm per depth
+    assert work["force_control_cycle_J"] == pytest.approx(6.125 / (mu * L**2) * 37.8006, rel=1e-6)
     record["key"]["spec"]["geometry"]["a"] = 10.0  # an FE width that is not the lattice's L
     (tmp_path / ROBOT_SWITCHING).write_text(json.dumps(record))
     with pytest.raises(ValueError, match="FE width"):
@@ -235,3 +243,28 @@ def test_missing_robot_switching_asset_is_a_note(tmp_path):
     assert any("missing asset" in n and "robot_fe_reference.json" in n and "--design robot" in n for n in sec.notes)
     ref = fe_reference({"fe_nudging": sec}, lattice)
     assert "local" not in ref["energy_J"] and any("n/a" in n for n in ref["notes"])
+
+
+def test_force_controlled_switch_work_pays_the_snaps():
+    """A piecewise-linear F(delta) path with known integrals (mu = L = 2r = 1: w = F delta)."""
+    from crawler.report import force_controlled_work_bar
+
+    x, f = [-1.0, 0.0, 1.0, 1.5, 2.0, 3.0], [-1.0, 0.0, 2.0, -0.5, 0.0, 2.0]
+    states = {"EP1": (0.0, 0.0), "NB1": (1.0, 2.0), "NLP1": (1.5, -0.5), "ES1": (2.0, 0.0), "ES0": (3.0, 2.0),
+              "EP0": (-0.5, -0.5)}
+    fe = {"_curves": {"active": {"up": {"delta": x, "F_n": f}}},
+          "states": {k: {"delta_bar": d, "F_bar": F} for k, (d, F) in states.items()}}
+    work = force_controlled_work_bar(fe, width_mm=1.0, two_r_mm=1.0, mu=1.0)
+    # forward: int_0^1 F = 1, snap 2 x (3 - 1) = 4; return: int_2^1.5 F = 0.125, snap -0.5 x (-0.5 - 1.5) = 1
+    assert work == pytest.approx({"forward": 5.0, "return": 1.125, "cycle": 6.125}, rel=1e-12)
+    fe["_curves"]["active"]["up"]["delta"] = x[::-1]
+    with pytest.raises(ValueError, match="single-valued"):
+        force_controlled_work_bar(fe, width_mm=1.0, two_r_mm=1.0, mu=1.0)
+
+
+def test_the_shipped_robot_switching_gives_a_force_controlled_cycle_above_the_displacement_controlled_one():
+    from crawler.report import robot_switch_work
+
+    work = robot_switch_work(Provenance(ASSETS), LatticeParams())
+    assert work["force_control_cycle_J"] > 3 * work["cycle_J"] > 0
+    assert work["force_control_cycle_J"] == pytest.approx(0.01228, rel=1e-3)
