@@ -111,6 +111,12 @@ class LocalSwitching:
     back: SwitchingPoint
 
     @property
+    def stride_gamma(self) -> float:
+        """The quasi-static stride of one local cycle in units of H: |gamma_sheared - gamma_symmetric|
+        (each stroke slides the free fixture by the change of u_s = gamma H)."""
+        return abs(self.sheared[0] - self.symmetric[0])
+
+    @property
     def shear_sign(self) -> int:
         """The sign of gamma in the sheared state (+1 or -1): `LocalGait.shear_sign`."""
         return 1 if self.sheared[0] >= 0.0 else -1

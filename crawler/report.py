@@ -330,7 +330,8 @@ def nudging_section(prov: Provenance, out: Path, lattice: LatticeParams) -> Sect
         sec.put(f"{name}_F_n_robot", switching[name]["F_n_N_per_m"] * scale["force_N_per_N_per_m"], "N")
     gamma_es1 = switching["ES1"]["gamma"]
     sec.put("ES1_gamma", gamma_es1)
-    sec.put("fe_stride_robot", 1e3 * gamma_es1 * lattice.length, "mm")
+    # each stroke slides the free fixture by the change of u_s = gamma H, from the rest state to ES1
+    sec.put("fe_stride_robot", 1e3 * abs(gamma_es1 - rest["gamma"]) * lattice.length, "mm")
     work = switch_work(switching)
     if work is None:
         _robot_switching_numbers(sec, prov, lattice)
@@ -482,7 +483,7 @@ def law_cycle(law: Any, lattice: LatticeParams) -> dict[str, float]:
 
     Keys: forward_N (> 0) and return_N (< 0), the bellow forces at which it switches (N, + opens
     the hole); shear_sign, the sign of gamma in its sheared rest state; stride_mm, its
-    quasi-static stride |gamma_sheared| H (mm).
+    quasi-static stride (`LocalSwitching.stride_gamma` times H, mm).
 
     Raises:
         ValueError: the law has no local switching cycle at that compression.
@@ -493,7 +494,7 @@ def law_cycle(law: Any, lattice: LatticeParams) -> dict[str, float]:
     switching = law_switching(resolve_law(law), lattice.compression)
     newtons = lattice.hole_force_scale
     return {"forward_N": switching.forward.force * newtons, "return_N": switching.back.force * newtons,
-            "shear_sign": switching.shear_sign, "stride_mm": 1e3 * abs(switching.sheared[0]) * lattice.length}
+            "shear_sign": switching.shear_sign, "stride_mm": 1e3 * switching.stride_gamma * lattice.length}
 
 
 def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, law_stride_mm: float | None,
@@ -624,8 +625,9 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, 
     compare.put("law_return_switching_force", cycle["return_N"], "N")
     compare.put("local_push_force", local.push_force, "N")
     compare.put("local_pull_force", local.pull_force, "N")
-    compare.notes.append(f"stride_law_mm: the law's own quasi-static stride, |gamma| of its sheared rest state at eps = "
-                         f"{lattice.compression} times H (crawler.law_states.local_switching): law_stride_rel_err_vs_fe "
+    compare.notes.append(f"stride_law_mm: the law's own quasi-static stride, the gamma change from its symmetric to its "
+                         f"sheared rest state at eps = {lattice.compression} times H (crawler.law_states.local_switching)"
+                         ": law_stride_rel_err_vs_fe "
                          "is the error of the fit, stride_rel_err_vs_law that of the dynamics (n/a for the global gait)")
     compare.figures.append(figs.grouped_bars(
         out / "sim_vs_fe.png",
@@ -677,7 +679,8 @@ def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dic
     numbers = {k: v for k, (v, _) in nudging.numbers.items()}
     ref["sources"] += nudging.sources
     ref["stride_mm"]["local"] = numbers["fe_stride_robot"]
-    ref["notes"].append(f"FE stride of the local gait: gamma_ES1 x H = {numbers['ES1_gamma']:.5g} x "
+    ref["notes"].append(f"FE stride of the local gait: |gamma_ES1 - gamma_rest| x H = "
+                        f"|{numbers['ES1_gamma']:.5g} - {numbers['rest_gamma']:.3g}| x "
                         f"{1e3 * lattice.length:.4g} mm (robot design at eps = {numbers['rest_eps']})")
     if "switch_work_force_control_cycle_robot" in numbers:
         ref["energy_force_control_J"]["local"] = numbers["switch_work_force_control_cycle_robot"]

@@ -47,11 +47,8 @@ def env(law):
 
 
 def _law_stride(env, switching) -> float:
-    """The stride of one local cycle from the law's rest states: (gamma_ES1 - gamma_EP1) H (m).
-
-    Each stroke slides the free fixture by the change of u_s = gamma H, so the fixtures'
-    midpoint advances by (gamma_sheared - gamma_symmetric) H per cycle."""
-    return (switching.sheared[0] - switching.symmetric[0]) * env.options.scene.robot.lattice.length
+    """The stride of one local cycle from the law's rest states: (gamma_ES1 - gamma_EP1) H (m)."""
+    return switching.stride_gamma * env.options.scene.robot.lattice.length
 
 
 def _assert_bounded(box, gamma, delta_bar):

@@ -74,7 +74,7 @@ def test_fe_numbers_are_the_assets_and_name_their_commands(built):
     assert sec["numbers"]["B1_eps"] == landscape["B1"]["eps"]
     assert any(manifest["landscape_sliding"]["command"] in s for s in sec["sources"])
     nudging = report["sections"]["fe_nudging"]
-    gamma = design["checks"]["switching"]["force_control"]["ES1"]["gamma"]
+    gamma = design["checks"]["switching"]["force_control"]["ES1"]["gamma"] - design["checks"]["rest"]["gamma"]
     assert nudging["numbers"]["fe_stride_robot"] == pytest.approx(1e3 * gamma * LatticeParams().length, rel=1e-12)
     assert any(manifest["robot_design"]["command"] in s for s in nudging["sources"])
 
@@ -125,7 +125,8 @@ def test_sweep_forces_are_multiples_of_the_laws_switching_forces(built):
 
 
 def test_law_stride_is_reported_beside_the_fe_stride(built):
-    """stride_law_mm: the law's sheared gamma x H, so the errors of the fit and of the dynamics show apart;
+    """stride_law_mm: the law's gamma change symmetric -> sheared x H (the TEST law's symmetric state has
+    gamma = 0), so the errors of the fit and of the dynamics show apart;
     the FE stride is the design record's, whatever the law."""
     _, report = built
     lattice = LatticeParams()
