@@ -21,7 +21,7 @@ from crawler.scene import CrawlerScene
 from envs import lease
 from envs.laws import resolve_law
 from envs.modes import ModeThresholds
-from envs.options import EnvOptions, RewardWeights, is_fitted_law, law_mode_thresholds
+from envs.options import EnvOptions, RewardWeights, global_mode_thresholds, is_fitted_law, law_mode_thresholds
 from envs.rendering import OffscreenRenderer, WindowRenderer
 from envs.scenes import shared_scene
 from envs.sketch import capsule_frames, lattice_segments
@@ -166,7 +166,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     | `pad_energy_cost_weight` | float | `1e3` | w_pad (1/W) |
     | `reset_noise_scale` | float | `0.0` | reset noise half width (m) |
     | `max_speed` | float | `10.0` | joint speed treated as an instability (m/s) |
-    | `mode_thresholds` | ModeThresholds or None | None | lattice mode classification; None: for a fitted law (name, file or LatticeLaw) in the local gait halfway between the law's rest states at `compression` (`ModeThresholds.for_law`, computed once per law and compression: envs.options.law_mode_thresholds; the fixed `ModeThresholds()` with a warning if the law has no switching cycle there), else (TEST fixtures, global gait) `ModeThresholds()` |
+    | `mode_thresholds` | ModeThresholds or None | None | lattice mode classification; None: for a fitted law (name, file or LatticeLaw) in the local gait halfway between the law's rest states at `compression` (`ModeThresholds.for_law`, computed once per law and compression: envs.options.law_mode_thresholds; the fixed `ModeThresholds()` with a warning if the law has no switching cycle there); for a fitted law in the global gait the fixed thresholds with the law's unbuckled hole closure (envs.options.global_mode_thresholds); TEST fixtures: `ModeThresholds()` |
     | `render_mode` | str or None | None | `"rgb_array"`, `"depth_array"` (offscreen; MUJOCO_GL defaults to egl) or `"human"` (window) |
     | `width`, `height` | int | `480` | image size (pixels) |
     | `default_camera_config` | dict or None | top view | mjvCamera attributes (lookat, distance, elevation, azimuth) |
@@ -229,8 +229,9 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             modes=mode_thresholds if mode_thresholds is not None else ModeThresholds(),
         )
         resolved = resolve_law(law)
-        if mode_thresholds is None and gait == "local" and is_fitted_law(law):
-            self.options = dataclasses.replace(self.options, modes=law_mode_thresholds(resolved, robot))
+        if mode_thresholds is None and is_fitted_law(law):
+            modes = law_mode_thresholds(resolved, robot) if gait == "local" else global_mode_thresholds(resolved)
+            self.options = dataclasses.replace(self.options, modes=modes)
         self.scene: CrawlerScene = shared_scene(self.options.scene, resolved)
         self.model = self.scene.model
         self.data = self.scene.make_data()
@@ -355,7 +356,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         info = {
             "x_position": 0.5 * (obs[0] + obs[1]),
             "ledger": LedgerSnapshot(ud, self.scene.actuator_names),
-            "lattice_mode": self.options.modes.classify(obs[4], obs[6]),
+            "lattice_mode": self.options.modes.classify(obs[4], obs[6], obs[8]),
             "law_outside_domain": bool(ud[self._u_outside_now]),
             "instability": self._instability(finite, ud),
         }
@@ -399,7 +400,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             "drive_energy": drive_energy,
             "pad_energy": pad_energy,
             "ledger": LedgerSnapshot(ud, self.scene.actuator_names),
-            "lattice_mode": self.options.modes.classify(obs[4], obs[6]),
+            "lattice_mode": self.options.modes.classify(obs[4], obs[6], obs[8]),
             "law_outside_domain": law_outside,
             "action_clipped": clipped,
             "instability": instability,

@@ -21,7 +21,7 @@ from crawler.law import LatticeLaw
 from crawler.law_states import LocalSwitching, local_switching
 from crawler.params import LatticeParams, RobotParams, SceneParams
 
-from envs.modes import ModeThresholds
+from envs.modes import ModeThresholds, unbuckled_slope
 
 
 @dataclass(frozen=True)
@@ -104,6 +104,26 @@ def law_switching(law: LatticeLaw, compression: float) -> LocalSwitching:
             `local_switching` says why; failures are not cached).
     """
     return local_switching(law, compression)
+
+
+@lru_cache(maxsize=64)
+def law_unbuckled_slope(law: LatticeLaw) -> float:
+    """`envs.modes.unbuckled_slope(law)`, computed once per law per process."""
+    return unbuckled_slope(law)
+
+
+def global_mode_thresholds(law: LatticeLaw) -> ModeThresholds:
+    """The global gait's default mode thresholds for a fitted law: the fixed ones, with the
+    symmetric mode's closure counted from the law's unbuckled lattice (`law_unbuckled_slope`),
+    which the global gait's compression closes beyond the fixed -0.03 (the baseline law's
+    unbuckled hole at eps = 0.03: delta_bar = -0.044). The fixed `ModeThresholds()`, with a
+    UserWarning, when the law has no natural rest state to measure the slope on."""
+    try:
+        return ModeThresholds(unbuckled_slope=law_unbuckled_slope(law))
+    except ValueError as exc:
+        warnings.warn(f"CrawlerEnv: no unbuckled hole closure of {law.name!r} ({exc}); falling back to the fixed "
+                      f"{ModeThresholds()}; pass mode_thresholds= to set them", stacklevel=3)
+        return ModeThresholds()
 
 
 def law_mode_thresholds(law: LatticeLaw, robot: RobotParams) -> ModeThresholds:

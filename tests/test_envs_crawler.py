@@ -10,12 +10,14 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import envs
+import envs.laws
+from crawler.law_states import rest_state
 from crawler.gaits import control_table, switch_cycle
 from crawler.params import BellowParams, RobotParams
 from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
 from envs.modes import LatticeMode, ModeThresholds
-from envs.options import law_switching
+from envs.options import law_switching, law_unbuckled_slope
 
 LAW = AnalyticTestLaw()
 EPS = 0.06
@@ -205,6 +207,25 @@ def test_ledger_snapshot_pickles_and_decodes(env):
     assert copy.actuator("bellow") == info["ledger"].actuator("bellow") and copy.steps == env.frame_skip
 
 
+def test_mode_thresholds_count_the_symmetric_closure_from_the_unbuckled_hole():
+    """Compression alone closes the hole (delta_bar = slope eps): the unbuckled baseline law at the
+    global gait's low compression is unbuckled, not symmetric, which the fixed threshold said."""
+    law = envs.laws.resolve_law("baseline")
+    slope = law_unbuckled_slope(law)
+    assert -1.6 < slope < -1.4  # the baseline lattice's fundamental path (FE-fitted law)
+    modes = ModeThresholds(unbuckled_slope=slope)
+    for eps in (0.005, 0.02, 0.03):
+        gamma, delta_bar = rest_state(law, eps)
+        assert ModeThresholds().classify(gamma, delta_bar, eps) is (LatticeMode.SYMMETRIC if eps >= 0.03 else
+                                                                    LatticeMode.UNBUCKLED)
+        assert modes.classify(gamma, delta_bar, eps) is LatticeMode.UNBUCKLED
+    assert modes.classify(0.0, slope * 0.05 - 0.031, 0.05) is LatticeMode.SYMMETRIC
+    with pytest.raises(ValueError, match="unbuckled_slope"):
+        ModeThresholds(unbuckled_slope=0.5)
+    with pytest.raises(ValueError, match="unbuckled_slope"):
+        ModeThresholds(unbuckled_slope=float("nan"))
+
+
 def test_mode_thresholds_classify_and_check():
     modes = ModeThresholds(sheared_gamma=0.05, symmetric_delta_bar=-0.02)
     assert modes.classify(0.05, 0.3) is LatticeMode.SHEARED_RIGHT
@@ -237,7 +258,9 @@ def test_mode_thresholds_default_to_the_fitted_laws_rest_states_computed_once():
     finally:
         first.close(), second.close()
     explicit = ModeThresholds(sheared_gamma=0.05)
-    for kwargs, modes in (({"law": LAW}, ModeThresholds()), ({"law": law, "gait": "global"}, ModeThresholds()),
+    global_modes = ModeThresholds(unbuckled_slope=law_unbuckled_slope(law))
+    assert global_modes.unbuckled_slope == pytest.approx(-1.0, abs=1e-9)  # the TEST law's hole: delta_bar = -eps
+    for kwargs, modes in (({"law": LAW}, ModeThresholds()), ({"law": law, "gait": "global"}, global_modes),
                           ({"law": law, "mode_thresholds": explicit}, explicit)):
         env = CrawlerEnv(**kwargs)
         assert env.options.modes == modes
