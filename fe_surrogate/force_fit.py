@@ -443,6 +443,25 @@ def fit(samples: ForceSamples, options: FitOptions = FitOptions(), metadata: dic
 # --------------------------------------------------------------------------- cross-validation
 
 
+def candidate_options(base: "FitOptions", family: str, size: int | tuple[int, int, int]) -> "FitOptions":
+    """`base` with a candidate's family and size (n_intervals for bspline3, degree for poly)."""
+    return replace(base, family=family, **({"n_intervals": size} if family == "bspline3" else {"degree": size}))
+
+
+def size_label(size: int | tuple[int, int, int]) -> str:
+    """A candidate's size as text: "12" (one size for every axis, or a poly degree) or "10x16x12"
+    (bspline3 knot intervals in eps, gamma, delta_bar); `parse_size` reads it back."""
+    return str(int(size)) if isinstance(size, (int, np.integer)) else "x".join(str(int(v)) for v in size)
+
+
+def parse_size(label: str) -> int | tuple[int, int, int]:
+    """The size of a `size_label` ("12" or "10x16x12"). ValueError on anything else."""
+    parts = label.split("x")
+    if len(parts) not in (1, 3) or not all(p.isdigit() and int(p) >= 1 for p in parts):
+        raise ValueError(f"a size is a positive int or three joined by 'x' (e.g. 12 or 10x16x12), got {label!r}")
+    return int(parts[0]) if len(parts) == 1 else tuple(int(p) for p in parts)
+
+
 @dataclass(frozen=True)
 class CVRecord:
     """Held-out errors of one (family, size): energies relative to the RMS of the
@@ -497,7 +516,7 @@ def cross_validate(samples: ForceSamples, families_and_sizes, holdout_fraction: 
                    options: FitOptions = FitOptions(), n_scalar: int = 200, n_batch: int = 100_000,
                    verbose: bool = True) -> list[CVRecord]:
     """Hold out a seeded random fraction of the stable samples, fit each
-    ``(family, size)`` (size: n_intervals for bspline3, degree for poly; other
+    ``(family, size)`` (size: n_intervals for bspline3, an int or one per axis, degree for poly; other
     settings from ``options``) on the rest and measure held-out errors and
     evaluation cost. Prints the table when ``verbose``."""
     if not 0.0 < holdout_fraction < 1.0:
@@ -513,11 +532,10 @@ def cross_validate(samples: ForceSamples, families_and_sizes, holdout_fraction: 
     s_g = float(np.sqrt(np.mean(samples.grad[stable] ** 2)))
     records = []
     for family, size in families_and_sizes:
-        sized = {"n_intervals": size} if family == "bspline3" else {"degree": size}
-        law = fit(samples.subset(train), replace(options, family=family, **sized))
+        law = fit(samples.subset(train), candidate_options(options, family, size))
         err = _errors(law, points, samples.w[hold], samples.grad[hold], s_w, s_g)
         us_scalar, us_batched = _timings(law, points, n_scalar, n_batch)
-        records.append(CVRecord(family, str(size), int(law.coefficients.size), err["energy_rms"], err["energy_max"],
+        records.append(CVRecord(family, size_label(size), int(law.coefficients.size), err["energy_rms"], err["energy_max"],
                                 tuple(err["force_rms"]), tuple(err["force_max"]), n_hold, err["n_outside"],
                                 us_scalar, us_batched))
     if verbose:

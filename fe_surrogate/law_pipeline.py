@@ -6,11 +6,18 @@
    in ``out_dir/samples``), the branch sheet checks;
 2. cross-validation of the candidate (family, size) pairs on a seeded held-out
    fraction of the stable samples; table printed and written to ``out_dir``;
-3. choice by measurement: the cheapest candidate (scalar evaluation time)
-   whose held-out forces meet the goal (RMS <= force_rms_goal and max <=
-   force_max_goal, relative to the force scale, every component); if none
-   does, the one nearest the goal: the smallest worst ratio of its held-out
-   RMS and max to their goals;
+   where the design has a shipped direct-FE switching reference
+   (`switching_reference`: the one `fit --report` writes, shipped for the robot
+   in assets/fe/robot_switching/), every candidate is also fitted on all samples
+   and compared with it as `fit --report` does (rest states, switching forces,
+   switch work): held-out errors alone do not see the curvature of a shallow
+   fold (the robot's return switch), which decides the switching force;
+3. choice by measurement (`choose`): the candidate with the smallest worst
+   ratio of its errors to their GOALS (held-out force RMS and max relative to
+   the force scale, every component; and the switching errors where
+   compared); it meets the goal if that ratio is <= 1. Evaluation cost is in
+   the table but does not decide: every cubic B-spline costs the same per
+   state (4^3 basis products), whatever its knot count;
 4. the chosen law refitted on all stable samples, with metadata (material,
    geometry, nudge, FE mesh, held-out errors, the command, format version),
    saved as ``assets/force_law_<design>.json`` (or ``asset_path``).
@@ -18,20 +25,44 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
-from .force_fit import FAMILIES, CVRecord, FitOptions, cross_validate, fit, format_cv_table
+from .force_fit import (FAMILIES, CVRecord, FitOptions, candidate_options, cross_validate, fit, format_cv_table,
+                        parse_size, size_label)
 from .force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION, ForceLaw
 from .design import Design, baseline_design, load_design
 from .law_sampling import SamplingOptions, branch_checks, sample
 from .model import ModelSpec
 
 Log = Callable[[str], None]
+# Knot intervals per axis (eps, gamma, delta_bar) besides equal ones: the shear axis (the
+# sheared states' wells and the folds between them) needs the finest knots.
 DEFAULT_CANDIDATES = (("bspline3", 6), ("bspline3", 8), ("bspline3", 10), ("bspline3", 12), ("bspline3", 14),
+                      ("bspline3", (8, 16, 12)), ("bspline3", (10, 16, 12)), ("bspline3", (10, 16, 14)),
+                      ("bspline3", (12, 16, 12)), ("bspline3", (12, 16, 16)), ("bspline3", (12, 20, 12)),
                       ("poly", 6), ("poly", 8), ("poly", 10))
+# The law's goals (relative errors): held-out forces (of the force scale) and, against direct FE,
+# resting states, switching forces and the work of one switch each way.
+GOALS = {"force_rms_rel": 0.01, "force_max_rel": 0.03, "rest_state_rel_err": 0.01,
+         "switch_force_rel_err": 0.03, "switch_work_rel_err": 0.03}
+SWITCHING_KEYS = ("rest_state_rel_err", "switch_force_rel_err", "switch_work_rel_err")
+
+
+# Refinement lines per design (`SamplingOptions.refine_gamma`, `refine_eps`). The robot's local
+# switching cycle at its compression eps = 0.06 (SPEC 2) runs between gamma = 0 and 0.15; its
+# return switch (NLP1: gamma 0.137, a shallow fold of the free-shear path) lies between the grid
+# shears 0.10 and 0.15, whose opening lines leave the potential's curvature there unpinned:
+# opening lines every 0.0125 to 0.025 in gamma over eps = 0.04 to 0.08. (Measured: extending
+# them to eps = 0.1 and gamma = 0.225 made the law worse, the sheared state at eps = 0.1 by
+# 1-4 %: at eps = 0.1 the opening lines at gamma 0.2-0.25 fold before they reach the free
+# sheared state, and their stable samples lie on another sheet.)
+DESIGN_REFINEMENT = {
+    "robot": {"refine_gamma": (0.025, 0.075, 0.125, 0.1375, 0.1625, 0.175), "refine_eps": (0.04, 0.08)},
+}
 
 
 @dataclass(frozen=True)
@@ -44,9 +75,9 @@ class PipelineOptions:
     force_rms_goal, force_max_goal: held-out force errors relative to the
     force scale that a candidate must meet. check_eps: grid strains of the
     branch sheet checks (empty: none). candidate: (family, size), one of the
-    candidates, to fit instead of the one the held-out errors choose (for a
-    choice made on another measurement, e.g. the switching forces of `fit
-    --report`); None: by the held-out errors.
+    candidates, to fit instead of the one `choose` picks; None: by `choose`.
+    use_switching: compare every candidate with the design's shipped FE
+    switching reference, when there is one (module docstring).
     """
 
     spec: ModelSpec = field(default_factory=lambda: ModelSpec.default(bc="bonded"))
@@ -55,10 +86,11 @@ class PipelineOptions:
     candidates: tuple[tuple[str, int], ...] = DEFAULT_CANDIDATES
     holdout_fraction: float = 0.2
     seed: int = 0
-    force_rms_goal: float = 0.01
-    force_max_goal: float = 0.03
+    force_rms_goal: float = GOALS["force_rms_rel"]
+    force_max_goal: float = GOALS["force_max_rel"]
     check_eps: tuple[float, ...] = (0.06, 0.08, 0.1)
-    candidate: tuple[str, int] | None = None
+    candidate: tuple[str, int | tuple[int, int, int]] | None = None
+    use_switching: bool = True
 
     def __post_init__(self):
         if self.spec.bc != "bonded":
@@ -66,8 +98,10 @@ class PipelineOptions:
         if not self.candidates:
             raise ValueError("candidates must not be empty")
         for family, size in self.candidates:
-            if family not in FAMILIES or not (isinstance(size, int) and size >= 1):
-                raise ValueError(f"candidate ({family!r}, {size!r}) must be (one of {FAMILIES}, int >= 1)")
+            per_axis = family == "bspline3" and isinstance(size, tuple) and len(size) == 3
+            if family not in FAMILIES or not all(isinstance(v, int) and v >= 1 for v in (size if per_axis else (size,))):
+                raise ValueError(f"candidate ({family!r}, {size!r}) must be (one of {FAMILIES}, int >= 1, or for "
+                                 "bspline3 three of them, one per axis)")
         if not 0 < self.holdout_fraction < 1:
             raise ValueError(f"holdout_fraction must lie in (0, 1), got {self.holdout_fraction}")
         if not (0 < self.force_rms_goal <= self.force_max_goal):
@@ -78,13 +112,49 @@ class PipelineOptions:
         if any(not 0 < e <= self.sampling.eps_max for e in self.check_eps):
             raise ValueError(f"check_eps must lie in (0, sampling.eps_max], got {self.check_eps}")
 
+    @classmethod
+    def for_design(cls, name: str, **kw) -> "PipelineOptions":
+        """The options `fit --design NAME` uses: the default grid with the design's refinement
+        lines (DESIGN_REFINEMENT; none for an unlisted design); kw as the constructor's."""
+        sampling = kw.pop("sampling", SamplingOptions())
+        return cls(sampling=replace(sampling, **DESIGN_REFINEMENT.get(name, {})), **kw)
 
-def choose(records: list[CVRecord], rms_goal: float, max_goal: float) -> tuple[CVRecord, bool]:
-    """The candidate picked by measurement (module docstring) and whether it meets the goal."""
-    meets = [r for r in records if max(r.force_rms) <= rms_goal and max(r.force_max) <= max_goal]
-    if meets:
-        return min(meets, key=lambda r: r.us_scalar), True
-    return min(records, key=lambda r: max(max(r.force_rms) / rms_goal, max(r.force_max) / max_goal)), False
+
+def goal_ratio(record: CVRecord, rms_goal: float, max_goal: float, switching: dict | None = None,
+               missing: float = math.inf) -> float:
+    """The worst ratio of a candidate's errors to their goals: held-out force RMS / rms_goal, max /
+    max_goal and, with `switching` (SWITCHING_KEYS -> relative error, None where the law could
+    not reproduce a state FE has), each switching error over its GOALS entry (`missing` for None)."""
+    ratios = [max(record.force_rms) / rms_goal, max(record.force_max) / max_goal]
+    for key in SWITCHING_KEYS if switching is not None else ():
+        ratios.append(missing if switching[key] is None else switching[key] / GOALS[key])
+    return max(ratios)
+
+
+def choose(records: list[CVRecord], rms_goal: float, max_goal: float,
+           switching: dict[tuple[str, str], dict] | None = None) -> tuple[CVRecord, bool]:
+    """The candidate picked by measurement (module docstring): the smallest `goal_ratio` (switching
+    keyed by (family, size label), for every candidate or none; among candidates that all miss a
+    state, the smallest ratio of what they have), and whether it meets the goals."""
+    def ratio(r: CVRecord) -> tuple[float, float]:
+        sw = None if switching is None else switching[(r.family, r.size)]
+        return goal_ratio(r, rms_goal, max_goal, sw), goal_ratio(r, rms_goal, max_goal, sw, missing=0.0)
+
+    best = min(records, key=ratio)
+    return best, ratio(best)[0] <= 1.0
+
+
+def switching_reference(name: str, design: Design, spec: ModelSpec, log: Log) -> dict | None:
+    """The design's shipped direct-FE switching reference (`fe_surrogate.law_report.fe_reference`,
+    as `fit --report` writes it: assets/fe/<name>_switching/<name>_fe_reference.json), or None
+    (logged) when there is none or it was computed for another design or mesh."""
+    path = ASSETS_DIR / "fe" / f"{name}_switching" / f"{name}_fe_reference.json"
+    if not path.is_file():
+        log(f"no FE switching reference of {name} ({path}): the choice uses the held-out errors alone")
+        return None
+    from .law_report import load_fe_reference  # law_report imports this module
+
+    return load_fe_reference(path, design, spec, log)
 
 
 ROBOT_DESIGN = ASSETS_DIR / "robot_design"
@@ -126,38 +196,42 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
               if options.check_eps and samples.metadata["mirror_symmetric"] else [])
 
     fit_base = replace(options.fit, symmetric_in_gamma=samples.metadata["mirror_symmetric"])
+    meta = samples.metadata
+    law_meta = {"design": name, "design_record": design.name, "nudge": meta["design"]["nudge"],
+                "material": meta["model"]["material"], "geometry": meta["model"]["geometry"],
+                "fe_mesh": meta["model"]["mesh"], "bc": meta["bc"]}
     records = cross_validate(samples, options.candidates, holdout_fraction=options.holdout_fraction,
                              seed=options.seed, options=fit_base, verbose=False)
-    table = format_cv_table(records)
+    fe = switching_reference(name, design, options.spec, log) if options.use_switching else None
+    switching = None if fe is None else _switching_errors(samples, options.candidates, fit_base, law_meta, fe, log)
+    table = format_cv_table(records) + ("" if switching is None else "\n" + _switching_table(switching))
     log(table)
-    best, meets = choose(records, options.force_rms_goal, options.force_max_goal)
+    best, meets = choose(records, options.force_rms_goal, options.force_max_goal, switching)
     command = BUILD_COMMAND.format(name=name)
     if options.candidate is not None:
-        family, size = options.candidate
-        log(f"held-out errors choose {best.family} size {best.size}; fitting the given candidate {family} {size}")
-        best = next(r for r in records if (r.family, int(r.size)) == (family, int(size)))
-        meets = max(best.force_rms) <= options.force_rms_goal and max(best.force_max) <= options.force_max_goal
-        command += f" --candidate {family}:{size}"
+        family, label = options.candidate[0], size_label(options.candidate[1])
+        log(f"held-out errors choose {best.family} size {best.size}; fitting the given candidate {family} {label}")
+        best = next(r for r in records if (r.family, r.size) == (family, label))
+        chosen_switching = None if switching is None else switching[(family, label)]
+        meets = goal_ratio(best, options.force_rms_goal, options.force_max_goal, chosen_switching) <= 1.0
+        command += f" --candidate {family}:{label}"
+    switched = {} if switching is None else switching[(best.family, best.size)]
     log(f"chosen: {best.family} size {best.size} (held-out force RMS {max(best.force_rms):.2%}, "
         f"max {max(best.force_max):.2%} of the force scale; goal {options.force_rms_goal:.0%} / "
-        f"{options.force_max_goal:.0%}: {'met' if meets else 'NOT met'})")
+        f"{options.force_max_goal:.0%}" + "".join(f"; {k} {_pct(v)}" for k, v in switched.items())
+        + f": {'met' if meets else 'NOT met'})")
 
-    size = int(best.size)
-    chosen = replace(fit_base, family=best.family,
-                     **({"n_intervals": size} if best.family == "bspline3" else {"degree": size}))
     held_out = asdict(best)
-    meta = samples.metadata
-    law = fit(samples, chosen, metadata={
-        "design": name, "design_record": design.name, "nudge": meta["design"]["nudge"], "material": meta["model"]["material"],
-        "geometry": meta["model"]["geometry"], "fe_mesh": meta["model"]["mesh"], "bc": meta["bc"],
-        "held_out_errors": held_out, "goal_met": meets, "sheet_checks": checks,
-        "build_command": command, "format_version": FORMAT_VERSION})
+    law = fit(samples, candidate_options(fit_base, best.family, parse_size(best.size)), metadata={
+        **law_meta, "held_out_errors": held_out, "switching_errors": switched or None, "goal_met": meets,
+        "sheet_checks": checks, "build_command": command, "format_version": FORMAT_VERSION})
     law.save(asset)
     summary = {"design": name, "asset": str(asset), "n_samples": len(samples),
                "n_stable": int(samples.stable.sum()), "sampling_seconds_this_run": t_sample,
                "task_seconds_per_sample": meta["diagnostics"]["task_seconds_per_sample"],
                "diagnostics": meta["diagnostics"], "sheet_checks": checks,
                "cv": [asdict(r) for r in records], "chosen": held_out, "goal_met": meets,
+               "switching": None if switching is None else [{"family": f, "size": z, **v} for (f, z), v in switching.items()],
                "training_errors": law.metadata["fit"]["training_errors"],
                "wall_seconds": time.perf_counter() - t0}
     out.mkdir(parents=True, exist_ok=True)
@@ -165,3 +239,33 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
     (out / "fit_summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
     log(f"wrote {asset} ({summary['wall_seconds']:.0f} s)")
     return summary
+
+
+def _switching_errors(samples, candidates, fit_base: FitOptions, law_meta: dict, fe: dict,
+                      log: Log) -> dict[tuple[str, str], dict]:
+    """Per candidate (family, size label): SWITCHING_KEYS of the candidate fitted on all stable samples
+    (metadata law_meta: the comparison reads the geometry) against the FE switching reference
+    (`fe_surrogate.law_report.compare`)."""
+    from .law_report import compare  # law_report imports this module
+
+    errors = {}
+    for family, size in candidates:
+        law = fit(samples, candidate_options(fit_base, family, size), metadata=law_meta)
+        cmp = compare(law, fe)
+        errors[(family, size_label(size))] = {k: cmp[k] for k in SWITCHING_KEYS}
+        if cmp["missing"]:  # a state FE has and the law does not reproduce fails the rest states (as in fit --report)
+            errors[(family, size_label(size))]["rest_state_rel_err"] = None
+        notes = cmp["law_errors"] + ([f"missing: {', '.join(cmp['missing'])}"] if cmp["missing"] else [])
+        log(f"[switching] {family} {size_label(size)}: " + ", ".join(f"{k} {_pct(cmp[k])}" for k in SWITCHING_KEYS)
+            + "".join(f" ({note})" for note in notes))
+    return errors
+
+
+def _pct(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2%}"
+
+
+def _switching_table(switching: dict[tuple[str, str], dict]) -> str:
+    head = f"{'family':9s} {'size':>10s} " + " ".join(f"{k:>22s}" for k in SWITCHING_KEYS)
+    rows = [f"{f:9s} {z:>10s} " + " ".join(f"{_pct(v[k]):>22s}" for k in SWITCHING_KEYS) for (f, z), v in switching.items()]
+    return "\n".join(["against the FE switching reference (fit on all samples):", head, *rows])

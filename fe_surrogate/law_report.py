@@ -64,7 +64,7 @@ from .geometry import LatticeGeometry
 from .jsonio import json_default, write_json
 from .landscape import Tracer, check_path_resolution
 from .lattice_problem import LatticeState
-from .law_pipeline import design_by_name
+from .law_pipeline import GOALS, design_by_name
 from .material import NeoHookean
 from .mesh import MeshOptions
 from .model import ModelSpec
@@ -72,8 +72,6 @@ from .model import ModelSpec
 Log = Callable[[str], None]
 DESIGNS = ("baseline", "robot")
 # Goals of the issue (relative errors) and the measured keys of each design's record.
-GOALS = {"force_rms_rel": 0.01, "force_max_rel": 0.03, "rest_state_rel_err": 0.01,
-         "switch_force_rel_err": 0.03, "switch_work_rel_err": 0.03}
 REPORT_KEYS = ("force_rms_rel", "force_max_rel", "rest_state_rel_err", "switch_force_rel_err",
                "switch_work_rel_err", "eval_us", "mj_step_us")
 _ROOT_TOL = 1e-9  # residual of a law equilibrium relative to a force scale of the law
@@ -183,7 +181,10 @@ def law_eps_curve(law: ForceLaw, seed: LawPoint, eps_lo: float, eps_hi: float, s
                   include: Sequence[float] = ()) -> list[LawPoint]:
     """Rest states (F_s = F_n = 0) continued in eps from seed both ways to [eps_lo, eps_hi]
     (the eps values in ``include`` landed on exactly); stops where the law's state loses
-    force stability, leaves the domain box or is not found. Sorted by eps."""
+    force stability, leaves the domain box or is not found. A stretch through cells of the box
+    without stable samples (the occupancy grid) is followed, its states flagged ``outside``:
+    the free path may cross controls the all-controlled sampling could not reach stably
+    (the robot's sheared path at eps 0.09 to 0.1). Sorted by eps."""
     out = [seed]
     for sign, end in ((1.0, eps_hi), (-1.0, eps_lo)):
         n = int(math.floor(abs(end - seed.eps) / step + 1e-9))
@@ -197,7 +198,9 @@ def law_eps_curve(law: ForceLaw, seed: LawPoint, eps_lo: float, eps_hi: float, s
                 p = law_state(law, e, (prev.gamma, prev.delta_bar))
             except RuntimeError:
                 break
-            if not p.force_stable or p.outside or abs(p.gamma - prev.gamma) + abs(p.delta_bar - prev.delta_bar) > 0.1:
+            in_box = bool(np.all((law.domain.lo_array <= (e, p.gamma, p.delta_bar))
+                                 & ((e, p.gamma, p.delta_bar) <= law.domain.hi_array)))
+            if not p.force_stable or not in_box or abs(p.gamma - prev.gamma) + abs(p.delta_bar - prev.delta_bar) > 0.1:
                 break
             out.append(p)
             prev = p
@@ -589,7 +592,9 @@ def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -
                     "law": None if p is None else getattr(p, key),
                     "fe_other": s["delta_bar" if key == "gamma" else "gamma"],
                     "law_other": None if p is None else getattr(p, "delta_bar" if key == "gamma" else "gamma"),
-                    "rel_err": None if p is None else _rel(getattr(p, key), s[key])})
+                    "rel_err": None if p is None else _rel(getattr(p, key), s[key]),
+                    "law_path_outside_domain": None if p is None else any(q.outside for q in curve if
+                                                                           min(eps0, p.eps) <= q.eps <= max(eps0, p.eps))})
     if sw is not None:
         ls = sw["states"]
         for name, key in (("EP1", "delta_bar"), ("ES1", "gamma")):
@@ -834,6 +839,23 @@ def _as_arrays(value):
     if isinstance(value, list):
         return [_as_arrays(v) for v in value]
     return value
+
+
+def load_fe_reference(path: Path, design: Design, spec: ModelSpec, log: Log) -> dict | None:
+    """An FE reference written by `fit --report` (``{"key", "fe"}``) if it is one of this design on
+    this mesh (its key's design and spec), else None (logged; also for an unreadable file)."""
+    try:
+        cached = json.loads(Path(path).read_text())
+        key = cached["key"]
+        fe = cached["fe"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        log(f"ignoring the unreadable FE reference {path} ({exc})")
+        return None
+    want = json.loads(json.dumps({"design": design.describe(), "spec": asdict(spec)}, default=json_default))
+    if {k: key.get(k) for k in want} != want:
+        log(f"ignoring the FE reference {path}: it is of another design or mesh")
+        return None
+    return _as_arrays(fe)
 
 
 def _cached_fe_reference(path: Path, design: Design, spec: ModelSpec, eps0: float, eps_values, half_angle: float,

@@ -25,7 +25,15 @@ How samples are reached (continuation only, never cold starts):
    grid values gamma_j; where a line folds and hits a grid value several
    times, the hit with the fewest negative eigenvalues seeds the next stage;
 3. delta lines (one task per (eps_i, gamma_j)): delta swept from there up to
-   delta_max and down to delta_min, landing on the grid values delta_k.
+   delta_max and down to delta_min, landing on the grid values delta_k;
+4. refinement lines (`SamplingOptions.refine_gamma`, `refine_eps`; one task
+   per (eps_i, gamma)): from the gamma line's seed at the grid shear next to
+   gamma towards 0, the shear swept on to gamma (the same gamma line, so the
+   same sheet), then a delta line as in 3. Where the landscape folds between
+   two grid shears (the robot's return switch lies between gamma = 0.10 and
+   0.15 at eps = 0.06) the grid's opening lines do not pin the potential's
+   curvature; refinement lines add opening lines there without touching the
+   grid's chunks.
 
 Shear first, then the opening: this is the route on which the sheared rest
 states of the robot's design lie on the sampled sheet. Opening the hole at
@@ -60,6 +68,7 @@ and runs only the missing ones, on a process pool (`SamplingOptions.workers`).
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -103,6 +112,11 @@ class SamplingOptions:
         (delta/(2r); negative closes the central hole).
     gamma_max, n_gamma: shear grid gamma_j = linspace(0, gamma_max, n_gamma)
         (mirrored to negative gamma unless the design is mirror-symmetric).
+    refine_gamma, refine_eps: extra opening lines (refinement): at every grid
+        strain eps_i in the closed range refine_eps = (lo, hi), one more
+        opening line at each signed shear in refine_gamma (values off the
+        grid, |gamma| < gamma_max); empty: none. For a region the grid leaves
+        coarse, e.g. the robot's switching cycle (`module docstring`).
     half_angle_deg: half angle of the spread opening (deg).
     ds, ds_max: arclength steps (RMS nodal displacement change, mm).
     newton_rtol: corrector residual tolerance relative to mu L (N/mm).
@@ -121,6 +135,8 @@ class SamplingOptions:
     ds_max: float = 0.6
     newton_rtol: float = 1e-9
     max_steps: int = 400
+    refine_gamma: tuple[float, ...] = ()
+    refine_eps: tuple[float, float] = (0.0, 0.0)
     workers: int = field(default_factory=lambda: max(1, min(2, os.cpu_count() or 1)))
 
     def __post_init__(self):
@@ -139,6 +155,19 @@ class SamplingOptions:
         if not 0 < self.half_angle_deg < 90:
             raise ValueError(f"half_angle_deg must lie in (0, 90), got {self.half_angle_deg}")
         check_path_resolution(self.ds, self.ds_max, self.newton_rtol, self.max_steps)
+        refine = tuple(float(g) for g in self.refine_gamma)
+        grid = np.concatenate([-self.gamma_grid, self.gamma_grid])
+        for g in refine:
+            if not (math.isfinite(g) and abs(g) < self.gamma_max) or np.any(np.isclose(grid, g, rtol=0, atol=1e-9)):
+                raise ValueError(f"refine_gamma values must be off the gamma grid inside (-gamma_max, gamma_max) "
+                                 f"= (-{self.gamma_max}, {self.gamma_max}), got {g}")
+        if len({round(g, 5) for g in refine}) != len(refine):
+            raise ValueError(f"refine_gamma values must be distinct to 1e-5, got {self.refine_gamma}")
+        lo, hi = (float(v) for v in self.refine_eps)
+        if not 0.0 <= lo <= hi <= self.eps_max:
+            raise ValueError(f"refine_eps must satisfy 0 <= lo <= hi <= eps_max = {self.eps_max}, got {self.refine_eps}")
+        object.__setattr__(self, "refine_gamma", refine)
+        object.__setattr__(self, "refine_eps", (lo, hi))
         if not (isinstance(self.workers, int) and self.workers >= 1):
             raise ValueError(f"workers must be an int >= 1, got {self.workers!r}")
 
@@ -155,10 +184,24 @@ class SamplingOptions:
         return np.linspace(0.0, self.gamma_max, self.n_gamma)
 
     def plan(self) -> dict:
-        """What the samples depend on (workers excluded)."""
+        """What the grid's samples depend on (workers and the refinement excluded: refinement
+        lines can be added to a sample folder later; each records its own controls)."""
         d = asdict(self)
-        d.pop("workers")
+        for key in ("workers", "refine_gamma", "refine_eps"):
+            d.pop(key)
         return d
+
+    def refine_lines(self) -> dict[int, tuple[int, float]]:
+        """Every refinement line, task index -> (grid strain index i, gamma). The index is
+        `refine_index(i, gamma)`, so a line keeps its chunk when the refinement grows."""
+        lo, hi = self.refine_eps
+        rows = [i for i, e in enumerate(self.eps_grid) if lo - 1e-12 <= e <= hi + 1e-12]
+        return {refine_index(i, g): (i, g) for i in rows for g in self.refine_gamma}
+
+
+def refine_index(i: int, gamma: float) -> int:
+    """The task index of the refinement line at grid strain i and shear gamma (|gamma| < 1, to 1e-5)."""
+    return i * 1_000_000 + int(round((gamma + 1.0) * 1e5))
 
 
 # --------------------------------------------------------------------------- the lattice side
@@ -330,8 +373,10 @@ def _init_worker(spec: ModelSpec, design: Design, options: SamplingOptions) -> N
     _WORKER["sampler"] = _Sampler(spec, design, options)
 
 
-def _run_task(kind: str, index: int, controls: dict, u: np.ndarray, both_ways: bool) -> tuple[str, int, dict, float]:
-    """kind "gamma": gamma lines from a spine state (seeds kept); "delta": delta lines from a gamma seed."""
+def _run_task(kind: str, index: int, controls: dict, u: np.ndarray, both_ways: bool,
+              gamma: float | None = None) -> tuple[str, int, dict, float]:
+    """kind "gamma": gamma lines from a spine state (seeds kept); "delta": delta lines from a gamma
+    seed; "refine": from a gamma seed, shear on to `gamma` (`_shear_segment`), then delta lines."""
     t0 = time.perf_counter()
     sampler = _WORKER["sampler"]
     o = sampler.options
@@ -340,10 +385,35 @@ def _run_task(kind: str, index: int, controls: dict, u: np.ndarray, both_ways: b
         ends = (targets[-1], targets[0]) if both_ways else (targets[-1],)
         result = _line_task(sampler, index, "u_s", controls, u, ends, targets, keep_seeds=True)
     else:
+        segment = None
+        if kind == "refine":
+            segment, controls, u = _shear_segment(sampler, controls, u, gamma)
+            segment["parent"] = o.refine_lines()[index][0]
         targets = o.delta_bar_grid * sampler.two_r
-        result = _line_task(sampler, index, "delta", controls, u, (targets[-1], targets[0]), targets,
-                            keep_seeds=False)
+        result = (_line_task(sampler, index, "delta", controls, u, (targets[-1], targets[0]), targets,
+                             keep_seeds=False) if segment is None or segment["usable"]
+                  else {"columns": _concat([]), "lines": []})
+        if segment is not None:
+            result["segment"] = segment
     return kind, index, result, time.perf_counter() - t0
+
+
+def _shear_segment(sampler: _Sampler, controls: dict, u: np.ndarray, gamma: float) -> tuple[dict, dict, np.ndarray]:
+    """A refinement line's start: the shear swept from a gamma line's seed (controls, u) on to
+    `gamma` at fixed eps and delta. Returns (summary, controls, u) at the end; the summary holds
+    the seed's controls and w (for the loading-sheet check), the line summary, and ``usable``: the
+    segment reached `gamma` without a fold and ends stable (else no opening line is run); the
+    caller adds ``parent``, the grid strain index."""
+    q0 = restrict(sampler.bc, u, controls)
+    end = gamma * sampler.H
+    branch, problem = sampler.sweep("u_s", controls, q0, end, (end,))
+    summary = sampler.line_summary(branch, problem)
+    reached = bool(np.isclose(branch.lam[-1], end, rtol=0.0, atol=1e-12 * sampler.H))
+    summary.update(seed_controls={k: float(v) for k, v in controls.items()}, seed_gamma=controls["u_s"] / sampler.H,
+                   gamma=float(gamma),
+                   seed_w=float(sampler.model.assembler.energy(u) / sampler.energy_scale), reached=reached,
+                   usable=reached and summary["folds"] == 0 and int(branch.n_negative[-1]) == 0)
+    return summary, {**controls, "u_s": end}, problem.displacement(branch.x[-1], branch.lam[-1])
 
 
 # --------------------------------------------------------------------------- chunks
@@ -356,6 +426,8 @@ def _chunk_path(folder: Path, kind: str, index: int) -> Path:
 def _write_chunk(path: Path, kind: str, index: int, result: dict, seconds: float) -> None:
     header = {"format": CHUNK_TAG, "version": CHUNK_VERSION, "kind": kind, "index": index,
               "lines": result["lines"], "seconds": seconds}
+    if "segment" in result:
+        header["segment"] = result["segment"]
     arrays = {f"col_{k}": v for k, v in result["columns"].items()}
     arrays.update({k: result[k] for k in ("seed_index", "seed_n_negative", "seed_u") if k in result})
     tmp = path.with_suffix(".tmp.npz")
@@ -372,6 +444,8 @@ def _read_chunk(path: Path) -> tuple[dict, dict]:
                 raise ValueError(f"format {header.get('format')!r} version {header.get('version')!r}")
             result = {"columns": {k: data[f"col_{k}"] for k in _COLUMNS}, "lines": header["lines"],
                       "seconds": float(header["seconds"])}
+            if "segment" in header:
+                result["segment"] = header["segment"]
             for k in ("seed_index", "seed_n_negative", "seed_u"):
                 if k in data.files:
                     result[k] = data[k]
@@ -428,12 +502,17 @@ def sample(spec: ModelSpec, design: Design, options: SamplingOptions, folder: st
             c = {**controls, "u_s": float(gammas[j] * sampler.H)}
             delta_tasks.append(("delta", i * gammas.size + int(j), c, u, both_ways))
     delta_results = _run_stage("delta lines", delta_tasks, folder, spec, design, options, log)
+    refine_tasks = _refine_tasks(options, seeds, gamma_results, gammas, sampler.H, both_ways, log)
+    refine_results = _run_stage("refinement lines", refine_tasks, folder, spec, design, options, log)
 
-    results = [r[i] for r in (gamma_results, delta_results) for i in sorted(r)]  # run-order independent
+    stages = (gamma_results, delta_results, refine_results)
+    results = [r[i] for r in stages for i in sorted(r)]  # run-order independent
     cols = _concat([r["columns"] for r in results])
-    on_path = np.concatenate([mask for masks in loading_sheet(gamma_results, delta_results, gammas.size)
+    on_path = np.concatenate([mask for masks in loading_sheet(gamma_results, delta_results, gammas.size, refine_results)
                               for _, mask in sorted(masks.items())])
-    diagnostics = _diagnostics(gamma_results, delta_results, cols)
+    diagnostics = _diagnostics(gamma_results, [*delta_results.values(), *refine_results.values()], cols)
+    diagnostics["refinement_lines"] = {"tasks": len(refine_results),
+                                       "usable": sum(bool(r["segment"]["usable"]) for r in refine_results.values())}
     off_sheet = cols["stable"] & ~on_path
     diagnostics["stable_samples_off_the_loading_sheet"] = int(off_sheet.sum())
     cols = {k: v[~off_sheet] for k, v in cols.items()}
@@ -445,14 +524,43 @@ def sample(spec: ModelSpec, design: Design, options: SamplingOptions, folder: st
                         cols["stable"].astype(bool), metadata)
 
 
+def _refine_tasks(options: SamplingOptions, seeds: list, gamma_results: dict, gammas: np.ndarray, H: float,
+                  both_ways: bool, log: Log) -> list[tuple]:
+    """Refinement tasks ("refine", index, controls, u, both_ways, gamma): each starts from its gamma
+    line's seed at the grid shear nearest `gamma` on its side of 0 (|grid| <= |gamma|)."""
+    tasks = []
+    for index, (i, g) in options.refine_lines().items():
+        side = np.flatnonzero((np.abs(gammas) <= abs(g)) & (gammas * g >= 0.0))
+        res = gamma_results.get(i)
+        j = int(side[np.argmax(np.abs(gammas[side]))]) if side.size else -1
+        hit = np.flatnonzero(res["seed_index"] == j) if res is not None and j >= 0 else np.empty(0, dtype=int)
+        if not hit.size:
+            log(f"[refinement lines] no seed for gamma = {g:g} at eps = {options.eps_grid[i]:g}: line skipped")
+            continue
+        controls = {**seeds[i][0], "u_s": float(gammas[j] * H)}
+        tasks.append(("refine", index, controls, res["seed_u"][hit[0]], both_ways, g))
+    return tasks
+
+
+def _chunk_matches(task: tuple, result: dict) -> bool:
+    """Whether a finished chunk is this task's: always for grid lines (their plan is checked);
+    a refinement chunk records the shear it swept from and to (the refinement may change)."""
+    if task[0] != "refine":
+        return True
+    seg = result.get("segment", {})
+    seed = seg.get("seed_controls", {})
+    return seg.get("gamma") == task[5] and all(seed.get(k) == task[2][k] for k in ("u_a", "u_s", "delta"))
+
+
 def _run_stage(name: str, tasks: list, folder: Path, spec, design, options, log: Log) -> dict[int, dict]:
-    """Run line tasks (kind, index, controls, u, both_ways), reusing finished chunks."""
+    """Run line tasks (kind, index, controls, u, both_ways[, gamma]), reusing finished chunks."""
     results: dict[int, dict] = {}
     todo = []
     for task in tasks:
         path = _chunk_path(folder, task[0], task[1])
-        if path.exists():
-            results[task[1]] = _read_chunk(path)[1]
+        found = _read_chunk(path)[1] if path.exists() else None
+        if found is not None and _chunk_matches(task, found):
+            results[task[1]] = found
         else:
             todo.append(task)
     log(f"[{name}] {len(tasks)} tasks, {len(tasks) - len(todo)} already done")
@@ -508,8 +616,8 @@ def _run_stage(name: str, tasks: list, folder: Path, spec, design, options, log:
     return results
 
 
-def _diagnostics(seed_results: dict, line_results: dict, cols: dict) -> dict:
-    everything = (*seed_results.values(), *line_results.values())
+def _diagnostics(seed_results: dict, line_results: list[dict], cols: dict) -> dict:
+    everything = (*seed_results.values(), *line_results)
     lines = [ln for r in everything for ln in r["lines"]]
     seconds = float(sum(r["seconds"] for r in everything))
     mism = [ln["work_energy_rel_mismatch"] for ln in lines if ln["work_energy_rel_mismatch"] is not None]
@@ -561,29 +669,40 @@ def _task_loading_path(kind: str, result: dict) -> np.ndarray:
     return keep
 
 
-def loading_sheet(gamma_results: dict, delta_results: dict, n_gamma_signed: int) -> tuple[dict, dict]:
-    """Masks (per task index) of the samples on the loading sheet of the spine.
+def loading_sheet(gamma_results: dict, delta_results: dict, n_gamma_signed: int,
+                  refine_results: dict | None = None) -> tuple[dict, ...]:
+    """Masks (per task index) of the samples on the loading sheet of the spine:
+    (gamma lines, delta lines[, refinement lines]).
 
     Gamma lines keep their loading paths (`loading_path`); a delta line keeps
     its loading paths only if its seed, its first sample, is a sample on the
     loading path of its gamma line (a seed of another sheet, or an unstable
-    one, starts the whole line off the sheet).
+    one, starts the whole line off the sheet). A refinement line likewise,
+    with its gamma line's seed it sheared on from, and only if that shear
+    segment was usable (no fold, stable end: `_shear_segment`).
     """
     gamma_masks = {i: _task_loading_path("gamma", r) for i, r in gamma_results.items()}
+
+    def seeded(parent: int, gamma: float, w: float) -> bool:
+        if parent not in gamma_results:
+            return False
+        g = gamma_results[parent]["columns"]
+        return bool(np.any(gamma_masks[parent] & np.isclose(g["gamma"], gamma, rtol=0.0, atol=1e-12)
+                           & np.isclose(g["w"], w, rtol=1e-9, atol=1e-15)))
+
     delta_masks = {}
     for index, r in delta_results.items():
-        cols = r["columns"]
-        keep = _task_loading_path("delta", r)
-        parent = gamma_results.get(index // n_gamma_signed)
-        if parent is None or not len(cols["w"]):
-            delta_masks[index] = np.zeros_like(keep)
-            continue
-        g = parent["columns"]
-        seed = gamma_masks[index // n_gamma_signed] \
-            & np.isclose(g["gamma"], cols["gamma"][0], rtol=0.0, atol=1e-12) \
-            & np.isclose(g["w"], cols["w"][0], rtol=1e-9, atol=1e-15)
-        delta_masks[index] = keep if seed.any() else np.zeros_like(keep)
-    return gamma_masks, delta_masks
+        cols, keep = r["columns"], _task_loading_path("delta", r)
+        ok = len(cols["w"]) and seeded(index // n_gamma_signed, cols["gamma"][0], cols["w"][0])
+        delta_masks[index] = keep if ok else np.zeros_like(keep)
+    if refine_results is None:
+        return gamma_masks, delta_masks
+    refine_masks = {}
+    for index, r in refine_results.items():
+        seg, keep = r["segment"], _task_loading_path("delta", r)
+        ok = seg["usable"] and seeded(seg["parent"], seg["seed_gamma"], seg["seed_w"])
+        refine_masks[index] = keep if ok else np.zeros_like(keep)
+    return gamma_masks, delta_masks, refine_masks
 
 
 # --------------------------------------------------------------------------- sheet checks

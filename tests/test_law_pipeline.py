@@ -2,13 +2,14 @@
 from __future__ import annotations
 
 import json
+import math
 import warnings
 
 import pytest
 
-from fe_surrogate.force_fit import CVRecord
+from fe_surrogate.force_fit import CVRecord, parse_size, size_label
 from fe_surrogate.force_law import FORMAT_VERSION, ForceLaw, OutOfDomainWarning
-from fe_surrogate.law_pipeline import PipelineOptions, choose, design_by_name, run_fit
+from fe_surrogate.law_pipeline import PipelineOptions, choose, design_by_name, goal_ratio, run_fit
 from fe_surrogate.law_sampling import SamplingOptions
 from fe_surrogate.model import ModelSpec
 
@@ -19,17 +20,47 @@ def _record(family, size, rms, mx, us):
     return CVRecord(family, str(size), 1, 0.0, 0.0, (rms,) * 3, (mx,) * 3, 10, 0, us, 1.0)
 
 
-def test_choose_takes_the_cheapest_candidate_that_meets_the_goal():
+def test_choose_takes_the_candidate_nearest_its_goals():
+    """The smallest worst ratio of the errors to their goals wins, met or not; cost does not decide."""
     records = [_record("bspline3", 12, 0.002, 0.01, 20.0), _record("bspline3", 8, 0.005, 0.02, 10.0),
                _record("poly", 6, 0.02, 0.05, 5.0)]
     best, meets = choose(records, 0.01, 0.03)
-    assert meets and best.size == "8"
+    assert meets and best.size == "12"  # ratios 1/3 against 2/3: the cheaper 8 meets too but is further
     best, meets = choose(records, 0.001, 0.03)
     assert not meets and best.size == "12"  # none meets: the nearest to the goal (RMS ratio 2, max 1/3)
     # the robot design's case: a lower RMS does not win with a max further from its goal
     records = [_record("bspline3", 12, 0.0045, 0.045, 14.0), _record("bspline3", 14, 0.0035, 0.052, 14.0)]
     best, meets = choose(records, 0.01, 0.03)
     assert not meets and best.size == "12"
+
+
+def test_choose_weighs_the_switching_errors_against_fe_where_compared():
+    """Held-out errors alone pick 14; its switching force misses by 18 % (the robot's case): 12 wins. A law
+    without a switching cycle (None) never does."""
+    records = [_record("bspline3", 12, 0.004, 0.025, 14.0), _record("bspline3", 14, 0.003, 0.02, 14.0),
+               _record("bspline3", 10, 0.002, 0.01, 14.0)]
+    switching = {("bspline3", "12"): {"rest_state_rel_err": 0.002, "switch_force_rel_err": 0.012, "switch_work_rel_err": 0.016},
+                 ("bspline3", "14"): {"rest_state_rel_err": 0.006, "switch_force_rel_err": 0.18, "switch_work_rel_err": 0.13},
+                 ("bspline3", "10"): {"rest_state_rel_err": None, "switch_force_rel_err": 0.001, "switch_work_rel_err": 0.001}}
+    assert choose(records, 0.01, 0.03)[0].size == "10"
+    best, meets = choose(records, 0.01, 0.03, switching)
+    assert best.size == "12" and meets
+    assert goal_ratio(records[2], 0.01, 0.03, switching[("bspline3", "10")]) == math.inf
+    # when every candidate misses a state, the rest decide (and none meets)
+    all_missing = {k: {**v, "rest_state_rel_err": None} for k, v in switching.items()}
+    best, meets = choose(records, 0.01, 0.03, all_missing)
+    assert best.size == "10" and not meets
+
+
+def test_candidate_sizes_per_axis_parse_and_label():
+    assert size_label(12) == "12" and size_label((10, 16, 14)) == "10x16x14"
+    assert parse_size("10x16x14") == (10, 16, 14) and parse_size("12") == 12
+    for bad in ("10x16", "0", "12a", "", "1x2x0"):
+        with pytest.raises(ValueError, match="size"):
+            parse_size(bad)
+    PipelineOptions(spec=SPEC, candidates=(("bspline3", (4, 6, 4)),))
+    with pytest.raises(ValueError, match="candidate"):
+        PipelineOptions(spec=SPEC, candidates=(("poly", (4, 6, 4)),))
 
 
 def test_design_names_resolve():
@@ -80,3 +111,22 @@ def test_a_given_candidate_is_fitted_and_named_in_the_build_command(tmp_path):
     law = ForceLaw.load(tmp_path / "law.json")
     assert summary["chosen"]["family"] == "poly" and law.metadata["held_out_errors"]["family"] == "poly"
     assert law.metadata["build_command"].endswith("fit --design baseline --candidate poly:4")
+
+
+def test_an_fe_reference_of_another_design_or_mesh_is_not_used(tmp_path):
+    """The choice compares candidates with a shipped FE switching reference only if it is of this design on this mesh."""
+    from dataclasses import asdict
+
+    from fe_surrogate.design import baseline_design
+    from fe_surrogate.jsonio import json_default
+    from fe_surrogate.law_report import load_fe_reference
+
+    design, logs = baseline_design(SPEC), []
+    key = json.loads(json.dumps({"design": design.describe(), "spec": asdict(SPEC)}, default=json_default))
+    path = tmp_path / "ref.json"
+    path.write_text(json.dumps({"key": {**key, "eps_active": 0.06}, "fe": {"work_bar": {"forward": [1.0, 2.0]}}}))
+    assert load_fe_reference(path, design, SPEC, logs.append)["work_bar"]["forward"].tolist() == [1.0, 2.0]
+    finer = ModelSpec.default(bc="bonded", order=2, level=2, arc_factor=2)
+    assert load_fe_reference(path, design, finer, logs.append) is None and "another design or mesh" in logs[-1]
+    path.write_text("{")
+    assert load_fe_reference(path, design, SPEC, logs.append) is None and "unreadable" in logs[-1]

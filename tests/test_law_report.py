@@ -68,6 +68,27 @@ def test_law_rest_states_and_switching_match_the_analytic_potential(analytic_law
     assert got[0.045] == pytest.approx(G1 * 0.045, rel=5e-3) and got[0.08] == pytest.approx(G1 * 0.08, rel=5e-3)
 
 
+def test_rest_curve_crosses_unsampled_cells_flagged_and_stops_at_the_box():
+    """A cell without samples on the rest path (the robot's sheared path at eps 0.09-0.1) is crossed,
+    its states flagged outside; the box's edge ends the curve."""
+    E, G, D = np.meshgrid(np.linspace(0, 0.12, 13), np.linspace(-0.1, 0.3, 21), np.linspace(-0.4, 0.4, 21),
+                          indexing="ij")
+    e, g, d = E.ravel(), G.ravel(), D.ravel()
+    hole = (e > 0.065) & (e < 0.085)  # no samples in one slab of eps cells
+    w, grad = _analytic(e[~hole], g[~hole], d[~hole])
+    samples = ForceSamples(e[~hole], g[~hole], d[~hole], w, grad, np.ones(w.size, bool), {"geometry": {}})
+    law = fit(samples, FitOptions(n_intervals=(6, 12, 12), symmetric_in_gamma=False, impose_origin=False,
+                                  occupancy_cells=(12, 4, 4)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OutOfDomainWarning)
+        curve = law_eps_curve(law, law_state(law, 0.06, (0.14, 0.1)), 0.04, 0.2, 2e-3, include=(0.09,))
+    flagged = {round(p.eps, 9) for p in curve if p.outside}
+    assert flagged and all(0.07 <= x < 0.09 for x in flagged)  # the two empty cells, eps 0.07 to 0.09
+    got = {round(p.eps, 9): p for p in curve}
+    assert got[0.09].gamma == pytest.approx(G1 * 0.09, rel=5e-3) and not got[0.09].outside
+    assert max(got) <= 0.12  # the box ends it (eps_hi 0.2 lies beyond)
+
+
 def test_positive_work_splits_at_sign_changes():
     d = np.array([0.0, 1.0, 2.0])
     f = np.array([1.0, -1.0, -1.0])

@@ -8,7 +8,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from fe_surrogate.design import baseline_design
-from fe_surrogate.law_sampling import SamplingOptions, branch_checks, loading_path, sample
+from fe_surrogate.law_sampling import SamplingOptions, branch_checks, loading_path, refine_index, sample
 from fe_surrogate.model import ModelSpec
 
 SPEC = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
@@ -96,14 +96,55 @@ def test_sheared_state_lies_on_the_sampled_sheet():
     assert r["eps"] == pytest.approx(0.08) and r["gamma"] > 0.05 and r["n_negative_all_controlled"] == 0
 
 
+def test_refinement_lines_add_opening_lines_on_the_loading_sheet(sampled):
+    """Refinement lines reuse the grid's chunks, add one opening line per (grid eps in range, gamma),
+    continue their gamma line's sheet, and are recomputed when the refinement changes."""
+    folder, s = sampled
+    refined = replace(OPTIONS, refine_gamma=(0.05, 0.15), refine_eps=(0.04, 0.08), workers=1)
+    lines = []
+    r = sample(SPEC, baseline_design(SPEC), refined, folder, log=lines.append)
+    assert any("9 tasks, 9 already done" in ln for ln in lines)  # the grid's delta lines
+    assert any("[refinement lines] 4 tasks, 0 already done" in ln for ln in lines)
+    assert r.metadata["diagnostics"]["refinement_lines"] == {"tasks": 4, "usable": 4}
+    new = np.isclose(r.gamma, 0.05, atol=1e-12) | np.isclose(r.gamma, 0.15, atol=1e-12)
+    assert set(np.round(r.eps[new], 9)) == {0.04, 0.08} and not np.any(new[: len(s)])
+    assert len(r) > len(s) and np.array_equal(r.w[: len(s)], s.w)  # the grid's samples come first, unchanged
+    # The opening line at eps = 0.08, gamma = 0.05: its reactions integrate to its energy change.
+    line = np.flatnonzero((np.abs(r.eps - 0.08) < 1e-12) & np.isclose(r.gamma, 0.05, atol=1e-12))
+    d, first = np.unique(r.delta_bar[line], return_index=True)
+    assert d.size >= 6
+    work = CubicSpline(d, r.grad[line, 2][first]).integrate(d[0], d[-1])
+    assert work == pytest.approx(r.w[line][first][-1] - r.w[line][first][0], rel=1e-3)
+    lines = []
+    moved = sample(SPEC, baseline_design(SPEC), replace(refined, refine_gamma=(0.05, 0.125)), folder, log=lines.append)
+    assert any("[refinement lines] 4 tasks, 2 already done" in ln for ln in lines)  # 0.15 -> 0.125 recomputed
+    assert np.any(np.isclose(moved.gamma, 0.125)) and not np.any(np.isclose(moved.gamma, 0.15))
+
+
 @pytest.mark.parametrize("kw, match", [
+    (dict(refine_gamma=(0.1,)), "off the gamma grid"), (dict(refine_gamma=(0.25,)), "off the gamma grid"),
+    (dict(refine_gamma=(0.05, 0.05)), "distinct"), (dict(refine_eps=(0.05, 0.02)), "refine_eps"),
+    (dict(refine_eps=(0.0, 0.2)), "refine_eps"),
     (dict(n_eps=1), "n_eps"), (dict(delta_bar_range=(0.2, 0.1)), "delta_bar_range"),
     (dict(gamma_max=0.0), "gamma_max"), (dict(ds=1.0, ds_max=0.5), "ds"), (dict(workers=0), "workers"),
     (dict(eps_max=0.5), "eps_max"),
 ])
 def test_bad_options_are_refused(kw, match):
     with pytest.raises(ValueError, match=match):
-        SamplingOptions(**kw)
+        replace(OPTIONS, **kw) if "refine" in next(iter(kw)) else SamplingOptions(**kw)
+
+
+def test_the_robot_design_gets_its_refinement_lines():
+    from fe_surrogate.law_pipeline import DESIGN_REFINEMENT, PipelineOptions
+
+    robot, baseline = PipelineOptions.for_design("robot"), PipelineOptions.for_design("baseline")
+    assert robot.sampling.refine_gamma == DESIGN_REFINEMENT["robot"]["refine_gamma"] and baseline.sampling.refine_gamma == ()
+    assert robot.sampling.plan() == baseline.sampling.plan()  # same grid: the refinement is not part of the plan
+    lines = robot.sampling.refine_lines()
+    assert sorted({i for i, _ in lines.values()}) == [4, 5, 6, 7, 8]  # eps = 0.04 ... 0.08
+    assert len(lines) == 5 * len(robot.sampling.refine_gamma)
+    assert all(index == refine_index(i, g) for index, (i, g) in lines.items())
+    assert PipelineOptions.for_design("robot", candidate=("bspline3", 12)).candidate == ("bspline3", 12)
 
 
 def test_bad_design_and_bc_are_refused(tmp_path):
