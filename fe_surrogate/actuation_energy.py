@@ -83,7 +83,30 @@ class EnergyOptions:
             raise ValueError(f"convergence_rtol must lie in (0, 1), got {self.convergence_rtol}")
 
     def halved(self) -> "EnergyOptions":
-        return replace(self, ds=0.5 * self.ds, ds_max=0.5 * self.ds_max, max_steps=2 * self.max_steps)
+        return halved_steps(self)
+
+
+def halved_steps(options):
+    """options (a frozen dataclass with ds, ds_max, max_steps) with both steps halved and twice the steps."""
+    return replace(options, ds=0.5 * options.ds, ds_max=0.5 * options.ds_max, max_steps=2 * options.max_steps)
+
+
+def halved_step_runs(compute: Callable, options, values: Callable[[dict], dict[str, float]], log: Log
+                     ) -> tuple[dict, dict, dict[str, float], float]:
+    """The halved-step convergence check (`run_energy`, `global_switching.run_global_switching`):
+    compute(options) and compute(options.halved()).
+
+    Returns (first result, halved-step result, relative change |b - a| / |b| of each entry of
+    values(result) from the first (a) to the halved-step run (b), wall time of the first run in s).
+    The halved-step result is the one reported.
+    """
+    t0 = time.perf_counter()
+    first = compute(options)
+    first_s = time.perf_counter() - t0
+    log("repeating with halved steps (convergence check)")
+    half = compute(options.halved())
+    a, b = values(first), values(half)
+    return first, half, {k: abs(b[k] - a[k]) / abs(b[k]) for k in b}, first_s
 
 
 # -- quadrature ----------------------------------------------------------------------------
@@ -177,6 +200,63 @@ def land_on_readout(problem: LatticeProblem, branch: Branch, key: str, value: fl
     raise RuntimeError(f"could not land on {key} = {value} between rows {k} and {k + 1}")
 
 
+# A branch point as `compression_segment` takes it: (arclength s, u_a in mm, readouts of
+# `LatticeProblem.readouts`, of which sigma and energy are used).
+BranchPoint = tuple[float, float, dict]
+
+
+def branch_row(branch: Branch, k: int) -> BranchPoint:
+    """Row k of a branch as a BranchPoint."""
+    return float(branch.s[k]), float(branch.lam[k]), {name: col[k] for name, col in branch.monitor.items()}
+
+
+def land_first(problem: LatticeProblem, branch: Branch, key: str, value: float, options,
+               tol: float = 1e-10) -> tuple[int, np.ndarray, BranchPoint]:
+    """The first equilibrium along the branch where readout `key` (e.g. "gamma", "eps") = value,
+    landed on exactly (`land_on_readout`; lam must be the branch's parameter in mm).
+
+    Returns (k, x, point): it lies between rows k and k + 1; x is its state and point its
+    (s, lam, readouts), s interpolated linearly in lam between the rows.
+    RuntimeError when the branch does not reach the value.
+    """
+    g = branch.monitor[key]
+    hits = np.nonzero((g[:-1] - value) * (g[1:] - value) <= 0)[0]
+    if not hits.size:
+        raise RuntimeError(f"the branch does not reach {key} = {value:g} up to eps = {branch.monitor['eps'][-1]:.4f} "
+                           f"(stopped: {branch.stop_reason})")
+    k = int(hits[0])
+    x, lam = land_on_readout(problem, branch, key, value, k, options, tol)
+    w = (lam - branch.lam[k]) / (branch.lam[k + 1] - branch.lam[k])
+    return k, x, (float(branch.s[k] + w * (branch.s[k + 1] - branch.s[k])), lam, problem.readouts(x, lam))
+
+
+def _rows_between(branch: Branch, t0: float, t1: float) -> np.ndarray:
+    return np.nonzero((branch.s > t0) & (branch.s < t1))[0]
+
+
+def _segment(branch: Branch, start: tuple, end: tuple, force: np.ndarray | None = None) -> PathSegment:
+    """Rows of a branch strictly between two end states (s, u, F, E), in the order start -> end
+    (either direction along the branch): u the branch's parameter, F its conjugate force
+    (column `force` of the rows; default: the monitor's F_n, for a delta-controlled branch)."""
+    lo, hi = sorted((start[0], end[0]))
+    rows = _rows_between(branch, lo, hi)
+    if start[0] > end[0]:
+        rows = rows[::-1]
+    force = branch.monitor["F_n"] if force is None else force
+    s = np.concatenate([[start[0]], branch.s[rows], [end[0]]])
+    cols = [np.concatenate([[start[i]], col[rows], [end[i]]]) for i, col in
+            ((1, branch.lam), (2, force), (3, branch.monitor["energy"]))]
+    return PathSegment(np.abs(s - s[0]), *cols)
+
+
+def compression_segment(branch: Branch, start: BranchPoint, end: BranchPoint, mu_L: float) -> PathSegment:
+    """The piece of a compression-controlled branch (lam = u_a, mm) from start to end (points on
+    it), with the rows strictly between: u = u_a (mm, > 0 compresses), F = F_a = sigma mu L
+    (N/mm per unit depth, > 0 resists compression), energy (J/m); mu_L = mu L (N/mm)."""
+    ends = lambda p: (p[0], p[1], p[2]["sigma"] * mu_L, p[2]["energy"])  # noqa: E731
+    return _segment(branch, ends(start), ends(end), branch.monitor["sigma"] * mu_L)
+
+
 def global_actuation(model: LatticeModel, options: EnergyOptions, log: Log) -> dict:
     """(a): the sheared branch from B1 to u_s/L = target_shear; work of F_a from B1."""
     H, L, mu = model.height, model.width, model.spec.material.mu
@@ -189,43 +269,13 @@ def global_actuation(model: LatticeModel, options: EnergyOptions, log: Log) -> d
     b1 = first_critical_point(fundamental)
     branch = trace_sheared(tracer, fproblem, b1)["sheared_pos"]
     problem = fproblem.with_parameter("u_a", fproblem.state, symmetric=False)
-    gamma_t = options.target_shear * L / H
-    g = branch.monitor["gamma"]
-    hits = np.nonzero((g[:-1] - gamma_t) * (g[1:] - gamma_t) <= 0)[0]
-    if not hits.size:
-        raise RuntimeError(f"the sheared branch does not reach u_s/L = {options.target_shear} up to "
-                           f"eps = {branch.monitor['eps'][-1]:.4f} (stopped: {branch.stop_reason})")
-    k = int(hits[0])
-    x, lam = land_on_readout(problem, branch, "gamma", gamma_t, k, tracer.base, tol=1e-10)
-    r = problem.readouts(x, lam)
-    w = (lam - branch.lam[k]) / (branch.lam[k + 1] - branch.lam[k])
-    t_end = branch.s[k] + w * (branch.s[k + 1] - branch.s[k])
-    force = branch.monitor["sigma"] * mu * L
-    seg = PathSegment(np.append(branch.s[:k + 1], t_end), np.append(branch.lam[:k + 1], lam),
-                      np.append(force[:k + 1], r["sigma"] * mu * L),
-                      np.append(branch.monitor["energy"][:k + 1], r["energy"]))
-    return {"eps_star": lam / H, "eps_B1": b1.lam / H, "segment": seg, "work": path_work(seg),
+    _, _, end = land_first(problem, branch, "gamma", options.target_shear * L / H, tracer.base)
+    seg = compression_segment(branch, branch_row(branch, 0), end, mu * L)
+    return {"eps_star": end[1] / H, "eps_B1": b1.lam / H, "segment": seg, "work": path_work(seg),
             "energy_change": seg.energy[-1] - seg.energy[0], "mismatch": energy_mismatch(seg)}
 
 
 # -- (b) local ---------------------------------------------------------------------------------
-
-def _rows_between(branch: Branch, t0: float, t1: float) -> np.ndarray:
-    return np.nonzero((branch.s > t0) & (branch.s < t1))[0]
-
-
-def _segment(branch: Branch, start: tuple, end: tuple) -> PathSegment:
-    """Rows of a delta-controlled branch strictly between two end states (s, delta, F_n, E),
-    in the order start -> end (either direction along the branch)."""
-    lo, hi = sorted((start[0], end[0]))
-    rows = _rows_between(branch, lo, hi)
-    if start[0] > end[0]:
-        rows = rows[::-1]
-    s = np.concatenate([[start[0]], branch.s[rows], [end[0]]])
-    cols = [np.concatenate([[start[i]], col[rows], [end[i]]]) for i, col in
-            ((1, branch.lam), (2, branch.monitor["F_n"]), (3, branch.monitor["energy"]))]
-    return PathSegment(np.abs(s - s[0]), *cols)
-
 
 def _ends(state) -> tuple:
     return state.s, state.delta, state.F_n, state.energy
@@ -270,15 +320,14 @@ def run_energy(spec: ModelSpec, options: EnergyOptions = EnergyOptions(), out: P
                log: Log = lambda s: None) -> dict:
     """SPEC's energy comparison; writes energy.json and energy.png to out."""
     t0 = time.perf_counter()
-    fine = actuation_energy(spec, options, log)
-    coarse_t = time.perf_counter() - t0
-    log("repeating with halved steps (convergence check)")
-    half = actuation_energy(spec, options.halved(), log)
+
+    def works(run: dict) -> dict[str, float]:
+        return {"global": run["global"]["work"], "local_forward": run["local"]["forward_work"],
+                "local_return": run["local"]["return_work"]}
+
+    first, half, change, coarse_t = halved_step_runs(lambda o: actuation_energy(spec, o, log), options, works, log)
     g, loc = half["global"], half["local"]
-    values = {"global": g["work"], "local_forward": loc["forward_work"], "local_return": loc["return_work"]}
-    base = {"global": fine["global"]["work"], "local_forward": fine["local"]["forward_work"],
-            "local_return": fine["local"]["return_work"]}
-    change = {k: abs(values[k] - base[k]) / abs(values[k]) for k in values}
+    values = works(half)
     model = half["model"]
     result = {
         "eps_star": g["eps_star"], "eps_B1": g["eps_B1"], "target_shear_us_over_L": options.target_shear,
@@ -296,7 +345,7 @@ def run_energy(spec: ModelSpec, options: EnergyOptions = EnergyOptions(), out: P
             "net_work_J_per_m": {"local_forward": loc["forward_net_work"], "local_return": loc["return_net_work"]},
             "halved_step_rel_change": change,
             "converged": bool(max(change.values()) < options.convergence_rtol),
-            "eps_star_at_reported_and_double_step": [g["eps_star"], fine["global"]["eps_star"]],
+            "eps_star_at_reported_and_double_step": [g["eps_star"], first["global"]["eps_star"]],
         },
         "options": asdict(options),
         "wall_time_s": {"double_step": coarse_t, "total": time.perf_counter() - t0},

@@ -6,6 +6,7 @@ landscape   the bifurcation landscape of a lattice (SPEC section 1)
 cusp        locus of B1 against a symmetric-mode nudge, and its cusp
 active      active nudging by a force pair in the central hole at fixed compression
 energy      actuation energy: local (active nudging) against global (compression)
+global      global switching at the robot's compressions (bonded): states, stride, work
 design      the robot's nudged lattice (bonded): cusp, nudges, landscape checks, assets
 fit         sample the reduced potential by FE, fit and ship the force law;
             --report DIR: the shipped laws against direct FE
@@ -69,6 +70,20 @@ def _energy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _global(args: argparse.Namespace) -> int:
+    from .global_switching import FILENAME, GlobalSwitchingOptions, run_global_switching
+    from .model import ModelSpec
+
+    spec = ModelSpec.default(bc="bonded", order=args.order, level=args.level, arc_factor=args.arc_factor)
+    try:
+        options = GlobalSwitchingOptions(eps_low=args.eps_low, eps_high=args.eps_high)
+    except ValueError as exc:
+        raise SystemExit(f"global: {exc}") from exc
+    result = run_global_switching(spec, options, Path(args.out), log=print)
+    print(f"wrote {args.out}/{FILENAME}")
+    return 0 if result["checks"]["converged"] else 1
+
+
 def _design(args: argparse.Namespace) -> int:
     from .design import DesignOptions, run_design
     from .model import ModelSpec
@@ -86,20 +101,23 @@ def _fit(args: argparse.Namespace) -> int:
 
         result = run_report(designs, Path(args.report), log=print)
         return 0 if not result["failed"] and all(r["all_goals_met"] for r in result["designs"].values()) else 1
+    from .force_fit import parse_size
     from .law_pipeline import PipelineOptions, run_fit
 
     if len(designs) > 1 and (args.work is not None or args.asset is not None):
         raise SystemExit("--work and --asset name one design's files: fit one design at a time with them")
-    options = PipelineOptions()
+    chosen = {}
     if args.candidate is not None:
-        family, _, size = args.candidate.partition(":")
-        if not size.isdigit():
-            raise SystemExit(f"--candidate must be FAMILY:SIZE (e.g. bspline3:12), got {args.candidate!r}")
+        family, _, label = args.candidate.partition(":")
         try:
-            options = PipelineOptions(candidate=(family, int(size)))
+            chosen = {"candidate": (family, parse_size(label))}
+        except ValueError as exc:
+            raise SystemExit(f"--candidate must be FAMILY:SIZE (e.g. bspline3:12 or bspline3:10x16x12): {exc}") from exc
+    for name in designs:
+        try:
+            options = PipelineOptions.for_design(name, **chosen)
         except ValueError as exc:
             raise SystemExit(f"--candidate: {exc}") from exc
-    for name in designs:
         run_fit(name, out_dir=args.work, asset_path=args.asset, options=options, log=print)
     return 0
 
@@ -154,6 +172,14 @@ def main(argv: list[str] | None = None) -> int:
     _add_model_arguments(p)
     p.set_defaults(run=_energy)
 
+    p = sub.add_parser("global", help="global switching of the baseline lattice (bonded, shear and hole free): "
+                                      "fundamental state at eps_low, sheared at eps_high, work of F_a")
+    p.add_argument("--eps-low", type=float, default=0.03, help="low compression u_a/H (below B1)")
+    p.add_argument("--eps-high", type=float, default=0.0845, help="high compression u_a/H (past B1)")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    _add_model_arguments(p)
+    p.set_defaults(run=_global)
+
     p = sub.add_parser("design", help="the robot's lattice: nudges, landscape checks, assets/robot_design.*")
     p.add_argument("--bc", choices=("sliding", "bonded"), default="bonded")
     p.add_argument("--out", default="assets", help="folder of the design record (default assets)")
@@ -173,8 +199,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="resumable work folder for the samples (default out/force_law_<design>_work)")
     p.add_argument("--asset", default=None, help="law file to write (default assets/force_law_<design>.json)")
     p.add_argument("--candidate", default=None, metavar="FAMILY:SIZE",
-                   help="fit this cross-validated candidate (e.g. bspline3:12) instead of the one nearest the "
-                        "held-out goal")
+                   help="fit this cross-validated candidate (e.g. bspline3:12, or bspline3:10x16x12 for knot "
+                        "intervals per axis eps x gamma x delta_bar) instead of the one the held-out errors choose")
     p.set_defaults(run=_fit)
 
     p = sub.add_parser("bench", help="mesh table: elements, DOFs, eps_B1, sigma_B1, error, time")
