@@ -6,14 +6,17 @@ figures show. Sections:
 
 1. FE, from shipped assets (read with json/numpy; the FE code is never
    imported): the baseline bifurcation landscape, passive nudging (B1 locus,
-   cusp, the robot design and its switching forces), active nudging paths, and
-   the FE energy of local against global switching.
+   cusp, the robot design and its switching forces), active nudging paths, the
+   FE energy of local against global switching, and the baseline lattice's
+   global switching at the global gait's compressions (bonded).
 2. Simulated, in this run (MuJoCo, the fitted force law): both gaits over
    several cycles (fixture positions, a picture of the scene, energy per cycle
    and cost of transport), simulated against FE stride and switch energy (and
    against the law's own quasi-static stride), a small sweep over compression
    and bellow force (multiples of the law's switching forces), and run time
-   against error (FE reference cost against the force law at several time steps).
+   against error (FE reference cost against the force law at several time steps), and the
+   dynamics: each gait's drive work and stride against its drive ramp time, against the law's
+   own quasi-static cycle (crawler.law_states).
    The local gait's bellow forces follow the law (crawler.gait_run.local_gait_for:
    margins over a fitted law's switching forces; the fixed defaults for a TEST law).
 
@@ -54,8 +57,11 @@ FALLBACK_COMMANDS = {
     "robot_design.json": "python -m fe_surrogate design",
     "robot_design_cusp/cusp.json": "python -m fe_surrogate design",
     "fe/robot_switching/robot_fe_reference.json": "python -m fe_surrogate fit --design robot --report out/fit_report",
+    "fe/global_switching/global_switching.json":
+        "python -m fe_surrogate global --eps-low 0.03 --eps-high 0.0845 --out out/global_switching",
 }
 ROBOT_SWITCHING = "fe/robot_switching/robot_fe_reference.json"
+GLOBAL_SWITCHING = "fe/global_switching/global_switching.json"
 Log = Callable[[str], None]
 
 
@@ -123,6 +129,9 @@ class ReportOptions:
         reference_timestep: its small-step Euler reference (s).
         accuracy_hold, accuracy_ramp: bellow hold and ramp times of its switch cycle (s);
             None: crawler.accuracy.AccuracyOptions' defaults.
+        dynamics_ramps: drive ramp times (s) of the dynamics study: each gait rerun with its bellow
+            force ramps (local) or compression ramps (global) this long, its holds unchanged.
+        dynamics_cycles: measured cycles per dynamics point (after 1 warm-up).
         render: draw the scene (EGL offscreen); False skips the picture.
         workers: sweep worker processes (None: the sweep engine's default).
     """
@@ -135,15 +144,17 @@ class ReportOptions:
     reference_timestep: float = 6.25e-5
     accuracy_hold: float | None = None
     accuracy_ramp: float | None = None
+    dynamics_ramps: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+    dynamics_cycles: int = 1
     render: bool = True
     workers: int | None = None
 
     def __post_init__(self) -> None:
-        for name in ("n_cycles", "sweep_cycles"):
+        for name in ("n_cycles", "sweep_cycles", "dynamics_cycles"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"ReportOptions.{name} must be an integer >= 1, got {value!r}")
-        for name in ("sweep_compressions", "sweep_force_factors", "timesteps"):
+        for name in ("sweep_compressions", "sweep_force_factors", "timesteps", "dynamics_ramps"):
             values = getattr(self, name)
             if not values or not all(isinstance(v, int | float) and math.isfinite(v) and v > 0 for v in values):
                 raise ValueError(f"ReportOptions.{name} must be a non-empty tuple of positive numbers, got {values!r}")
@@ -264,16 +275,23 @@ def robot_switch_work(prov: Provenance, lattice: LatticeParams) -> dict[str, flo
     """
     record = prov.json(ROBOT_SWITCHING)
     fe, geometry = record["fe"], record["key"]["spec"]["geometry"]
-    width_mm = (geometry["n_cols"] + 1) * geometry["a"]
-    if not math.isclose(1e-3 * width_mm * lattice.scale, lattice.length, rel_tol=1e-9):
-        raise ValueError(f"{ROBOT_SWITCHING}: FE width {width_mm} mm at scale 1 is not the lattice's "
-                         f"L = {1e3 * lattice.length / lattice.scale} mm")
+    width_mm = fe_width_mm(geometry, lattice, ROBOT_SWITCHING)
     fwd, ret = fe["work_bar"]["forward"], fe["work_bar"]["return"]
     fc = force_controlled_work_bar(fe, width_mm, 2.0 * geometry["r"], record["key"]["spec"]["material"]["mu"])
     scale = lattice.energy_scale
     return {"work_bar_forward": fwd, "work_bar_return": ret, "forward_J": fwd * scale, "return_J": ret * scale,
             "cycle_J": (fwd + ret) * scale, "eps_active": fe["eps_active"], "fe_width_mm": width_mm,
             **{f"force_control_{k}_J": v * scale for k, v in fc.items()}}
+
+
+def fe_width_mm(geometry: Mapping[str, Any], lattice: LatticeParams, source: str) -> float:
+    """The FE lattice width L = (n_cols + 1) a (mm, scale 1) of an asset's geometry record; ValueError
+    naming source when it is not the robot lattice's L at scale 1 (the FE-to-robot scaling needs it)."""
+    width_mm = (geometry["n_cols"] + 1) * geometry["a"]
+    if not math.isclose(1e-3 * width_mm * lattice.scale, lattice.length, rel_tol=1e-9):
+        raise ValueError(f"{source}: FE width {width_mm} mm at scale 1 is not the lattice's "
+                         f"L = {1e3 * lattice.length / lattice.scale} mm")
+    return width_mm
 
 
 def _integral(x: np.ndarray, y: np.ndarray, a: float, b: float) -> float:
@@ -435,6 +453,48 @@ def fe_energy_section(prov: Provenance, out: Path) -> Section:
     return sec
 
 
+def global_switching_section(prov: Provenance, lattice: LatticeParams) -> Section:
+    """The baseline lattice's quasi-static global switching (GLOBAL_SWITCHING; bonded, shear and hole free)
+    at the robot scale: FE stride |gamma_high - gamma_low| H (mm) and the loading work of the compression,
+    W = w mu L_robot^2 depth = w x LatticeParams.energy_scale (J; w = work_bar.total, per unit depth over
+    mu L^2 with L the FE width). matches_global_gait: the asset's compressions are the global gait's."""
+    sec = Section("fe_global", "Global switching at the global gait's compressions (FE, baseline, bonded BCs)")
+    record = prov.json(GLOBAL_SWITCHING)
+    sec.sources.append(f"{GLOBAL_SWITCHING}: {prov.command(GLOBAL_SWITCHING)}")
+    width_mm = fe_width_mm(record["model"]["geometry"], lattice, GLOBAL_SWITCHING)
+    low, high, checks = record["states"]["low"], record["states"]["high"], record["checks"]
+    for key in ("eps_low", "eps_high", "eps_B1"):
+        sec.put(key, record[key])
+    for name, state in (("low", low), ("high", high)):
+        sec.put(f"gamma_{name}", state["gamma"])
+        sec.put(f"delta_bar_{name}", state["delta_bar"])
+    sec.put("work_bar", record["work_bar"]["total"], "W/(mu L^2 depth)")
+    sec.put("fe_stride_robot", 1e3 * record["stride_gamma"] * lattice.length, "mm")
+    sec.put("work_robot", record["work_bar"]["total"] * lattice.energy_scale, "J")
+    sec.put("reversible", bool(record["reversible"]))
+    sec.put("work_vs_energy_rel_mismatch", checks["work_vs_energy_rel_mismatch"])
+    sec.put("halved_step_rel_change_work", checks["halved_step_rel_change"]["work"])
+    sec.put("converged", bool(checks["converged"]))
+    sec.put("mesh_dofs", record["model"]["mesh"]["dofs"])
+    sec.put("fe_wall_time", record["wall_time_s"]["total"], "s")
+    matches = (record["eps_low"], record["eps_high"]) == (GLOBAL_COMPRESSION_LOW, GLOBAL_COMPRESSION_HIGH)
+    sec.put("matches_global_gait", matches)
+    sec.notes.append(f"quasi-static work of the compressive force from eps = {record['eps_low']} (fundamental) to "
+                     f"{record['eps_high']} (sheared, gamma > 0), w = W/(mu L^2) per depth with L = {width_mm:.4g} mm; "
+                     f"robot: W = w x {lattice.energy_scale:.4g} J (L = {1e3 * lattice.length:.4g} mm, depth "
+                     f"{lattice.depth} m). Reversible (no fold or snap in eps on the path): "
+                     f"{bool(record['reversible'])}, so unloading " + ("gives the work back" if record["reversible"]
+                                                                       else "does not retrace the path"))
+    if not matches:
+        sec.notes.append(f"the asset's compressions ({record['eps_low']}, {record['eps_high']}) are not the global "
+                         f"gait's ({GLOBAL_COMPRESSION_LOW}, {GLOBAL_COMPRESSION_HIGH}): the gait's FE stride and "
+                         "energy are n/a")
+    if not checks["converged"]:
+        sec.notes.append("the asset says converged: false (halving the steps changes the work by "
+                         f"{checks['halved_step_rel_change']['work']:.2%})")
+    return sec
+
+
 def missing_section(key: str, title: str, why: str) -> Section:
     """A section that could not be made, saying why (a missing asset names the command that builds it)."""
     sec = Section(key, title)
@@ -497,24 +557,93 @@ def law_cycle(law: Any, lattice: LatticeParams) -> dict[str, float]:
             "shear_sign": switching.shear_sign, "stride_mm": 1e3 * switching.stride_gamma * lattice.length}
 
 
-def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, law_stride_mm: float | None,
-                 fe_energy_force_control_J: float | None = None) -> dict:
+def law_global_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[str, float] | None, str]:
+    """The law's own quasi-static global switch between the global gait's compressions, at robot scale
+    (crawler.law_states.global_switching with gait.compression_low, compression_high, shear_sign), and a
+    note saying what it is.
+
+    Returns ({"stride_mm": |gamma_high - gamma_low| H (mm), "work_J": (w_high - w_low) x
+    LatticeParams.energy_scale (J), "eps_critical": the law's B1 or None}, note), or (None, note
+    saying why) when the law has no such switch (ValueError of global_switching).
+    """
+    from crawler.law_states import global_switching
+    from envs.laws import resolve_law
+
+    try:
+        switch = global_switching(resolve_law(law), gait.compression_low, gait.compression_high, gait.shear_sign)
+    except ValueError as error:
+        return None, f"global gait: the law has no quasi-static global switch ({error}): its stride_law_mm is n/a"
+    record = {"stride_mm": 1e3 * switch.stride_gamma * lattice.length, "work_J": switch.work * lattice.energy_scale,
+              "eps_critical": switch.eps_critical}
+    critical = "stays stable" if switch.eps_critical is None else f"loses stability at eps = {switch.eps_critical:.5g}"
+    return record, (f"global gait, the law's own quasi-static switch (crawler.law_states.global_switching): natural "
+                    f"path {critical}, stride {record['stride_mm']:.4g} mm, work w_high - w_low = "
+                    f"{record['work_J']:.4g} J (the loading work where the path is reversible)")
+
+
+def law_local_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[str, Any] | None, str]:
+    """The law's own quasi-static local cycle at the local gait's bellow forces, at robot scale
+    (crawler.law_states.force_controlled_cycle at lattice.compression with the hole forces
+    f = gait.push_force / hole_force_scale and -gait.pull_force / hole_force_scale, gait.shear_sign),
+    and a note saying what it is.
+
+    Returns ({"work_J": its positive bellow work (J), "work_net_J": its net bellow work (J; the energy
+    its snaps dissipate), "legs": {leg: {"positive_J", "net_J", "snap_forces_N"}}}, note), or (None,
+    note saying why) when the law has no such cycle at these forces (a ValueError of
+    force_controlled_cycle, e.g. a force that does not switch).
+    """
+    from crawler.law_states import force_controlled_cycle
+    from envs.laws import resolve_law
+
+    newtons, joules = lattice.hole_force_scale, lattice.energy_scale
+    try:
+        cycle = force_controlled_cycle(resolve_law(law), lattice.compression, gait.push_force / newtons,
+                                       -gait.pull_force / newtons, shear_sign=gait.shear_sign)
+    except ValueError as error:
+        return None, (f"local gait: the law has no quasi-static force-controlled cycle at the gait's forces ({error}): "
+                      "its energy_law_qs_per_cycle_J is n/a")
+    legs = {leg.name: {"positive_J": leg.work_positive * joules, "net_J": leg.work_net * joules,
+                       "snap_forces_N": [snap.force * newtons for snap in leg.snaps]} for leg in cycle.legs}
+    record = {"work_J": cycle.work_positive * joules, "work_net_J": cycle.work_net * joules, "legs": legs}
+    parts = ", ".join(f"{name} {leg['positive_J']:.4g} / {leg['net_J']:.4g} J" for name, leg in legs.items())
+    snaps = ", ".join(f"{f:.4g} N" for leg in legs.values() for f in leg["snap_forces_N"])
+    return record, (f"local gait, energy_law_qs_per_cycle_J: the law's own quasi-static cycle at the gait's bellow forces "
+                    f"(push {gait.push_force:.4g} N, pull {gait.pull_force:.4g} N; crawler.law_states."
+                    "force_controlled_cycle): the force moved infinitely slowly between 0 and them, the lattice following "
+                    f"its stable equilibrium and snapping at constant force where that is lost (at {snaps}); positive / "
+                    f"net bellow work per leg: {parts}; positive work {record['work_J']:.4g} J (what a pump that "
+                    f"recovers nothing supplies), net {record['work_net_J']:.4g} J (energy_net_law_qs_per_cycle_J: what "
+                    "the snaps dissipate)")
+
+
+def _gait_record(result, fe: Mapping[str, float | None], law_qs: Mapping[str, float | None]) -> dict:
     """The per-gait numbers of report.json (SI, stride in mm) from a GaitResult.
 
-    Strides: simulated (`stride_mm`), FE (`fe_stride_mm`, from the shipped design record: the same
+    fe: the FE references "stride_mm", "energy_J" and "energy_force_control_J" (None: not available);
+    law_qs: the law's own quasi-static "stride_mm", "energy_J" (positive drive work per cycle) and
+    "energy_net_J" (net drive work per cycle; None: not known).
+
+    Strides: simulated (`stride_mm`), FE (`fe_stride_mm`, from the shipped FE assets: the same
     for every law) and the law's own quasi-static prediction (`stride_law_mm`); the errors
     simulated vs FE, simulated vs law (the dynamics) and law vs FE (the fit) are relative to the
     second one named. Energy: `energy_per_cycle_J` is the total positive work per cycle (J, drive +
-    pads); `energy_rel_err_vs_fe` compares only the bellow (drive) positive work per cycle (J) with
-    `fe_energy_J`, the FE quasi-static bellow work of one switch cycle (J, displacement control:
-    SPEC 1), and `energy_rel_err_vs_fe_force_control` with `fe_energy_force_control_J`, the same
-    cycle under force control at the switching forces (J; `force_controlled_work_bar`).
+    pads); the energy errors compare only the drive's positive work per cycle (J):
+    `energy_rel_err_vs_fe` with `fe_energy_per_cycle_J`, for the local gait the FE quasi-static
+    bellow work of one switch cycle (J, displacement control: SPEC 1), for the global gait the FE
+    quasi-static loading work of the compression from compression_low to compression_high (J);
+    `energy_rel_err_vs_fe_force_control` with `fe_energy_force_control_per_cycle_J`, the local cycle
+    under force control at the switching forces (J; `force_controlled_work_bar`);
+    `energy_rel_err_vs_law` with `energy_law_qs_per_cycle_J`, the law's own quasi-static positive
+    drive work of the gait's cycle (J; `law_local_cycle`, `law_global_cycle`), so that the error of
+    the dynamics shows apart from that of the fit. `energy_net_law_qs_per_cycle_J` is the law's
+    quasi-static net drive work per cycle (J), beside the simulated `energy_net_per_cycle_J_by_actuator`.
     """
     from crawler.gaits import ACTION_NAMES
 
     summary = result.summary()
     stride_mm = 1e3 * summary["stride_m"]
-    energy = summary["energy_positive_J"]
+    energy, drive = summary["energy_positive_J"], summary["energy_positive_J_drive"]
+    law_stride_mm, fe_stride_mm = law_qs["stride_mm"], fe["stride_mm"]
     k = result.warmup_cycles
     return {
         "gait": result.gait.to_dict(),
@@ -535,10 +664,13 @@ def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, 
         "stride_law_mm": law_stride_mm,
         "stride_rel_err_vs_law": rel_err(stride_mm, law_stride_mm),
         "law_stride_rel_err_vs_fe": rel_err(law_stride_mm, fe_stride_mm),
-        "fe_energy_per_cycle_J": fe_energy_J,
-        "energy_rel_err_vs_fe": rel_err(summary["energy_positive_J_drive"], fe_energy_J),
-        "fe_energy_force_control_per_cycle_J": fe_energy_force_control_J,
-        "energy_rel_err_vs_fe_force_control": rel_err(summary["energy_positive_J_drive"], fe_energy_force_control_J),
+        "fe_energy_per_cycle_J": fe["energy_J"],
+        "energy_rel_err_vs_fe": rel_err(drive, fe["energy_J"]),
+        "fe_energy_force_control_per_cycle_J": fe["energy_force_control_J"],
+        "energy_rel_err_vs_fe_force_control": rel_err(drive, fe["energy_force_control_J"]),
+        "energy_law_qs_per_cycle_J": law_qs["energy_J"],
+        "energy_rel_err_vs_law": rel_err(drive, law_qs["energy_J"]),
+        "energy_net_law_qs_per_cycle_J": law_qs["energy_net_J"],
         "per_cycle": {"stride_mm": (1e3 * result.stride[k:]).tolist(),
                       "energy_positive_J": result.energy_positive[k:].tolist(),
                       "switched": result.switched[k:].tolist()},
@@ -551,6 +683,17 @@ def _gait_record(result, fe_stride_mm: float | None, fe_energy_J: float | None, 
 # (CompressionParams.shear_bias_force) sets the shear direction.
 GLOBAL_COMPRESSION_LOW = 0.03
 GLOBAL_COMPRESSION_HIGH = 0.0845
+# Its compression ramps and holds (s), chosen from the dynamics study (dynamics_section) to make it
+# as quasi-static as the local gait, whose stride no longer changes with its ramp time: with GlobalGait's
+# 1 s ramp / 1 s hold the lattice still rings after buckling at the end of the hold (gamma overshoots
+# 0.237 against 0.204), the stride is 4 % short of the law's and the servo's positive work 18 % above
+# the quasi-static loading work; with a 4 s hold the stride is within 0.5 % of the law's for every ramp,
+# and the 4 s ramp brings the positive work within ~4 % of it (baseline law: 0.114, 0.103, 0.097,
+# 0.095 J for ramps 1, 2, 4, 8 s against 0.093 J) for a 16.8 s cycle.
+GLOBAL_RAMP = 4.0
+GLOBAL_HOLD = 4.0
+# The drive ramp fields of each gait that the dynamics study varies (crawler.gaits).
+RAMP_FIELDS = {"local": ("bellow_ramp",), "global": ("ramp_up", "ramp_down")}
 
 
 def _global_gait_law(law: Any) -> tuple[Any, str]:
@@ -571,18 +714,25 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, 
     global_law, global_note = _global_gait_law(law)
     local = local_gait_for(law, lattice)
     gaits = {"local": local, "global": GlobalGait(compression_low=GLOBAL_COMPRESSION_LOW,
-                                                  compression_high=GLOBAL_COMPRESSION_HIGH)}
+                                                  compression_high=GLOBAL_COMPRESSION_HIGH, ramp_up=GLOBAL_RAMP,
+                                                  ramp_down=GLOBAL_RAMP, hold=GLOBAL_HOLD)}
     laws = {"local": law, "global": global_law}
     cycle = law_cycle(law, lattice)
-    law_strides = {"local": cycle["stride_mm"], "global": None}
+    local_cycle, local_cycle_note = law_local_cycle(law, lattice, local)
+    global_cycle, global_cycle_note = law_global_cycle(global_law, lattice, gaits["global"])
+    law_qs = {"local": {"stride_mm": cycle["stride_mm"], "energy_J": _get(local_cycle, "work_J"),
+                        "energy_net_J": _get(local_cycle, "work_net_J")},
+              "global": {"stride_mm": _get(global_cycle, "stride_mm"), "energy_J": _get(global_cycle, "work_J"),
+                         "energy_net_J": None}}
     results = {name: run_gait(g, n_cycles=options.n_cycles, env={"law": laws[name]}) for name, g in gaits.items()}
-    records = {name: _gait_record(r, fe["stride_mm"].get(name), fe["energy_J"].get(name), law_strides[name],
-                                  fe["energy_force_control_J"].get(name)) for name, r in results.items()}
+    records = {name: _gait_record(r, {k: fe[k].get(name) for k in ("stride_mm", "energy_J", "energy_force_control_J")},
+                                  law_qs[name]) for name, r in results.items()}
 
     crawl = Section("sim_crawl", "Simulated crawl: fixture positions over several cycles")
     crawl.sources.append(f"this run: crawler.gait_run.run_gait, {options.n_cycles} measured cycles after 1 warm-up, "
                          f"{_local_gait_label(law, local)}, force law {_law_label(law)}; GlobalGait(compression_low="
-                         f"{GLOBAL_COMPRESSION_LOW}, compression_high={GLOBAL_COMPRESSION_HIGH}), {global_note}")
+                         f"{GLOBAL_COMPRESSION_LOW}, compression_high={GLOBAL_COMPRESSION_HIGH}, ramp_up=ramp_down="
+                         f"{GLOBAL_RAMP}, hold={GLOBAL_HOLD}), {global_note}")
     traces = {name: {k: r.series[k] for k in ("t", "x_top", "x_bottom")} for name, r in results.items()}
     crawl.figures.append(figs.fixture_traces(out / "sim_crawl.png", traces, "fixture x against time (warm-up cycle "
                                              "included)").name)
@@ -618,22 +768,32 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, 
     compare.notes += fe["notes"]
     for name, rec in records.items():
         for key in ("stride_mm", "fe_stride_mm", "stride_rel_err_vs_fe", "stride_law_mm", "stride_rel_err_vs_law",
-                    "law_stride_rel_err_vs_fe", "fe_energy_per_cycle_J", "energy_rel_err_vs_fe"):
+                    "law_stride_rel_err_vs_fe", "fe_energy_per_cycle_J", "energy_rel_err_vs_fe",
+                    "energy_law_qs_per_cycle_J", "energy_rel_err_vs_law"):
             compare.put(f"{name}_{key}", rec[key], "mm" if key.endswith("_mm") else "J" if key.endswith("_J") else "")
         compare.put(f"{name}_drive_energy_per_cycle", rec["energy_per_cycle_J_by_actuator"]["drive"], "J")
     compare.put("law_forward_switching_force", cycle["forward_N"], "N")
     compare.put("law_return_switching_force", cycle["return_N"], "N")
     compare.put("local_push_force", local.push_force, "N")
     compare.put("local_pull_force", local.pull_force, "N")
-    compare.notes.append(f"stride_law_mm: the law's own quasi-static stride, the gamma change from its symmetric to its "
-                         f"sheared rest state at eps = {lattice.compression} times H (crawler.law_states.local_switching)"
-                         ": law_stride_rel_err_vs_fe "
-                         "is the error of the fit, stride_rel_err_vs_law that of the dynamics (n/a for the global gait)")
+    compare.notes.append("stride_law_mm: the law's own quasi-static stride times H; local gait: the gamma change from "
+                         f"its symmetric to its sheared rest state at eps = {lattice.compression} "
+                         "(crawler.law_states.local_switching); global gait: from its natural rest state at "
+                         "compression_low to its sheared rest state at compression_high (crawler.law_states."
+                         "global_switching). law_stride_rel_err_vs_fe is the error of the fit, stride_rel_err_vs_law "
+                         "that of the dynamics")
+    compare.notes.append("energy_law_qs_per_cycle_J: the law's own quasi-static POSITIVE drive work of the gait's cycle "
+                         "(J), against which energy_rel_err_vs_law compares the simulated drive positive work per cycle "
+                         "(so that the dynamics' share of energy_rel_err_vs_fe shows apart from the fit's); local: the "
+                         "bellow force-controlled at the gait's own push and pull forces, the snaps paid at the law's "
+                         "switching forces; global: the law's loading work of the compression, w_high - w_low")
+    compare.notes += [local_cycle_note, global_cycle_note]
     compare.figures.append(figs.grouped_bars(
         out / "sim_vs_fe.png",
         [("stride per cycle (mm)", {g: {"simulated": records[g]["stride_mm"], "law": _nan(records[g]["stride_law_mm"]),
                                         "FE": _nan(records[g]["fe_stride_mm"])} for g in records}),
          ("drive energy per cycle (J)", {g: {"simulated": records[g]["energy_per_cycle_J_by_actuator"]["drive"],
+                                             "law quasi-static": _nan(records[g]["energy_law_qs_per_cycle_J"]),
                                              "FE quasi-static": _nan(records[g]["fe_energy_per_cycle_J"])}
                                          for g in records})],
         "simulated against the law's quasi-static stride and FE (missing bars: no value, see notes)").name)
@@ -644,8 +804,10 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, 
                             "one that does not crawl; compare cost of transport instead")
     if not isinstance(law, str | Path):
         compare.notes.append("the simulated law is a TEST fixture, not fitted to FE: these errors say nothing "
-                             "about the FE agreement of the robot")
-    return [crawl, energy, compare], {"gaits": records, "energy_ratio_local_to_global": ratio,
+                             "about the FE agreement of the robot" + ("" if global_law is law else
+                                                                      f" (the global gait runs the {global_note})"))
+    dynamics = dynamics_section(gaits, laws, law_qs, out, options)
+    return [crawl, energy, compare, dynamics], {"gaits": records, "energy_ratio_local_to_global": ratio,
                                       "energy_ratio_local_to_global_drive_only": ratio_drive,
                                       "both_gaits_switch_and_advance": both}
 
@@ -669,9 +831,89 @@ def _nan(value: float | None) -> float:
     return math.nan if value is None else value
 
 
+def _get(record: Mapping[str, Any] | None, key: str) -> Any:
+    """record[key], None when there is no record."""
+    return None if record is None else record[key]
+
+
+def dynamics_section(gaits: Mapping[str, Any], laws: Mapping[str, Any], law_qs: Mapping[str, Mapping[str, float | None]],
+                     out: Path, options: ReportOptions) -> Section:
+    """Drive work per cycle and stride of each gait against its drive ramp time, against the law's quasi-static values.
+
+    Each gait of `gaits` ("local", "global") is rerun (options.dynamics_cycles measured cycles after 1 warm-up, its
+    force law from `laws`) with its drive ramps (RAMP_FIELDS) set to each of options.dynamics_ramps (s), its holds
+    and pad times unchanged. law_qs[gait]: the law's quasi-static "stride_mm", "energy_J" (positive drive work per
+    cycle) and "energy_net_J" (net; None when not known), as in `_gait_record`. Per point: drive positive and net
+    work per cycle (J), stride (mm), their errors against the law, and the wall time per cycle (ms). Where the law's
+    net work is known, the excess of the positive work over the law's splits exactly into net - law net (the
+    extra energy dissipated) and (positive - net) - (law positive - law net) (the extra work the lattice pushes back
+    to the drive, which positive-only accounting counts as spent).
+    """
+    from dataclasses import replace
+
+    from crawler.gait_run import run_gait
+
+    sec = Section("sim_dynamics", "Dynamics: drive work and stride against the ramp time")
+    columns = ["gait", "ramp (s)", "period (s)", "drive positive work (J)", "drive net work (J)",
+               "positive err vs law", "net - law net (J)", "(positive - net) - law's (J)", "stride (mm)",
+               "stride err vs law", "switches ok", "wall per cycle (ms)"]
+    rows, series, panels = [], {}, []
+    for name, gait in gaits.items():
+        qs = law_qs[name]
+        runs = [run_gait(replace(gait, **dict.fromkeys(RAMP_FIELDS[name], ramp)), n_cycles=options.dynamics_cycles,
+                         env={"law": laws[name]}).summary() for ramp in options.dynamics_ramps]
+        positive = [run["energy_positive_J_drive"] for run in runs]
+        net = [run["energy_net_J_drive"] for run in runs]
+        stride = [1e3 * run["stride_m"] for run in runs]
+        known = qs["energy_J"] is not None and qs["energy_net_J"] is not None
+        for ramp, run, p, n, x in zip(options.dynamics_ramps, runs, positive, net, stride, strict=True):
+            rows.append([name, ramp, run["period_s"], p, n, rel_err(p, qs["energy_J"]),
+                         n - qs["energy_net_J"] if known else None,
+                         (p - n) - (qs["energy_J"] - qs["energy_net_J"]) if known else None, x,
+                         rel_err(x, qs["stride_mm"]), run["switches_ok"], run["wall_ms_per_cycle"]])
+        series[name] = {"ramp_s": list(options.dynamics_ramps), "drive_positive_J": positive, "drive_net_J": net,
+                        "stride_mm": stride, "wall_ms_per_cycle": [run["wall_ms_per_cycle"] for run in runs]}
+        sec.put(f"{name}_energy_law_qs_per_cycle", qs["energy_J"], "J")
+        sec.put(f"{name}_energy_net_law_qs_per_cycle", qs["energy_net_J"], "J")
+        sec.put(f"{name}_stride_law", qs["stride_mm"], "mm")
+        sec.put(f"{name}_energy_rel_err_vs_law_at_longest_ramp", rel_err(positive[-1], qs["energy_J"]))
+        ramps = np.array(options.dynamics_ramps)
+        panels.append((f"{name} gait: drive work per cycle", "drive work per cycle (J)",
+                       {"simulated, positive": (ramps, positive), "simulated, net": (ramps, net)},
+                       {"law quasi-static, positive": qs["energy_J"], "law quasi-static, net": qs["energy_net_J"]}))
+        panels.append((f"{name} gait: stride", "stride per cycle (mm)", {"simulated": (ramps, stride)},
+                       {"law quasi-static": qs["stride_mm"]}))
+    sec.data["tables"] = [{"columns": columns, "rows": rows}]
+    sec.data["series"] = series
+    sec.sources.append(f"this run: crawler.gait_run.run_gait per ramp time, {options.dynamics_cycles} measured cycle(s) "
+                       "after 1 warm-up; local: the report's local gait with bellow_ramp set, global: its global gait "
+                       "with ramp_up = ramp_down set; holds and pad times as in the report's gaits")
+    sec.notes += [
+        "drive positive work: the sum over physics steps of the drive's work where it is > 0 (central bellow or "
+        "compression servo; crawler.ledger): what a pump that recovers nothing supplies. Drive net work: the signed "
+        "sum (work the lattice pushes back to the drive subtracted).",
+        "law quasi-static: the law's own cycle at infinitely slow driving (energy_law_qs_per_cycle_J of the gait "
+        "records). Local: crawler.law_states.force_controlled_cycle at the gait's push and pull forces; its positive "
+        "work is the push and pull legs', its net work the energy its two snaps dissipate. Global: w_high - w_low "
+        "(crawler.law_states.global_switching), the loading work of the compression; its net work is not computed "
+        "(0 for a reversible path).",
+        "local gait: positive - law positive = (net - law net) + ((positive - net) - law's), exactly. net - law net is "
+        "energy dissipated beyond the quasi-static snaps: with the shipped robot law the lattice snaps at a bellow "
+        "force above the law's switching force (its shear follows the force only slowly near the fold), so the "
+        "bellow pays force x jump at that higher force; longer ramps shrink it. (positive - net) - law's is work "
+        "the lattice pushes back to the bellow beyond the quasi-static releases: chiefly the ringing of the hole "
+        "opening after each snap (LatticeParams.delta_damping), whose every opening swing positive-only accounting "
+        "counts as spent; the ramp time does not change it.",
+    ]
+    sec.figures.append(figs.convergence_panels(out / "sim_dynamics.png", panels, "ramp time (s)",
+                                               "drive work and stride per cycle against the drive ramp time").name)
+    return sec
+
+
 def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dict:
     """FE stride and quasi-static switch energy of each gait at the robot scale, where the assets hold them."""
     ref: dict[str, Any] = {"stride_mm": {}, "energy_J": {}, "energy_force_control_J": {}, "sources": [], "notes": []}
+    _global_reference(ref, sections.get("fe_global"))
     nudging = sections.get("fe_nudging")
     if nudging is None or nudging.missing:
         ref["notes"].append("no robot design record: no FE stride or switch energy")
@@ -699,14 +941,32 @@ def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dic
     else:
         ref["notes"].append("no FE switch energy of the robot design (no energies in the design record, no "
                             f"{ROBOT_SWITCHING}): local energy_rel_err_vs_fe is n/a")
-    ref["notes"].append("global gait: the FE assets hold no robot-design global switching (the design's natural path "
-                        f"stays symmetric, |gamma| <= {_design_max_gamma(nudging):.3g} up to eps = 0.1), so its FE "
-                        "stride and energy are n/a")
     return ref
 
 
-def _design_max_gamma(nudging: Section) -> float:
-    return float(nudging.numbers["natural_path_max_abs_gamma"][0])
+def _global_reference(ref: dict[str, Any], glob: Section | None) -> None:
+    """Put the global gait's FE stride and energy (global_switching_section) into ref, or a note saying why not."""
+    if glob is None or glob.missing:
+        ref["notes"].append(f"global gait: no FE global switching ({GLOBAL_SWITCHING} missing): its FE stride and "
+                            "energy are n/a")
+        return
+    numbers = {k: v for k, (v, _) in glob.numbers.items()}
+    ref["sources"] += glob.sources
+    if not numbers["matches_global_gait"]:
+        ref["notes"].append(f"global gait: the FE global switching is at eps = ({numbers['eps_low']}, "
+                            f"{numbers['eps_high']}), the gait runs at ({GLOBAL_COMPRESSION_LOW}, "
+                            f"{GLOBAL_COMPRESSION_HIGH}): its FE stride and energy are n/a")
+        return
+    ref["stride_mm"]["global"] = numbers["fe_stride_robot"]
+    ref["energy_J"]["global"] = numbers["work_robot"]
+    ref["notes"].append("global gait, against the FE of the baseline lattice (bonded, shear and hole free) at the same "
+                        f"compressions: stride |gamma_high - gamma_low| x H = |{numbers['gamma_high']:.5g} - "
+                        f"{numbers['gamma_low']:.3g}| x H; energy_rel_err_vs_fe: the simulated compression servo's "
+                        "(drive actuator's) positive work per cycle against the FE quasi-static loading work of "
+                        f"the compression from eps = {numbers['eps_low']} to {numbers['eps_high']} (fe_energy_per_cycle_"
+                        f"J; path reversible: {numbers['reversible']}, so a quasi-static unloading "
+                        + ("returns it and the loading work is the positive work of a quasi-static cycle)"
+                           if numbers["reversible"] else "does not return it)"))
 
 
 def scene_section(law: Any, out: Path) -> Section:
@@ -908,7 +1168,9 @@ def _fe_sections(prov: Provenance, out: Path, lattice: LatticeParams) -> list[Se
     makers = (("fe_landscape", "Baseline bifurcation landscape (FE)", lambda: landscape_section(prov, out)),
               ("fe_nudging", "Passive nudging and the robot design (FE)", lambda: nudging_section(prov, out, lattice)),
               ("fe_active", "Active nudging (FE)", lambda: active_section(prov, out)),
-              ("fe_energy", "Actuation energy, local against global (FE)", lambda: fe_energy_section(prov, out)))
+              ("fe_energy", "Actuation energy, local against global (FE)", lambda: fe_energy_section(prov, out)),
+              ("fe_global", "Global switching at the global gait's compressions (FE)",
+               lambda: global_switching_section(prov, lattice)))
     sections = []
     for key, title, make in makers:
         try:

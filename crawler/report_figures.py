@@ -191,6 +191,42 @@ def sweep_maps(path: Path, x: np.ndarray, y: np.ndarray, maps: Sequence[tuple[st
     return _save(fig, path)
 
 
+def convergence_panels(path: Path, panels: Sequence[tuple[str, str, Mapping[str, tuple[Sequence[float], Sequence[float]]],
+                                                    Mapping[str, float | None]]],
+                       xlabel: str, title: str) -> Path:
+    """Panels (title, y label, {series label: (x, y)}, {reference label: value}) in rows of two: each series
+    against x (log scale) with markers, the k-th reference a dashed horizontal line in the k-th series' colour
+    (None or non-finite: none). The y axis spans at least 2 % of the values' magnitude, so that differences
+    at round-off level do not look like trends."""
+    rows = -(-len(panels) // 2)
+    fig, axes = plt.subplots(rows, 2, figsize=(11, 3.6 * rows), squeeze=False)
+    for ax, (name, ylabel, series, references) in zip(axes.flat, panels):
+        values = []
+        for label, (x, y) in series.items():
+            ax.plot(x, np.asarray(y, dtype=float), "o-", ms=4, label=label)
+            values += list(np.asarray(y, dtype=float))
+        for k, (label, value) in enumerate(references.items()):
+            if value is not None and np.isfinite(value):
+                ax.axhline(value, color=f"C{k}", ls="--", lw=1.1, label=label)
+                values.append(value)
+        finite = np.array([v for v in values if np.isfinite(v)])
+        if finite.size:
+            lo, hi, half = finite.min(), finite.max(), 0.01 * np.abs(finite).max()
+            if hi - lo < 2.0 * half:
+                ax.set_ylim(0.5 * (lo + hi) - half, 0.5 * (lo + hi) + half)
+        ax.ticklabel_format(axis="y", useOffset=False)
+        ax.set_xscale("log", base=2)
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="best")
+    for ax in axes.flat[len(panels):]:
+        ax.axis("off")
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
+
+
 def cost_error_figure(path: Path, rows: Sequence[Mapping[str, float | str]], fe_costs: Mapping[str, float],
                       title: str) -> Path:
     """Wall time per gait cycle (s) against the relative stride error (rows: label, cost_s, error), both log;

@@ -10,14 +10,16 @@ from pathlib import Path
 import pytest
 
 from crawler.params import LatticeParams
-from crawler.report import (ASSETS, ROBOT_SWITCHING, Provenance, ReportOptions, build_report, fe_reference,
-                            nudging_section, rel_err, robot_switch_work, switch_work)
+from crawler.report import (ASSETS, GLOBAL_COMPRESSION_HIGH, GLOBAL_COMPRESSION_LOW, GLOBAL_SWITCHING, ROBOT_SWITCHING,
+                            MissingAsset, Provenance, ReportOptions, build_report, fe_reference,
+                            global_switching_section, missing_section, nudging_section, rel_err, robot_switch_work,
+                            switch_work)
 from crawler.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
 SMALL = ReportOptions(n_cycles=1, sweep_compressions=(0.05, 0.06), sweep_force_factors=(1.5,), sweep_cycles=1,
                       timesteps=(5e-4, 1e-3), reference_timestep=2.5e-4, accuracy_hold=1.0, accuracy_ramp=0.5,
-                      workers=1)
+                      dynamics_ramps=(0.5, 1.0), workers=1)
 
 
 def _assets_without(root: Path, name: str) -> Path:
@@ -47,7 +49,7 @@ def test_report_writes_json_html_and_every_figure(built):
     page = (out / "index.html").read_text()
     figures = [f for sec in report["sections"].values() for f in sec["figures"]]
     assert {"fe_landscape.png", "fe_nudging.png", "fe_active.png", "sim_crawl.png", "sim_scene.png", "sim_energy.png",
-            "sim_vs_fe.png", "sim_sweep.png", "sim_accuracy.png"} <= set(figures)
+            "sim_vs_fe.png", "sim_sweep.png", "sim_accuracy.png", "sim_dynamics.png"} <= set(figures)
     for name in figures:
         assert (out / name).stat().st_size > 1000
         assert f'src="{name}"' in page
@@ -84,7 +86,8 @@ def test_gait_records_hold_the_issue_keys_consistently(built):
     gaits = report["gaits"]
     for record in gaits.values():
         for key in ("stride_mm", "energy_per_cycle_J", "cost_of_transport", "stride_rel_err_vs_fe",
-                    "energy_rel_err_vs_fe"):
+                    "energy_rel_err_vs_fe", "energy_law_qs_per_cycle_J", "energy_rel_err_vs_law",
+                    "energy_net_law_qs_per_cycle_J"):
             assert key in record
         assert record["energy_per_cycle_J"] == pytest.approx(sum(record["energy_per_cycle_J_by_actuator"].values()))
     local = gaits["local"]
@@ -136,9 +139,56 @@ def test_law_stride_is_reported_beside_the_fe_stride(built):
     assert local["stride_rel_err_vs_law"] == pytest.approx(rel_err(local["stride_mm"], local["stride_law_mm"]))
     assert local["law_stride_rel_err_vs_fe"] == pytest.approx(rel_err(local["stride_law_mm"], local["fe_stride_mm"]))
     assert local["fe_stride_mm"] == report["sections"]["fe_nudging"]["numbers"]["fe_stride_robot"]
-    assert report["gaits"]["global"]["stride_law_mm"] is None
     compare = report["sections"]["sim_vs_fe"]["numbers"]
     assert compare["local_push_force"] == compare["local_pull_force"] == 6.0  # the TEST law keeps LocalGait()
+
+
+def test_law_energy_is_the_laws_quasi_static_cycle_at_the_gaits_own_drive(built):
+    """energy_law_qs_per_cycle_J: local, the TEST law's force-controlled cycle at the gait's 6 N push and pull
+    (crawler.law_states.force_controlled_cycle); global, the baseline law's loading work w_high - w_low."""
+    from crawler.law_states import force_controlled_cycle, global_switching
+    from envs.laws import resolve_law
+
+    _, report = built
+    lattice, gaits = LatticeParams(), report["gaits"]
+    newtons, joules = lattice.hole_force_scale, lattice.energy_scale
+    cycle = force_controlled_cycle(LAW.lattice_law(), lattice.compression, 6.0 / newtons, -6.0 / newtons)
+    local, glob = gaits["local"], gaits["global"]
+    assert local["energy_law_qs_per_cycle_J"] == pytest.approx(cycle.work_positive * joules, rel=1e-9)
+    assert local["energy_net_law_qs_per_cycle_J"] == pytest.approx(cycle.work_net * joules, rel=1e-9)
+    switch = global_switching(resolve_law("baseline"), GLOBAL_COMPRESSION_LOW, GLOBAL_COMPRESSION_HIGH)
+    assert glob["energy_law_qs_per_cycle_J"] == pytest.approx(switch.work * joules, rel=1e-9)
+    assert glob["energy_net_law_qs_per_cycle_J"] is None
+    for record in (local, glob):
+        drive = record["energy_per_cycle_J_by_actuator"]["drive"]
+        assert record["energy_rel_err_vs_law"] == pytest.approx(rel_err(drive, record["energy_law_qs_per_cycle_J"]))
+    compare = report["sections"]["sim_vs_fe"]
+    assert compare["numbers"]["local_energy_law_qs_per_cycle_J"] == local["energy_law_qs_per_cycle_J"]
+    assert any("POSITIVE drive work" in n for n in compare["notes"])
+    assert any("force_controlled_cycle" in n for n in compare["notes"])
+
+
+def test_dynamics_study_reruns_each_gait_per_ramp_time_against_the_law(built):
+    """One row per gait and ramp time; the local gait's excess over the law's positive work splits exactly into the
+    extra dissipation (net - law net) and the extra work pushed back ((positive - net) - law's)."""
+    _, report = built
+    sec = report["sections"]["sim_dynamics"]
+    rows = sec["tables"][0]["rows"]
+    assert [(r[0], r[1]) for r in rows] == [(g, ramp) for g in ("local", "global") for ramp in SMALL.dynamics_ramps]
+    local = report["gaits"]["local"]
+    law_positive, law_net = local["energy_law_qs_per_cycle_J"], local["energy_net_law_qs_per_cycle_J"]
+    for gait, ramp, period, positive, net, err, extra_net, extra_back, stride, *_ in rows:
+        assert err == pytest.approx(rel_err(positive, report["gaits"][gait]["energy_law_qs_per_cycle_J"]))
+        if gait == "local":
+            assert positive - law_positive == pytest.approx(extra_net + extra_back, rel=1e-9)
+            assert extra_net == pytest.approx(net - law_net)
+        else:
+            assert extra_net is None and extra_back is None
+    # the local gait at its own ramp time is the report's local gait
+    same = next(r for r in rows if r[0] == "local" and r[1] == local["gait"]["params"]["bellow_ramp"])
+    assert same[3] == pytest.approx(local["energy_per_cycle_J_by_actuator"]["drive"], rel=1e-9)
+    assert sec["series"]["global"]["ramp_s"] == list(SMALL.dynamics_ramps)
+    assert sec["numbers"]["local_energy_law_qs_per_cycle"] == law_positive
 
 
 def test_provenance_names_manifest_commands_and_falls_back_to_the_path(tmp_path):
@@ -232,7 +282,6 @@ def test_local_fe_energy_is_the_shipped_switch_work_against_the_bellow_work(buil
     assert local["fe_energy_per_cycle_J"] == pytest.approx(fe_energy, rel=1e-12)
     drive = local["energy_per_cycle_J_by_actuator"]["drive"]
     assert local["energy_rel_err_vs_fe"] == pytest.approx(rel_err(drive, fe_energy))
-    assert report["gaits"]["global"]["fe_energy_per_cycle_J"] is None
     assert any("BELLOW" in n for n in report["sections"]["sim_vs_fe"]["notes"])
 
 
@@ -269,3 +318,50 @@ def test_the_shipped_robot_switching_gives_a_force_controlled_cycle_above_the_di
     work = robot_switch_work(Provenance(ASSETS), LatticeParams())
     assert work["force_control_cycle_J"] > 3 * work["cycle_J"] > 0
     assert work["force_control_cycle_J"] == pytest.approx(0.01228, rel=1e-3)
+
+
+def test_global_gait_is_compared_with_the_fe_and_the_laws_global_switch(built):
+    """The global gait (baseline law) against the shipped FE global switching at the same compressions:
+    stride |gamma_high - gamma_low| H, energy = the FE loading work w mu L^2 depth; and the law's own stride."""
+    _, report = built
+    record = json.loads((ASSETS / GLOBAL_SWITCHING).read_text())
+    assert (record["eps_low"], record["eps_high"]) == (GLOBAL_COMPRESSION_LOW, GLOBAL_COMPRESSION_HIGH)
+    lattice = LatticeParams()
+    glob = report["gaits"]["global"]
+    assert glob["fe_stride_mm"] == pytest.approx(1e3 * record["stride_gamma"] * lattice.length, rel=1e-12)
+    assert glob["fe_energy_per_cycle_J"] == pytest.approx(record["work_bar"]["total"] * lattice.energy_scale, rel=1e-12)
+    assert glob["stride_law_mm"] == pytest.approx(glob["fe_stride_mm"], rel=0.02)  # the baseline law's fit
+    assert glob["law_stride_rel_err_vs_fe"] == pytest.approx(rel_err(glob["stride_law_mm"], glob["fe_stride_mm"]))
+    drive = glob["energy_per_cycle_J_by_actuator"]["drive"]
+    assert glob["energy_rel_err_vs_fe"] == pytest.approx(rel_err(drive, glob["fe_energy_per_cycle_J"]))
+    section = report["sections"]["fe_global"]
+    manifest = json.loads((ASSETS / "fe" / "MANIFEST.json").read_text())["entries"]["global_switching"]
+    assert any(manifest["command"] in src for src in section["sources"])
+    assert section["numbers"]["reversible"] is True and section["numbers"]["matches_global_gait"] is True
+    notes = report["sections"]["sim_vs_fe"]["notes"]
+    assert any("compression servo" in n for n in notes) and any("global_switching" in n for n in notes)
+
+
+def test_missing_global_switching_asset_is_a_note(tmp_path):
+    assets = _assets_without(tmp_path, "global_switching")
+    with pytest.raises(MissingAsset, match="--eps-low 0.03 --eps-high 0.0845"):
+        global_switching_section(Provenance(assets), LatticeParams())
+    ref = fe_reference({"fe_global": missing_section("fe_global", "global", "missing asset")}, LatticeParams())
+    assert "global" not in ref["stride_mm"] and "global" not in ref["energy_J"]
+    assert any("global gait" in n and "n/a" in n for n in ref["notes"])
+
+
+def test_global_switching_at_other_compressions_is_not_compared(tmp_path):
+    record = json.loads((ASSETS / GLOBAL_SWITCHING).read_text())
+    lattice = LatticeParams()
+    sec = global_switching_section(Provenance(ASSETS), lattice)
+    ref = fe_reference({"fe_global": sec}, lattice)  # no design record: the global gait's numbers still come
+    assert ref["stride_mm"]["global"] == sec.numbers["fe_stride_robot"][0]
+    assert ref["energy_J"]["global"] == pytest.approx(record["work_bar"]["total"] * lattice.energy_scale, rel=1e-12)
+    record["eps_low"] = 0.02
+    (tmp_path / GLOBAL_SWITCHING).parent.mkdir(parents=True)
+    (tmp_path / GLOBAL_SWITCHING).write_text(json.dumps(record))
+    sec = global_switching_section(Provenance(tmp_path), lattice)
+    assert sec.numbers["matches_global_gait"][0] is False and any("not the global gait's" in n for n in sec.notes)
+    ref = fe_reference({"fe_global": sec}, lattice)
+    assert "global" not in ref["stride_mm"] and any("n/a" in n and "0.02" in n for n in ref["notes"])
