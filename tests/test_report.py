@@ -10,10 +10,11 @@ from pathlib import Path
 import pytest
 
 from crawler.params import LatticeParams
-from crawler.report import (ASSETS, GLOBAL_COMPRESSION_HIGH, GLOBAL_COMPRESSION_LOW, GLOBAL_SWITCHING, ROBOT_SWITCHING,
-                            MissingAsset, Provenance, ReportOptions, build_report, fe_reference,
-                            global_switching_section, missing_section, nudging_section, rel_err, robot_switch_work,
-                            switch_work)
+from crawler.report import ReportOptions, build_report
+from crawler.report_fe import (ASSETS, GLOBAL_COMPRESSION_HIGH, GLOBAL_COMPRESSION_LOW, GLOBAL_SWITCHING, ROBOT_SWITCHING,
+                               MissingAsset, Provenance, fe_reference, force_controlled_work_bar,
+                               global_switching_section, nudging_section, robot_switch_work, switch_work)
+from crawler.report_section import missing_section, rel_err
 from crawler.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
@@ -297,8 +298,6 @@ def test_missing_robot_switching_asset_is_a_note(tmp_path):
 
 def test_force_controlled_switch_work_pays_the_snaps():
     """A piecewise-linear F(delta) path with known integrals (mu = L = 2r = 1: w = F delta)."""
-    from crawler.report import force_controlled_work_bar
-
     x, f = [-1.0, 0.0, 1.0, 1.5, 2.0, 3.0], [-1.0, 0.0, 2.0, -0.5, 0.0, 2.0]
     states = {"EP1": (0.0, 0.0), "NB1": (1.0, 2.0), "NLP1": (1.5, -0.5), "ES1": (2.0, 0.0), "ES0": (3.0, 2.0),
               "EP0": (-0.5, -0.5)}
@@ -313,8 +312,6 @@ def test_force_controlled_switch_work_pays_the_snaps():
 
 
 def test_the_shipped_robot_switching_gives_a_force_controlled_cycle_above_the_displacement_controlled_one():
-    from crawler.report import robot_switch_work
-
     work = robot_switch_work(Provenance(ASSETS), LatticeParams())
     assert work["force_control_cycle_J"] > 3 * work["cycle_J"] > 0
     assert work["force_control_cycle_J"] == pytest.approx(0.01228, rel=1e-3)
