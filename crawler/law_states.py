@@ -801,12 +801,15 @@ def global_switching(
         eps_critical = None
     else:
         eps_kick, unstable, eps_critical = lost
-        soft = np.linalg.eigh(_hessian(law, eps_kick, unstable, options.fd_step))[1][:, 0]
+        hessian = _hessian(law, eps_kick, unstable, options.fd_step)
+        soft = np.linalg.eigh(hessian)[1][:, 0]
         if abs(soft[0]) < 1e-6:
             raise ValueError(f"the natural path of {law.name!r} loses stability at eps={eps_critical:.6g} in a mode "
                              f"without shear ({soft}): no sheared state to switch to")
-        kicked = unstable + options.path_step * math.copysign(1.0, shear_sign * soft[0]) * soft
-        landed = _descend(law, eps_kick, kicked, 0.0, options, "sheared state past the loss of stability")
+        point = SwitchingPoint(eps_kick, float(unstable[0]), float(unstable[1]), 0.0)
+        # no path direction to follow (t = 0): the kick goes to the shear_sign side
+        landed = _snap(law, eps_kick, point, np.zeros(2), hessian, 0.0, shear_sign, options,
+                       "sheared state past the loss of stability")
         if landed[0] * shear_sign <= 0.0:
             raise ValueError(f"the kick to the side {shear_sign:+d} at eps={eps_kick:.6g} landed in {landed} of "
                              f"{law.name!r}, not on that side")
