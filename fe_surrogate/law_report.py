@@ -841,19 +841,26 @@ def _as_arrays(value):
     return value
 
 
-def load_fe_reference(path: Path, design: Design, spec: ModelSpec, log: Log) -> dict | None:
-    """An FE reference written by `fit --report` (``{"key", "fe"}``) if it is one of this design on
-    this mesh (its key's design and spec), else None (logged; also for an unreadable file)."""
+def _reference_key(design: Design, spec: ModelSpec, **comparison) -> dict:
+    """The JSON key an FE reference is stored under: the design, the mesh (spec) and the comparison's settings."""
+    return json.loads(json.dumps({"design": design.describe(), "spec": asdict(spec), **comparison},
+                                 default=json_default))
+
+
+def load_fe_reference(path: Path, design: Design, spec: ModelSpec, log: Log, key: dict | None = None) -> dict | None:
+    """An FE reference written by `fit --report` (``{"key", "fe"}``) if its key has `key`'s entries (default:
+    this design on this mesh, whatever the comparison's settings), else None (logged; also for an
+    unreadable file)."""
     try:
         cached = json.loads(Path(path).read_text())
-        key = cached["key"]
-        fe = cached["fe"]
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        saved, fe = cached["key"], cached["fe"]
+        want = key if key is not None else _reference_key(design, spec)
+        same = {k: saved.get(k) for k in want} == want
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
         log(f"ignoring the unreadable FE reference {path} ({exc})")
         return None
-    want = json.loads(json.dumps({"design": design.describe(), "spec": asdict(spec)}, default=json_default))
-    if {k: key.get(k) for k in want} != want:
-        log(f"ignoring the FE reference {path}: it is of another design or mesh")
+    if not same:
+        log(f"ignoring the FE reference {path}: it is of another design or mesh, or of other comparison settings")
         return None
     return _as_arrays(fe)
 
@@ -862,18 +869,13 @@ def _cached_fe_reference(path: Path, design: Design, spec: ModelSpec, eps0: floa
                          options: ReportOptions, log: Log) -> dict:
     """`fe_reference`, reused from ``path`` when that file holds the same comparison (design, mesh,
     strains, pair, options): refitting a law then costs no FE."""
-    key = {"design": design.describe(), "spec": asdict(spec),
-           "eps_active": eps0, "eps_values": list(eps_values), "half_angle_deg": half_angle,
-           "options": asdict(options)}
-    key = json.loads(json.dumps(key, default=json_default))
+    key = _reference_key(design, spec, eps_active=eps0, eps_values=list(eps_values), half_angle_deg=half_angle,
+                         options=asdict(options))
     if path.exists():
-        try:
-            cached = json.loads(path.read_text())
-            if cached.get("key") == key:
-                log(f"FE reference reused from {path}")
-                return _as_arrays(cached["fe"])
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
-            log(f"ignoring the unreadable FE cache {path} ({exc})")
+        fe = load_fe_reference(path, design, spec, log, key)
+        if fe is not None:
+            log(f"FE reference reused from {path}")
+            return fe
     fe = fe_reference(design, spec, eps0, eps_values, half_angle, options, log)
     write_json(path, {"key": key, "fe": fe})
     return fe
