@@ -253,8 +253,8 @@ def compression_segment(branch: Branch, start: BranchPoint, end: BranchPoint, mu
     """The piece of a compression-controlled branch (lam = u_a, mm) from start to end (points on
     it), with the rows strictly between: u = u_a (mm, > 0 compresses), F = F_a = sigma mu L
     (N/mm per unit depth, > 0 resists compression), energy (J/m); mu_L = mu L (N/mm)."""
-    ends = lambda p: (p[0], p[1], p[2]["sigma"] * mu_L, p[2]["energy"])  # noqa: E731
-    return _segment(branch, ends(start), ends(end), branch.monitor["sigma"] * mu_L)
+    start_, end_ = ((p[0], p[1], p[2]["sigma"] * mu_L, p[2]["energy"]) for p in (start, end))
+    return _segment(branch, start_, end_, branch.monitor["sigma"] * mu_L)
 
 
 def global_actuation(model: LatticeModel, options: EnergyOptions, log: Log) -> dict:
