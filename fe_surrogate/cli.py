@@ -76,7 +76,9 @@ def _global(args: argparse.Namespace) -> int:
 
     spec = ModelSpec.default(bc="bonded", order=args.order, level=args.level, arc_factor=args.arc_factor)
     try:
-        options = GlobalSwitchingOptions(eps_low=args.eps_low, eps_high=args.eps_high)
+        rest = args.rest_eps if args.rest_eps is not None else tuple(
+            e for e in GlobalSwitchingOptions.rest_eps if args.eps_low < e < args.eps_high)
+        options = GlobalSwitchingOptions(eps_low=args.eps_low, eps_high=args.eps_high, rest_eps=tuple(rest))
     except ValueError as exc:
         raise SystemExit(f"global: {exc}") from exc
     result = run_global_switching(spec, options, Path(args.out), log=print)
@@ -176,6 +178,9 @@ def main(argv: list[str] | None = None) -> int:
                                       "fundamental state at eps_low, sheared at eps_high, work of F_a")
     p.add_argument("--eps-low", type=float, default=0.03, help="low compression u_a/H (below B1)")
     p.add_argument("--eps-high", type=float, default=0.0845, help="high compression u_a/H (past B1)")
+    p.add_argument("--rest-eps", type=float, nargs="*", default=None,
+                   help="strains of the sheared rest states recorded between B1 and eps_high (default: those of "
+                        "0.05 0.06 0.08 between eps_low and eps_high)")
     p.add_argument("--out", required=True, help="output folder (created)")
     _add_model_arguments(p)
     p.set_defaults(run=_global)

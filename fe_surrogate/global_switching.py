@@ -15,7 +15,10 @@ the central hole free (F_n = 0). Procedure (`global_switching`):
    resisting compression) from eps_low to eps_high, int F_a du_a
    (`actuation_energy.path_work`): the fundamental piece eps_low -> B1 plus the
    sheared piece B1 -> eps_high, checked against the change of strain energy
-   (`energy_mismatch`, SPEC section 4).
+   (`energy_mismatch`, SPEC section 4);
+4. the sheared rest states on the way, landed on at the strains ``rest_eps``
+   between B1 and eps_high (the curve gamma(eps) that the baseline force law
+   must reproduce, `fit --report`).
 
 Reversible: u_a increases strictly along both pieces and every point on them
 (but B1 itself) is stable under compression control. Quasi-static unloading
@@ -58,7 +61,8 @@ class GlobalSwitchingOptions:
     B1, eps_high past it). half_angle_deg: the spread opening that measures delta (deg). ds, ds_max:
     arclength steps (RMS nodal displacement, mm); the check repeats everything at half of both.
     newton_rtol: corrector tolerance relative to mu L. convergence_rtol: allowed relative change of
-    the work and of gamma_high when the steps are halved.
+    the work and of gamma_high when the steps are halved. rest_eps: strains of the sheared rest
+    states recorded between B1 and eps_high (each in (eps_low, eps_high); past B1 when run).
     """
 
     eps_low: float = 0.03
@@ -69,6 +73,7 @@ class GlobalSwitchingOptions:
     newton_rtol: float = 1e-9
     max_steps: int = 400
     convergence_rtol: float = 1e-3
+    rest_eps: tuple[float, ...] = (0.05, 0.06, 0.08)
 
     def __post_init__(self):
         if not (math.isfinite(self.eps_low) and math.isfinite(self.eps_high)
@@ -79,13 +84,18 @@ class GlobalSwitchingOptions:
         check_path_resolution(self.ds, self.ds_max, self.newton_rtol, self.max_steps)
         if not 0 < self.convergence_rtol < 1:
             raise ValueError(f"convergence_rtol must lie in (0, 1), got {self.convergence_rtol}")
+        rest = tuple(sorted({float(e) for e in self.rest_eps}))
+        if any(not (math.isfinite(e) and self.eps_low < e < self.eps_high) for e in rest):
+            raise ValueError(f"rest_eps must lie in (eps_low, eps_high) = ({self.eps_low}, {self.eps_high}), "
+                             f"got {self.rest_eps}")
+        object.__setattr__(self, "rest_eps", rest)
 
     def halved(self) -> "GlobalSwitchingOptions":
         return halved_steps(self)
 
     def landscape_options(self) -> LandscapeOptions:
         """Paths up to eps_high (landed on exactly), eps_low and eps_high as sample strains."""
-        return LandscapeOptions(eps_max=self.eps_high, sheared_samples=(self.eps_high,),
+        return LandscapeOptions(eps_max=self.eps_high, sheared_samples=(*self.rest_eps, self.eps_high),
                                 symmetric_samples=(self.eps_low,), homotopy_eps=self.eps_high, ds=self.ds,
                                 ds_max=self.ds_max, newton_rtol=self.newton_rtol, max_steps=self.max_steps)
 
@@ -93,10 +103,11 @@ class GlobalSwitchingOptions:
 def global_switching(model: LatticeModel, options: GlobalSwitchingOptions, log: Log) -> dict:
     """Steps 1-3 of the module docstring at one path resolution (segments included).
 
-    Returns eps_B1, sigma_B1, the states "low" and "high" (`_state`), the pieces "fundamental"
-    and "sheared" (`PathSegment`s), work (J/m, by piece and "total"), mismatch, reversible and the
-    rows' stability. ValueError when the model is not bonded or eps_low is not below B1;
-    RuntimeError when B1 is not a bifurcation point or a path does not reach its end.
+    Returns eps_B1, sigma_B1, the states "low" and "high" and the "sheared_curve" at rest_eps
+    (`_state`s), the pieces "fundamental" and "sheared" (`PathSegment`s), work (J/m, by piece and
+    "total"), mismatch, reversible and the rows' stability. ValueError when the model is not bonded
+    or eps_low or a rest_eps strain is not on its side of B1; RuntimeError when B1 is not a
+    bifurcation point or a path does not reach its end.
     """
     if model.spec.bc != "bonded":
         raise ValueError(f"global switching is computed under bonded BCs, got bc = {model.spec.bc!r}")
@@ -110,6 +121,9 @@ def global_switching(model: LatticeModel, options: GlobalSwitchingOptions, log: 
     if b1.kind != "bp":
         raise RuntimeError(f"the first critical point of the fundamental path (eps = {b1.lam / H:.6f}) is a "
                            f"{b1.kind}, not the pitchfork B1")
+    if options.rest_eps and options.rest_eps[0] * H <= b1.lam:
+        raise ValueError(f"rest_eps {options.rest_eps} must lie past B1 (eps = {b1.lam / H:.6f}): they are "
+                         "strains of the sheared branch")
     k_low, x_low, low = land_first(fproblem, fundamental, "eps", options.eps_low, tracer.base)
     at_b1 = (b1.s, b1.lam, fproblem.readouts(b1.x, b1.lam))
     sheared = trace_sheared(tracer, fproblem, b1, pinpoint=REPORTED)["sheared_pos"]
@@ -122,11 +136,16 @@ def global_switching(model: LatticeModel, options: GlobalSwitchingOptions, log: 
               "sheared": bool(np.all(sheared.n_negative[1:k_high + 2] == 0))}
     monotonic = all(bool(np.all(np.diff(seg.u) > 0)) for seg in pieces.values())
     opening = spread_opening(model.mesh, options.half_angle_deg)
+    curve = []
+    for eps in options.rest_eps:
+        k, x, point = land_first(problem, sheared, "eps", eps, tracer.base)
+        curve.append(_state(problem, x, point, opening, model, bool(np.all(sheared.n_negative[1:k + 2] == 0))))
     work = {name: path_work(seg) for name, seg in pieces.items()}
     work["total"] = work["fundamental"] + work["sheared"]
     return {"eps_B1": b1.lam / H, "sigma_B1": at_b1[2]["sigma"],
             "states": {"low": _state(fproblem, x_low, low, opening, model, stable["fundamental"]),
                        "high": _state(problem, x_high, high, opening, model, stable["sheared"])},
+            "sheared_curve": curve,
             "pieces": pieces, "work": work, "mismatch": energy_mismatch(pieces["fundamental"], pieces["sheared"]),
             "reversible": monotonic and all(stable.values()), "stable": stable, "monotonic_in_eps": monotonic}
 
@@ -167,6 +186,7 @@ def run_global_switching(spec: ModelSpec, options: GlobalSwitchingOptions = Glob
         "eps_low": options.eps_low, "eps_high": options.eps_high,
         "eps_B1": half["eps_B1"], "sigma_B1": half["sigma_B1"],
         "states": {"low": low, "high": high},
+        "sheared_curve": half["sheared_curve"],
         "stride_gamma": abs(high["gamma"] - low["gamma"]),
         "work_J_per_m": half["work"],
         "work_bar": {k: v / scale for k, v in half["work"].items()},

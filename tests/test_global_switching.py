@@ -15,7 +15,8 @@ EPS_LOW, EPS_HIGH = 0.03, 0.0845
 
 
 @pytest.mark.parametrize("kw", [dict(eps_low=0.05, eps_high=0.04), dict(eps_low=0.0), dict(eps_high=0.3),
-                                dict(half_angle_deg=90.0), dict(ds=1.0, ds_max=0.5), dict(convergence_rtol=1.0)])
+                                dict(half_angle_deg=90.0), dict(ds=1.0, ds_max=0.5), dict(convergence_rtol=1.0),
+                                dict(rest_eps=(0.09,)), dict(rest_eps=(0.02,)), dict(rest_eps=(float("nan"),))])
 def test_options_rejected(kw):
     with pytest.raises(ValueError):
         GlobalSwitchingOptions(**kw)
@@ -30,7 +31,13 @@ def test_needs_bonded_bcs():
 def test_eps_low_past_b1_is_a_clear_error():
     model = LatticeModel(ModelSpec.default(bc="bonded", **SMALL))
     with pytest.raises(ValueError, match="eps_low = 0.045 must lie below B1"):
-        global_switching(model, GlobalSwitchingOptions(eps_low=0.045, eps_high=0.05), lambda s: None)
+        global_switching(model, GlobalSwitchingOptions(eps_low=0.045, eps_high=0.05, rest_eps=()), lambda s: None)
+
+
+def test_rest_strains_before_b1_are_a_clear_error():
+    model = LatticeModel(ModelSpec.default(bc="bonded", **SMALL))
+    with pytest.raises(ValueError, match=r"rest_eps \(0.035, 0.06\) must lie past B1"):
+        global_switching(model, GlobalSwitchingOptions(rest_eps=(0.06, 0.035)), lambda s: None)
 
 
 def test_work_equals_the_strain_energy_change():
@@ -76,14 +83,16 @@ def test_record_converges_with_halved_steps(record):
 def test_end_states_are_the_landscapes_own_branches(record):
     """An independent landscape trace (other steps and end strain) sampled at both compressions."""
     model = LatticeModel(ModelSpec.default(bc="bonded", **SMALL))
-    tracer = Tracer(model, LandscapeOptions(eps_max=0.1, sheared_samples=(EPS_HIGH,), symmetric_samples=(EPS_LOW,),
-                                            homotopy_eps=0.1), lambda s: None)
+    rest_eps = GlobalSwitchingOptions().rest_eps
+    tracer = Tracer(model, LandscapeOptions(eps_max=0.1, sheared_samples=(*rest_eps, EPS_HIGH),
+                                            symmetric_samples=(EPS_LOW,), homotopy_eps=0.1), lambda s: None)
     fundamental, problem = trace_fundamental(tracer)
     b1 = first_critical_point(fundamental)
     sheared = trace_sheared(tracer, problem, b1)["sheared_pos"]
     low = samples_at(fundamental, problem, (EPS_LOW,), model.height)[f"{EPS_LOW:g}"]
-    high = samples_at(sheared, problem.with_parameter("u_a", problem.state, symmetric=False), (EPS_HIGH,),
-                      model.height)[f"{EPS_HIGH:g}"]
+    on_sheared = samples_at(sheared, problem.with_parameter("u_a", problem.state, symmetric=False),
+                            (*rest_eps, EPS_HIGH), model.height)
+    high = on_sheared[f"{EPS_HIGH:g}"]
     assert record["eps_B1"] == pytest.approx(b1.lam / model.height, rel=1e-6)
     got_low, got_high = record["states"]["low"], record["states"]["high"]
     assert got_low["gamma"] == pytest.approx(0.0, abs=1e-12) and got_low["stable"]
@@ -94,5 +103,13 @@ def test_end_states_are_the_landscapes_own_branches(record):
         assert got["sigma"] == pytest.approx(want["sigma"], rel=1e-7)
         assert got["energy_J_per_m"] == pytest.approx(want["energy"], rel=1e-7)
         assert got["hole_closure_mm"] == pytest.approx(want["hole_closure_mm"], abs=1e-7)
+    curve = record["sheared_curve"]
+    assert [c["eps"] for c in curve] == pytest.approx(rest_eps, abs=1e-12)
+    for got in curve:
+        want = on_sheared[f"{got['eps']:g}"]
+        assert got["stable"] and got["gamma"] == pytest.approx(want["gamma"], abs=1e-8)
+        assert got["energy_J_per_m"] == pytest.approx(want["energy"], rel=1e-7)
+    gammas = [c["gamma"] for c in curve] + [got_high["gamma"]]
+    assert np.all(np.diff(gammas) > 0) and gammas[0] > 0  # the sheared branch opens with compression
     assert got_high["delta_bar"] < got_low["delta_bar"] < 0  # compression squashes the hole
     assert np.isfinite(got_high["w"]) and got_high["w"] > got_low["w"] > 0
