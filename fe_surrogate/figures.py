@@ -71,6 +71,15 @@ def bifurcation_diagram(path: Path, branches: Mapping[str, Mapping[str, np.ndarr
     return path
 
 
+def save_figure(fig, path: Path, title: str) -> Path:
+    """Title, lay out, write (130 dpi) and close a figure; returns its path."""
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return Path(path)
+
+
 def element_outlines(mesh, u: np.ndarray | None = None) -> np.ndarray:
     """Polygons (E, 4 p, 2) through each element's boundary nodes, counter-clockwise."""
     p = mesh.order

@@ -6,12 +6,14 @@
    in ``out_dir/samples``), the branch sheet checks;
 2. cross-validation of the candidate (family, size) pairs on a seeded held-out
    fraction of the stable samples; table printed and written to ``out_dir``;
-   where the design has a shipped direct-FE switching reference
-   (`switching_reference`: the one `fit --report` writes, shipped for the robot
-   in assets/fe/robot_switching/), every candidate is also fitted on all samples
+   where the design has a shipped FE switching reference (`switching_reference`:
+   for the robot the local switching that `fit --report` writes, shipped in
+   assets/fe/robot_switching/; for the baseline the global switching of
+   assets/fe/global_switching/), every candidate is also fitted on all samples
    and compared with it as `fit --report` does (rest states, switching forces,
    switch work): held-out errors alone do not see the curvature of a shallow
-   fold (the robot's return switch), which decides the switching force;
+   fold (the robot's return switch) or at a pitchfork (the baseline's B1),
+   which decide the switching forces;
 3. choice by measurement (`choose`): the candidate with the smallest worst
    ratio of its errors to their GOALS (held-out force RMS and max relative to
    the force scale, every component; and the switching errors where
@@ -44,24 +46,39 @@ Log = Callable[[str], None]
 DEFAULT_CANDIDATES = (("bspline3", 6), ("bspline3", 8), ("bspline3", 10), ("bspline3", 12), ("bspline3", 14),
                       ("bspline3", (8, 16, 12)), ("bspline3", (10, 16, 12)), ("bspline3", (10, 16, 14)),
                       ("bspline3", (12, 16, 12)), ("bspline3", (12, 16, 16)), ("bspline3", (12, 20, 12)),
+                      ("bspline3", (12, 24, 12)), ("bspline3", (10, 18, 14)), ("bspline3", (10, 20, 14)),
                       ("poly", 6), ("poly", 8), ("poly", 10))
 # The law's goals (relative errors): held-out forces (of the force scale) and, against direct FE,
 # resting states, switching forces and the work of one switch each way.
 GOALS = {"force_rms_rel": 0.01, "force_max_rel": 0.03, "rest_state_rel_err": 0.01,
          "switch_force_rel_err": 0.03, "switch_work_rel_err": 0.03}
 SWITCHING_KEYS = ("rest_state_rel_err", "switch_force_rel_err", "switch_work_rel_err")
+# How each design is validated against FE: where the robot uses it (SPEC section 2). The robot's design
+# drives the local gait (bellow switching, `law_report`); the baseline the global gait (compression
+# switching, `law_global`).
+VALIDATION = {"robot": "local", "baseline": "global"}
 
 
-# Refinement lines per design (`SamplingOptions.refine_gamma`, `refine_eps`). The robot's local
+# Sampling per design (`SamplingOptions` fields over the defaults).
+# Refinement lines (`refine_gamma`, `refine_eps`). The robot's local
 # switching cycle at its compression eps = 0.06 (SPEC 2) runs between gamma = 0 and 0.15; its
 # return switch (NLP1: gamma 0.137, a shallow fold of the free-shear path) lies between the grid
 # shears 0.10 and 0.15, whose opening lines leave the potential's curvature there unpinned:
 # opening lines every 0.0125 to 0.025 in gamma over eps = 0.04 to 0.08. (Measured: extending
 # them to eps = 0.1 and gamma = 0.225 made the law worse, the sheared state at eps = 0.1 by
 # 1-4 %: at eps = 0.1 the opening lines at gamma 0.2-0.25 fold before they reach the free
-# sheared state, and their stable samples lie on another sheet.)
-DESIGN_REFINEMENT = {
+# sheared state, and their stable samples lie on another sheet. For the baseline, opening lines
+# at gamma 0.075 to 0.325 over eps 0.03 to 0.12 raised the held-out max from 5.4 % to 9 %.)
+# Compression continuity (`compression_continuity`): the baseline's opening lines at gamma >= 0.1
+# fold at eps 0.08 to 0.09 and closing the hole beyond delta_bar -0.25; the stable states past
+# those folds at higher strains bent its fit (held-out dw/deps error 5.4 % of the force scale at
+# eps 0.05 to 0.07); without them the held-out max is 3.0 %. The robot's rule would drop 35 stable
+# samples at eps 0.09 to 0.11 near folds, and the fits' return switch (NLP1, at eps 0.06) moved
+# by up to 2 % of its force with them (bspline3 10x16x14: 2.0 % -> 4.3 %), no size then meeting
+# every goal: it keeps them.
+DESIGN_SAMPLING = {
     "robot": {"refine_gamma": (0.025, 0.075, 0.125, 0.1375, 0.1625, 0.175), "refine_eps": (0.04, 0.08)},
+    "baseline": {"compression_continuity": True},
 }
 
 
@@ -115,9 +132,9 @@ class PipelineOptions:
     @classmethod
     def for_design(cls, name: str, **kw) -> "PipelineOptions":
         """The options `fit --design NAME` uses: the default grid with the design's refinement
-        lines (DESIGN_REFINEMENT; none for an unlisted design); kw as the constructor's."""
+        lines and sample selection (DESIGN_SAMPLING; the defaults for an unlisted design); kw as the constructor's."""
         sampling = kw.pop("sampling", SamplingOptions())
-        return cls(sampling=replace(sampling, **DESIGN_REFINEMENT.get(name, {})), **kw)
+        return cls(sampling=replace(sampling, **DESIGN_SAMPLING.get(name, {})), **kw)
 
 
 def goal_ratio(record: CVRecord, rms_goal: float, max_goal: float, switching: dict | None = None,
@@ -144,17 +161,32 @@ def choose(records: list[CVRecord], rms_goal: float, max_goal: float,
     return best, ratio(best)[0] <= 1.0
 
 
-def switching_reference(name: str, design: Design, spec: ModelSpec, log: Log) -> dict | None:
-    """The design's shipped direct-FE switching reference (`fe_surrogate.law_report.fe_reference`,
-    as `fit --report` writes it: assets/fe/<name>_switching/<name>_fe_reference.json), or None
-    (logged) when there is none or it was computed for another design or mesh."""
-    path = ASSETS_DIR / "fe" / f"{name}_switching" / f"{name}_fe_reference.json"
+def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
+                        log: Log) -> tuple[Callable[[ForceLaw, dict], dict], dict] | None:
+    """The design's shipped FE switching reference and the comparison of a law with it, as
+    `fit --report` makes them (VALIDATION): local, the direct-FE reference of
+    `fe_surrogate.law_report.fe_reference` (assets/fe/<name>_switching/<name>_fe_reference.json) and
+    `law_report.compare`; global, the record of `fe_surrogate.global_switching` (checked against the
+    samples' FE ``model``) and `law_global.compare_global`. None (logged) when there is none or it
+    was computed for another design or mesh."""
+    from .law_global import REFERENCE, compare_global, load_global_reference  # they import this module
+    from .law_report import compare, load_fe_reference
+
+    if VALIDATION.get(name) == "global":
+        path, kind = REFERENCE, "global"
+    else:
+        path, kind = ASSETS_DIR / "fe" / f"{name}_switching" / f"{name}_fe_reference.json", "local"
     if not path.is_file():
         log(f"no FE switching reference of {name} ({path}): the choice uses the held-out errors alone")
         return None
-    from .law_report import load_fe_reference  # law_report imports this module
-
-    return load_fe_reference(path, design, spec, log)
+    if kind == "global":
+        try:
+            return compare_global, load_global_reference(path, model)
+        except ValueError as exc:
+            log(f"ignoring the FE global-switching record: {exc}")
+            return None
+    fe = load_fe_reference(path, design, spec, log)
+    return None if fe is None else (compare, fe)
 
 
 ROBOT_DESIGN = ASSETS_DIR / "robot_design"
@@ -202,8 +234,10 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
                 "fe_mesh": meta["model"]["mesh"], "bc": meta["bc"]}
     records = cross_validate(samples, options.candidates, holdout_fraction=options.holdout_fraction,
                              seed=options.seed, options=fit_base, verbose=False)
-    fe = switching_reference(name, design, options.spec, log) if options.use_switching else None
-    switching = None if fe is None else _switching_errors(samples, options.candidates, fit_base, law_meta, fe, log)
+    reference = (switching_reference(name, design, options.spec, meta["model"], log)
+                 if options.use_switching else None)
+    switching = (None if reference is None
+                 else _switching_errors(samples, options.candidates, fit_base, law_meta, *reference, log))
     table = format_cv_table(records) + ("" if switching is None else "\n" + _switching_table(switching))
     log(table)
     best, meets = choose(records, options.force_rms_goal, options.force_max_goal, switching)
@@ -241,13 +275,11 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
     return summary
 
 
-def _switching_errors(samples, candidates, fit_base: FitOptions, law_meta: dict, fe: dict,
-                      log: Log) -> dict[tuple[str, str], dict]:
+def _switching_errors(samples, candidates, fit_base: FitOptions, law_meta: dict,
+                      compare: Callable[[ForceLaw, dict], dict], fe: dict, log: Log) -> dict[tuple[str, str], dict]:
     """Per candidate (family, size label): SWITCHING_KEYS of the candidate fitted on all stable samples
-    (metadata law_meta: the comparison reads the geometry) against the FE switching reference
-    (`fe_surrogate.law_report.compare`)."""
-    from .law_report import compare  # law_report imports this module
-
+    (metadata law_meta: the comparison reads the geometry) against the FE switching reference fe
+    (`switching_reference`)."""
     errors = {}
     for family, size in candidates:
         law = fit(samples, candidate_options(fit_base, family, size), metadata=law_meta)

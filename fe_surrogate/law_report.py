@@ -1,6 +1,12 @@
 """The fitted force law against direct FE (`python -m fe_surrogate fit --report DIR`).
 
-From the law alone (equilibria of the reduced potential w(eps, gamma,
+Each design is validated where the robot uses it (``VALIDATION``): the robot's
+design, which drives the local gait, by its local switching below; the
+baseline, which drives the global gait, by its global switching
+(`fe_surrogate.law_global`, against the shipped FE record). Both give the
+same record keys and goals.
+
+Local switching. From the law alone (equilibria of the reduced potential w(eps, gamma,
 delta_bar), SPEC section 3) and from direct FE on the law's own mesh (the
 model and design named in the law's metadata, `bonded` BCs, the spread pair
 of the sampling's half angle), at fixed compression eps:
@@ -58,13 +64,13 @@ from .active import ActiveOptions, restrict, symmetric_state, trace_active
 from .continuation.arclength import start_point
 from .continuation.problem import resolve
 from .design import Design, DesignOptions, _natural_path, _rest_state, _switching
-from .figures import plot_branches, plt
+from .figures import plot_branches, plt, save_figure
 from .force_law import ForceLaw, OutOfDomainWarning
 from .geometry import LatticeGeometry
 from .jsonio import json_default, write_json
 from .landscape import Tracer, check_path_resolution
 from .lattice_problem import LatticeState
-from .law_pipeline import GOALS, design_by_name
+from .law_pipeline import GOALS, VALIDATION, design_by_name
 from .material import NeoHookean
 from .mesh import MeshOptions
 from .model import ModelSpec
@@ -612,6 +618,7 @@ def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -
         out["law_energy_difference_bar"] = sw["work"]["energy_difference"]
         out["law_path_outside_domain"] = sw["outside_domain"]
         out["_law_paths"] = {k: {**v, "F_bar": v["f"] * f_to_F} for k, v in sw["paths"].items()}
+        out["_law_points"] = [(eps0, g, d) for c in sw["paths"].values() for g, d in zip(c["gamma"], c["delta_bar"])]
     out["missing"] = [f"{r['state']} at eps = {r['eps']:g}" for r in out["rest_states"] if r["rel_err"] is None]
     out["rest_state_rel_err"] = _worst([r["rel_err"] for r in out["rest_states"]])
     out["switch_force_rel_err"] = _worst([r["rel_err"] for r in out["switch_forces"]])
@@ -702,15 +709,13 @@ def _held_out(law: ForceLaw) -> tuple[float | None, float | None]:
         return None, None
 
 
-def design_record(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions(),
+def design_record(law: ForceLaw, cmp: dict, fe: dict, curves: dict, options: ReportOptions = ReportOptions(),
                   mj_us: float | None = None) -> dict:
-    """One design's report record: REPORT_KEYS, the goals, pass/fail of each and the compared values."""
-    cmp = compare(law, fe, options)
+    """One design's report record from its comparison ``cmp`` (`compare`, or
+    `law_global.compare_global`): REPORT_KEYS, the goals, pass/fail of each, the compared values,
+    ``fe`` (what the FE side was) and ``curves`` (for the figure, kept under "_curves")."""
     rms, mx = _held_out(law)
-    paths = cmp.get("_law_paths", {})
-    pts = [(fe["eps_active"], g, d) for c in paths.values() for g, d in zip(c["gamma"], c["delta_bar"])]
-    if not pts:
-        pts = [tuple(0.5 * (np.array(law.domain.lo) + np.array(law.domain.hi)))]
+    pts = cmp.get("_law_points") or [tuple(0.5 * (np.array(law.domain.lo) + np.array(law.domain.hi)))]
     numpy_us = eval_us(law, np.array(pts), options.eval_calls, options.repeats)
     compiled_us = kernel_eval_us(law, np.array(pts), repeats=options.repeats)
     e_us = numpy_us if compiled_us is None else compiled_us  # what the simulator calls per physics step
@@ -729,12 +734,22 @@ def design_record(law: ForceLaw, fe: dict, options: ReportOptions = ReportOption
             "eval_kind": "compiled kernel (numba)" if compiled_us is not None else "numpy scalar ForceLaw.evaluate",
             "eval_numpy_us": numpy_us,
             "compared": {k: v for k, v in cmp.items() if not k.startswith("_") and not k.endswith("_curve")},
-            "fe": {k: v for k, v in fe.items() if not k.startswith("_")},
+            "fe": fe,
             "law": {"design": law.metadata.get("design"), "family": law.family,
                     "domain_lo": list(law.domain.lo), "domain_hi": list(law.domain.hi),
                     "fe_mesh_dofs": law.metadata.get("fe_mesh", {}).get("dofs")},
-            "_curves": {"fe": fe["_curves"], "law": paths,
-                        "law_rest": {k: cmp[k] for k in ("sheared_curve", "symmetric_curve") if k in cmp}}}
+            "_curves": curves}
+
+
+def local_record(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions(),
+                 mj_us: float | None = None) -> dict:
+    """The record of a design validated by its local (bellow) switching against the FE record of
+    `fe_reference`."""
+    cmp = compare(law, fe, options)
+    curves = {"fe": fe["_curves"], "law": cmp.get("_law_paths", {}),
+              "law_rest": {k: cmp[k] for k in ("sheared_curve", "symmetric_curve") if k in cmp}}
+    summary = {"validation": "local switching", **{k: v for k, v in fe.items() if not k.startswith("_")}}
+    return design_record(law, cmp, summary, curves, options, mj_us)
 
 
 def paths_figure(path: Path, name: str, record: dict) -> Path:
@@ -773,12 +788,8 @@ def paths_figure(path: Path, name: str, record: dict) -> Path:
     ax.legend(fontsize=8)
     for a in axes:
         a.grid(alpha=0.3)
-    fig.suptitle(f"{name}: force law (black, x) against FE (blue squares), bonded, "
-                 f"{record['fe']['dofs']} DOFs, eps = {record['fe']['eps_active']:g}", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, f"{name}: force law (black, x) against FE (blue squares), bonded, "
+                       f"{record['fe']['dofs']} DOFs, eps = {record['fe']['eps_active']:g}")
 
 
 def _fmt(v, pct: bool = True) -> str:
@@ -803,17 +814,21 @@ def markdown(records: dict[str, dict]) -> str:
         lines.append(f"| {k} | {goal} | " + " | ".join(cells) + " |")
     lines.append(f"| all goals met | | " + " | ".join(str(records[n]["all_goals_met"]) for n in names) + " |")
     for n in names:
-        c = records[n]["compared"]
-        lines += ["", f"## {n} (FE: {records[n]['fe']['dofs']} DOFs, eps_active = {records[n]['fe']['eps_active']:g}, "
-                  f"{records[n]['fe']['wall_time_s']:.0f} s)", "",
-                  "| compared | eps | FE | law | rel. error |", "|---|---|---|---|---|"]
+        c, fe = records[n]["compared"], records[n]["fe"]
+        if fe.get("validation") == "global switching":
+            head = (f"## {n}: global switching (FE record {fe['file']}, {fe['dofs']} DOFs, "
+                    f"eps {fe['eps_low']:g} -> {fe['eps_high']:g})")
+        else:
+            head = f"## {n}: local switching (FE: {fe['dofs']} DOFs, eps_active = {fe['eps_active']:g}, {fe['wall_time_s']:.0f} s)"
+        lines += ["", head, "", "| compared | eps | FE | law | rel. error |", "|---|---|---|---|---|"]
         for r in c["rest_states"]:
             lines.append(f"| {r['state']} {r['compared']} | {r['eps']:.4g} | {r['fe']:.5g} | "
                          f"{_fmt(r['law'], False)} | {_fmt(r['rel_err'])} |")
         for r in c["switch_forces"]:
-            lines.append(f"| {r['state']} F_n/(mu L) | | {r['fe_F_bar']:.5g} | {r['law_F_bar']:.5g} | {_fmt(r['rel_err'])} |")
+            lines.append(f"| {r['state']} {r.get('quantity', 'F_n/(mu L)')} | | {r['fe_F_bar']:.5g} | "
+                         f"{_fmt(r['law_F_bar'], False)} | {_fmt(r['rel_err'])} |")
         for r in c["switch_work"]:
-            lines.append(f"| switch work {r['way']} W/(mu L^2) | | {r['fe_W_bar']:.5g} | {r['law_W_bar']:.5g} | "
+            lines.append(f"| switch work {r['way']} W/(mu L^2) | | {r['fe_W_bar']:.5g} | {_fmt(r['law_W_bar'], False)} | "
                          f"{_fmt(r['rel_err'])} |")
         for e in c["missing"]:
             lines.append(f"\nno stable law state where FE has one: {e}")
@@ -897,18 +912,69 @@ def _other_designs(path: Path, designs: Sequence[str], log: Log) -> dict:
     return kept
 
 
+def _local_validation(name: str, law: ForceLaw, out: Path, options: ReportOptions, log: Log) -> tuple:
+    """The direct-FE local-switching reference of a law (cached), the robot's home pose at its EP1,
+    the record and figure makers."""
+    spec = law_model_spec(law)
+    design = design_by_name(law.metadata.get("design", name), spec)
+    dofs = law.metadata.get("fe_mesh", {}).get("dofs")
+    eps0 = resolve_eps_active(design, options)
+    lo, hi = law.domain.lo[0], law.domain.hi[0]
+    eps_values = tuple(e for e in options.eps_samples if lo <= e <= hi)
+    if not lo <= eps0 <= hi:
+        raise ValueError(f"{name}: eps_active = {eps0:g} lies outside the law's eps range [{lo:g}, {hi:g}]")
+    log(f"[{name}] local switching: FE reference on the law's mesh ({dofs} DOFs), eps_active = {eps0:g}, "
+        f"eps samples {eps_values}")
+    fe = _cached_fe_reference(out / f"{name}_fe_reference.json", design, spec, eps0, eps_values,
+                              _half_angle(law), options, log)
+    if dofs is not None and fe["dofs"] != dofs:
+        raise ValueError(f"{name}: rebuilt FE model has {fe['dofs']} DOFs, the law's metadata says {dofs}")
+    ep1 = fe["states"]["EP1"]
+    return fe, (ep1["gamma"], ep1["delta_bar"]), local_record, paths_figure
+
+
+def _global_validation(law: ForceLaw, path: str | Path | None, log: Log) -> tuple:
+    """The FE global-switching record of a law (`law_global`), the home pose at its unbuckled state,
+    the record and figure makers. FileNotFoundError when the record is missing."""
+    from .law_global import REFERENCE, global_figure, global_record, load_global_reference  # it imports this module
+
+    path = Path(path) if path is not None else REFERENCE
+    if not path.exists():
+        raise FileNotFoundError(f"no FE global-switching record at {path}: write it with "
+                                "`python -m fe_surrogate global --out DIR`")
+    ref = load_global_reference(path, law.metadata.get("model", {}))
+    log(f"[{law.metadata.get('design')}] global switching: FE record {path} ({ref['model']['mesh']['dofs']} DOFs), "
+        f"eps {ref['eps_low']:g} -> {ref['eps_high']:g}")
+
+    def make_record(law, fe, options, mj_us):
+        return global_record(law, fe, path, options, mj_us)
+
+    return ref, (0.0, ref["states"]["low"]["delta_bar"]), make_record, global_figure
+
+
 def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions = ReportOptions(), *,
-               laws: dict[str, str | Path] | None = None, log: Log = print) -> dict:
+               laws: dict[str, str | Path] | None = None, global_reference: str | Path | None = None,
+               validation: dict[str, str] | None = None, log: Log = print) -> dict:
     """The report for the named designs from their laws (default the shipped
     ``assets/force_law_<name>.json``; ``laws`` maps a name to another file): writes
     ``out/fit_report.json``, ``out/fit_report.md`` and ``out/<name>_paths.png``; returns the
     JSON record ``{"designs": {name: record}, "failed": {name: why}, ...}`` (a design whose
-    direct FE reference fails is named in "failed", the others are still compared)."""
+    FE reference fails or is missing is named in "failed", the others are still compared).
+
+    Each design is validated where the robot uses it (VALIDATION): the robot's design by its local
+    switching against direct FE (`fe_reference`, cached in ``out/<name>_fe_reference.json``), the
+    baseline by the global switching against the FE record ``global_reference`` (default the
+    shipped ``assets/fe/global_switching/global_switching.json``; `fe_surrogate.law_global`).
+    ``validation`` maps a design name to "local" or "global" over VALIDATION (e.g. a coarse-mesh
+    baseline law, for which no global record exists, validated locally)."""
     if not designs:
         raise ValueError("no design to report on")
     bad = [d for d in designs if d not in DESIGNS and d not in (laws or {})]
     if bad:
         raise ValueError(f"unknown design(s) {bad}: choose from {DESIGNS} or pass their law files")
+    how = {**VALIDATION, **(validation or {})}
+    if set(how.values()) - {"local", "global"}:
+        raise ValueError(f"validation must map design names to 'local' or 'global', got {validation}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -916,34 +982,24 @@ def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions =
     for name in designs:
         t0 = time.perf_counter()
         law = ForceLaw.load((laws or {}).get(name, name))
-        spec = law_model_spec(law)
-        design = design_by_name(law.metadata.get("design", name), spec)
-        dofs = law.metadata.get("fe_mesh", {}).get("dofs")
-        eps0 = resolve_eps_active(design, options)
-        lo, hi = law.domain.lo[0], law.domain.hi[0]
-        eps_values = tuple(e for e in options.eps_samples if lo <= e <= hi)
-        if not lo <= eps0 <= hi:
-            raise ValueError(f"{name}: eps_active = {eps0:g} lies outside the law's eps range [{lo:g}, {hi:g}]")
-        log(f"[{name}] FE reference on the law's mesh ({dofs} DOFs), eps_active = {eps0:g}, "
-            f"eps samples {eps_values}")
+        design_name = law.metadata.get("design", name)
         try:
-            fe = _cached_fe_reference(out / f"{name}_fe_reference.json", design, spec, eps0, eps_values,
-                                      _half_angle(law), options, log)
-        except RuntimeError as exc:  # one design's FE failure must not lose the others' comparisons
-            failed[name] = f"direct FE reference failed: {exc}"
+            if how.get(design_name) == "global":
+                fe, home, make_record, figure = _global_validation(law, global_reference, log)
+            else:
+                fe, home, make_record, figure = _local_validation(name, law, out, options, log)
+        except (RuntimeError, FileNotFoundError) as exc:  # one design's failure must not lose the others
+            failed[name] = f"FE reference failed: {exc}"
             log(f"[{name}] {failed[name]}")
             continue
-        if dofs is not None and fe["dofs"] != dofs:
-            raise ValueError(f"{name}: rebuilt FE model has {fe['dofs']} DOFs, the law's metadata says {dofs}")
         if mj_us is None and mj_note is None:
-            ep1 = fe["states"]["EP1"]
-            mj_us = mj_step_us((ep1["gamma"], ep1["delta_bar"]), options.mj_steps, options.repeats)
+            mj_us = mj_step_us(home, options.mj_steps, options.repeats)
             mj_note = "measured" if mj_us is not None else "mujoco or crawler not importable: null"
-        rec = design_record(law, fe, options, mj_us)
+        rec = make_record(law, fe, options, mj_us)
         rec["report_seconds"] = time.perf_counter() - t0
-        paths_figure(out / f"{name}_paths.png", name, rec)
+        figure(out / f"{name}_paths.png", name, rec)
         records[name] = rec
-        log(f"[{name}] " + ", ".join(f"{k} = {_fmt(rec[k], k in GOALS)}" for k in REPORT_KEYS)
+        log(f"[{name}] ({rec['fe']['validation']}) " + ", ".join(f"{k} = {_fmt(rec[k], k in GOALS)}" for k in REPORT_KEYS)
             + f"; all goals met: {rec['all_goals_met']} ({rec['report_seconds']:.0f} s)")
     clean = {n: {k: v for k, v in r.items() if not k.startswith("_")} for n, r in records.items()}
     kept = _other_designs(out / "fit_report.json", designs, log)

@@ -52,8 +52,12 @@ controls it has swept on another sheet, and the samples of different sheets at
 the same (eps, gamma, delta_bar) disagree (a smooth potential cannot fit both).
 Lines therefore end at their first fold (`ContinuationOptions.stop_at_fold`),
 only their stable samples before it are returned (`loading_path`), and delta
-lines whose seed is not one of those are dropped; the number of stable samples
-dropped is in the diagnostics.
+lines whose seed is not one of those are dropped. Across strains, the opening
+lines of one shear keep only the opening range the line at the next lower
+strain kept (`_compression_continuity`, when
+`SamplingOptions.compression_continuity`): past a lower line's fold the states
+are reached only around the fold's cusp, where the reduced stiffness diverges.
+The number of stable samples dropped is in the diagnostics.
 
 Sheet check (`branch_checks`): the free-shear equilibria of the landscape
 (sheared branch, isolated symmetric branch) are moved to the all-controlled
@@ -117,6 +121,9 @@ class SamplingOptions:
         opening line at each signed shear in refine_gamma (values off the
         grid, |gamma| < gamma_max); empty: none. For a region the grid leaves
         coarse, e.g. the robot's switching cycle (`module docstring`).
+    compression_continuity: keep, across strains, only the opening range the
+        line of the same shear at the next lower strain kept
+        (`_compression_continuity`; a selection of the samples, not of the lines run).
     half_angle_deg: half angle of the spread opening (deg).
     ds, ds_max: arclength steps (RMS nodal displacement change, mm).
     newton_rtol: corrector residual tolerance relative to mu L (N/mm).
@@ -137,6 +144,7 @@ class SamplingOptions:
     max_steps: int = 400
     refine_gamma: tuple[float, ...] = ()
     refine_eps: tuple[float, float] = (0.0, 0.0)
+    compression_continuity: bool = False
     workers: int = field(default_factory=lambda: max(1, min(2, os.cpu_count() or 1)))
 
     def __post_init__(self):
@@ -185,9 +193,10 @@ class SamplingOptions:
 
     def plan(self) -> dict:
         """What the grid's samples depend on (workers and the refinement excluded: refinement
-        lines can be added to a sample folder later; each records its own controls)."""
+        lines can be added to a sample folder later; each records its own controls; nor the
+        compression continuity, a selection of the samples run)."""
         d = asdict(self)
-        for key in ("workers", "refine_gamma", "refine_eps"):
+        for key in ("workers", "refine_gamma", "refine_eps", "compression_continuity"):
             d.pop(key)
         return d
 
@@ -508,8 +517,9 @@ def sample(spec: ModelSpec, design: Design, options: SamplingOptions, folder: st
     stages = (gamma_results, delta_results, refine_results)
     results = [r[i] for r in stages for i in sorted(r)]  # run-order independent
     cols = _concat([r["columns"] for r in results])
-    on_path = np.concatenate([mask for masks in loading_sheet(gamma_results, delta_results, gammas.size, refine_results)
-                              for _, mask in sorted(masks.items())])
+    sheet = loading_sheet(gamma_results, delta_results, gammas.size, refine_results,
+                          compression_continuity=options.compression_continuity)
+    on_path = np.concatenate([mask for masks in sheet for _, mask in sorted(masks.items())])
     diagnostics = _diagnostics(gamma_results, [*delta_results.values(), *refine_results.values()], cols)
     diagnostics["refinement_lines"] = {"tasks": len(refine_results),
                                        "usable": sum(bool(r["segment"]["usable"]) for r in refine_results.values())}
@@ -670,7 +680,7 @@ def _task_loading_path(kind: str, result: dict) -> np.ndarray:
 
 
 def loading_sheet(gamma_results: dict, delta_results: dict, n_gamma_signed: int,
-                  refine_results: dict | None = None) -> tuple[dict, ...]:
+                  refine_results: dict | None = None, compression_continuity: bool = False) -> tuple[dict, ...]:
     """Masks (per task index) of the samples on the loading sheet of the spine:
     (gamma lines, delta lines[, refinement lines]).
 
@@ -679,7 +689,8 @@ def loading_sheet(gamma_results: dict, delta_results: dict, n_gamma_signed: int,
     loading path of its gamma line (a seed of another sheet, or an unstable
     one, starts the whole line off the sheet). A refinement line likewise,
     with its gamma line's seed it sheared on from, and only if that shear
-    segment was usable (no fold, stable end: `_shear_segment`).
+    segment was usable (no fold, stable end: `_shear_segment`). With compression_continuity,
+    the opening lines then keep only what `_compression_continuity` allows.
     """
     gamma_masks = {i: _task_loading_path("gamma", r) for i, r in gamma_results.items()}
 
@@ -695,6 +706,8 @@ def loading_sheet(gamma_results: dict, delta_results: dict, n_gamma_signed: int,
         cols, keep = r["columns"], _task_loading_path("delta", r)
         ok = len(cols["w"]) and seeded(index // n_gamma_signed, cols["gamma"][0], cols["w"][0])
         delta_masks[index] = keep if ok else np.zeros_like(keep)
+    if compression_continuity:
+        _compression_continuity(delta_results, delta_masks, lambda index: (index % n_gamma_signed, index // n_gamma_signed))
     if refine_results is None:
         return gamma_masks, delta_masks
     refine_masks = {}
@@ -702,7 +715,34 @@ def loading_sheet(gamma_results: dict, delta_results: dict, n_gamma_signed: int,
         seg, keep = r["segment"], _task_loading_path("delta", r)
         ok = seg["usable"] and seeded(seg["parent"], seg["seed_gamma"], seg["seed_w"])
         refine_masks[index] = keep if ok else np.zeros_like(keep)
+    if compression_continuity:
+        _compression_continuity(refine_results, refine_masks, lambda index: (index % 1_000_000, index // 1_000_000))
     return gamma_masks, delta_masks, refine_masks
+
+
+def _compression_continuity(results: dict, masks: dict, column_row: Callable[[int], tuple[int, int]]) -> None:
+    """Restrict, in place, the kept samples of the opening lines of one shear (a column) to the opening range
+    that the column's line at the next lower strain kept (rows in increasing strain; a row without kept
+    samples does not restrict). ``column_row(task index) -> (column, row)``.
+
+    Where the line at a lower strain folds before an opening value (an internal snap of the
+    all-controlled lattice), the states at that opening on the lines of higher strains are reached only
+    around the fold's cusp, and across the fold line the reduced stiffness diverges: a smooth
+    potential fitted over both sides bends wrongly far from it (measured on the baseline: the
+    held-out dw/deps error up to 5 % of the force scale at strains 0.05 to 0.07 below the folds
+    of the lines at 0.08 and 0.09). Those states leave the law's data and so its validity domain.
+    """
+    columns: dict[int, list[tuple[int, int]]] = {}
+    for index in results:
+        column, row = column_row(index)
+        columns.setdefault(column, []).append((row, index))
+    for rows in columns.values():
+        lo, hi = -math.inf, math.inf
+        for _, index in sorted(rows):
+            opening, keep = results[index]["columns"]["delta_bar"], masks[index]
+            keep &= (opening >= lo - 1e-12) & (opening <= hi + 1e-12)
+            if keep.any():
+                lo, hi = max(lo, float(opening[keep].min())), min(hi, float(opening[keep].max()))
 
 
 # --------------------------------------------------------------------------- sheet checks

@@ -121,7 +121,8 @@ def coarse_report(tmp_path_factory):
     run_fit("baseline", out_dir=folder / "work", asset_path=asset, options=options, log=lambda s: None)
     out = folder / "report"
     opts = ReportOptions(eps_samples=(0.05, 0.06, 0.07), eps_active=0.06)
-    result = run_report(["baseline"], out, opts, laws={"baseline": asset}, log=lambda s: None)
+    result = run_report(["baseline"], out, opts, laws={"baseline": asset}, validation={"baseline": "local"},
+                        log=lambda s: None)
     return ForceLaw.load(asset), out, result, opts
 
 

@@ -8,7 +8,8 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from fe_surrogate.design import baseline_design
-from fe_surrogate.law_sampling import SamplingOptions, branch_checks, loading_path, refine_index, sample
+from fe_surrogate.law_sampling import (SamplingOptions, _compression_continuity, branch_checks, loading_path,
+                                      refine_index, sample)
 from fe_surrogate.model import ModelSpec
 
 SPEC = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
@@ -135,11 +136,12 @@ def test_bad_options_are_refused(kw, match):
 
 
 def test_the_robot_design_gets_its_refinement_lines():
-    from fe_surrogate.law_pipeline import DESIGN_REFINEMENT, PipelineOptions
+    from fe_surrogate.law_pipeline import DESIGN_SAMPLING, PipelineOptions
 
     robot, baseline = PipelineOptions.for_design("robot"), PipelineOptions.for_design("baseline")
-    assert robot.sampling.refine_gamma == DESIGN_REFINEMENT["robot"]["refine_gamma"] and baseline.sampling.refine_gamma == ()
+    assert robot.sampling.refine_gamma == DESIGN_SAMPLING["robot"]["refine_gamma"] and baseline.sampling.refine_gamma == ()
     assert robot.sampling.plan() == baseline.sampling.plan()  # same grid: the refinement is not part of the plan
+    assert baseline.sampling.compression_continuity and not robot.sampling.compression_continuity
     lines = robot.sampling.refine_lines()
     assert sorted({i for i, _ in lines.values()}) == [4, 5, 6, 7, 8]  # eps = 0.04 ... 0.08
     assert len(lines) == 5 * len(robot.sampling.refine_gamma)
@@ -190,6 +192,27 @@ def test_loading_path_keeps_the_stable_part_before_the_first_fold():
     down = loading_path([0.0, -0.1, -0.05, -0.2], [True, True, True, True], increasing=False)
     assert down.tolist() == [True, True, False, False]
     assert not loading_path([0.0, 0.1], [False, False], increasing=True).any()
+
+
+def test_compression_continuity_keeps_each_column_within_the_range_below():
+    """Opening lines of one shear at rising strain: where the line at a lower strain folded early (kept only
+    down to -0.25), the lines above keep only that range; a row without kept samples does not restrict,
+    and another shear's column is its own."""
+    opening = np.array([-0.7, -0.5, -0.3, -0.2, 0.0, 0.2])
+    kept_rows = {0: [1, 1, 1, 1, 1, 1], 1: [0, 0, 0, 1, 1, 1], 2: [0, 0, 0, 0, 0, 0], 3: [1, 1, 1, 1, 1, 1],
+                 4: [1, 1, 1, 1, 1, 0]}
+    n_shears = 2  # task index = row * n_shears + column, as the grid's delta lines
+    results, masks = {}, {}
+    for row, kept in kept_rows.items():
+        for column in range(n_shears):
+            index = row * n_shears + column
+            results[index] = {"columns": {"delta_bar": opening}}
+            masks[index] = np.array(kept if column == 0 else [1] * 6, dtype=bool)
+    _compression_continuity(results, masks, lambda i: (i % n_shears, i // n_shears))
+    got = {row: masks[row * n_shears].astype(int).tolist() for row in kept_rows}
+    assert got == {0: [1, 1, 1, 1, 1, 1], 1: [0, 0, 0, 1, 1, 1], 2: [0] * 6, 3: [0, 0, 0, 1, 1, 1],
+                   4: [0, 0, 0, 1, 1, 0]}
+    assert all(masks[row * n_shears + 1].all() for row in kept_rows)  # the other shear is untouched
 
 
 def test_returned_stable_samples_are_single_valued(sampled):
