@@ -368,16 +368,21 @@ def _occupancy(points: np.ndarray, domain: Domain, options: FitOptions) -> np.nd
     return counts >= options.occupancy_min_samples
 
 
-def _errors(law: ForceLaw, points: np.ndarray, w: np.ndarray, grad: np.ndarray, s_w: float, s_g: float) -> dict:
+def _residuals(law: ForceLaw, points: np.ndarray, w: np.ndarray, grad: np.ndarray, s_w: float,
+               s_g: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per state: the energy error over s_w (n,), the gradient errors over s_g (n, 3), the outside flags."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OutOfDomainWarning)
         value = law.evaluate(points[:, 0], points[:, 1], points[:, 2])
-    dw = (value.w - w) / s_w
-    dg = (np.stack(value[1:4], axis=1) - grad) / s_g
+    return (value.w - w) / s_w, (np.stack(value[1:4], axis=1) - grad) / s_g, value.outside
+
+
+def _errors(law: ForceLaw, points: np.ndarray, w: np.ndarray, grad: np.ndarray, s_w: float, s_g: float) -> dict:
+    dw, dg, outside = _residuals(law, points, w, grad, s_w, s_g)
     return {
         "energy_rms": float(np.sqrt(np.mean(dw**2))), "energy_max": float(np.abs(dw).max()),
         "force_rms": np.sqrt(np.mean(dg**2, axis=0)).tolist(), "force_max": np.abs(dg).max(axis=0).tolist(),
-        "n_outside": int(value.outside.sum()),
+        "n_outside": int(outside.sum()),
     }
 
 
@@ -497,6 +502,34 @@ def _timings(law: ForceLaw, points: np.ndarray, n_scalar: int, n_batch: int) -> 
         law.evaluate(batch[:, 0], batch[:, 1], batch[:, 2])
         batched = (time.perf_counter() - start) / n_batch
     return 1e6 * best, 1e6 * batched
+
+
+def k_fold_errors(samples: ForceSamples, options: FitOptions, k: int = 5, seed: int = 0, threshold: float = 0.03,
+                  n_worst: int = 5) -> dict:
+    """Out-of-fold force errors of one candidate (``options``): the stable samples split at random
+    (seeded) into k folds, each predicted by the law fitted on the other k - 1, so that every stable
+    sample is held out once. Relative to the force scale, as `cross_validate`: "force_rms" and
+    "force_max" per component (eps, gamma, delta_bar), "n_above" of "n" samples whose worst
+    component exceeds ``threshold``, and the ``n_worst`` worst states with their errors. One
+    seeded split (`cross_validate`) sees a fifth of the samples; the worst few lie where a smooth
+    potential cannot follow the FE data, and this says how many and where."""
+    stable = np.flatnonzero(samples.stable)
+    if not (isinstance(k, int) and 2 <= k <= stable.size):
+        raise ValueError(f"k must be an int in [2, {stable.size}] (the stable samples), got {k!r}")
+    order = np.random.default_rng(seed).permutation(stable)
+    s_g = float(np.sqrt(np.mean(samples.grad[stable] ** 2)))
+    s_w = float(np.sqrt(np.mean(samples.w[stable] ** 2)))
+    errors = np.zeros((len(samples), 3))
+    for fold in range(k):
+        hold = np.sort(order[fold::k])
+        law = fit(samples.subset(np.setdiff1d(stable, hold)), options)
+        errors[hold] = np.abs(_residuals(law, samples.points[hold], samples.w[hold], samples.grad[hold], s_w, s_g)[1])
+    e = errors[stable]
+    worst = np.argsort(e.max(axis=1))[::-1][:n_worst]
+    return {"k": k, "seed": seed, "n": int(stable.size), "force_rms": np.sqrt(np.mean(e**2, axis=0)).tolist(),
+            "force_max": e.max(axis=0).tolist(), "threshold": threshold,
+            "n_above": int(np.sum(e.max(axis=1) > threshold)),
+            "worst": [{"state": samples.points[stable[i]].tolist(), "force_error": e[i].tolist()} for i in worst]}
 
 
 def format_cv_table(records: list[CVRecord]) -> str:

@@ -20,8 +20,10 @@
    compared); it meets the goal if that ratio is <= 1. Evaluation cost is in
    the table but does not decide: every cubic B-spline costs the same per
    state (4^3 basis products), whatever its knot count;
-4. the chosen law refitted on all stable samples, with metadata (material,
-   geometry, nudge, FE mesh, held-out errors, the command, format version),
+4. the chosen candidate's out-of-fold errors (`force_fit.k_fold_errors`:
+   every stable sample held out once; informative, they do not decide);
+5. the chosen law refitted on all stable samples, with metadata (material,
+   geometry, nudge, FE mesh, held-out and out-of-fold errors, the command, format version),
    saved as ``assets/force_law_<design>.json`` (or ``asset_path``).
 """
 from __future__ import annotations
@@ -34,7 +36,7 @@ from pathlib import Path
 from typing import Callable
 
 from .force_fit import (FAMILIES, CVRecord, FitOptions, candidate_options, cross_validate, fit, format_cv_table,
-                        parse_size, size_label)
+                        k_fold_errors, parse_size, size_label)
 from .force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION, ForceLaw
 from .design import Design, baseline_design, load_design
 from .law_sampling import SamplingOptions, branch_checks, sample
@@ -95,6 +97,9 @@ class PipelineOptions:
     candidates, to fit instead of the one `choose` picks; None: by `choose`.
     use_switching: compare every candidate with the design's shipped FE
     switching reference, when there is one (module docstring).
+    k_folds: the chosen candidate's out-of-fold errors over that many folds
+    (`force_fit.k_fold_errors`, in the law's metadata; 0: none). They do not
+    decide the choice.
     """
 
     spec: ModelSpec = field(default_factory=lambda: ModelSpec.default(bc="bonded"))
@@ -108,6 +113,7 @@ class PipelineOptions:
     check_eps: tuple[float, ...] = (0.06, 0.08, 0.1)
     candidate: tuple[str, int | tuple[int, int, int]] | None = None
     use_switching: bool = True
+    k_folds: int = 5
 
     def __post_init__(self):
         if self.spec.bc != "bonded":
@@ -126,6 +132,8 @@ class PipelineOptions:
                              f"{self.force_rms_goal}, {self.force_max_goal}")
         if self.candidate is not None and tuple(self.candidate) not in self.candidates:
             raise ValueError(f"candidate {self.candidate!r} is not one of the candidates {self.candidates}")
+        if not (isinstance(self.k_folds, int) and (self.k_folds == 0 or self.k_folds >= 2)):
+            raise ValueError(f"k_folds must be 0 (none) or an int >= 2, got {self.k_folds!r}")
         if any(not 0 < e <= self.sampling.eps_max for e in self.check_eps):
             raise ValueError(f"check_eps must lie in (0, sampling.eps_max], got {self.check_eps}")
 
@@ -256,15 +264,24 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
         + f": {'met' if meets else 'NOT met'})")
 
     held_out = asdict(best)
-    law = fit(samples, candidate_options(fit_base, best.family, parse_size(best.size)), metadata={
-        **law_meta, "held_out_errors": held_out, "switching_errors": switched or None, "goal_met": meets,
+    chosen = candidate_options(fit_base, best.family, parse_size(best.size))
+    k_fold = (k_fold_errors(samples, chosen, options.k_folds, options.seed, options.force_max_goal)
+              if options.k_folds else None)
+    if k_fold is not None:
+        log(f"{options.k_folds}-fold out-of-fold errors of {best.family} {best.size}: force RMS "
+            f"{max(k_fold['force_rms']):.2%}, max {max(k_fold['force_max']):.2%} of the force scale; "
+            f"{k_fold['n_above']} of {k_fold['n']} samples above {options.force_max_goal:.0%}, the worst at "
+            + ", ".join(f"({', '.join(f'{v:.3g}' for v in w['state'])})" for w in k_fold["worst"][:3]))
+    law = fit(samples, chosen, metadata={
+        **law_meta, "held_out_errors": held_out, "k_fold_errors": k_fold, "switching_errors": switched or None,
+        "goal_met": meets,
         "sheet_checks": checks, "build_command": command, "format_version": FORMAT_VERSION})
     law.save(asset)
     summary = {"design": name, "asset": str(asset), "n_samples": len(samples),
                "n_stable": int(samples.stable.sum()), "sampling_seconds_this_run": t_sample,
                "task_seconds_per_sample": meta["diagnostics"]["task_seconds_per_sample"],
                "diagnostics": meta["diagnostics"], "sheet_checks": checks,
-               "cv": [asdict(r) for r in records], "chosen": held_out, "goal_met": meets,
+               "cv": [asdict(r) for r in records], "chosen": held_out, "k_fold": k_fold, "goal_met": meets,
                "switching": None if switching is None else [{"family": f, "size": z, **v} for (f, z), v in switching.items()],
                "training_errors": law.metadata["fit"]["training_errors"],
                "wall_seconds": time.perf_counter() - t0}

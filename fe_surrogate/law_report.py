@@ -35,7 +35,8 @@ over the compared rest states of |gamma_law - gamma_FE| / |gamma_FE| for
 sheared states, |delta_bar_law - delta_bar_FE| / |delta_bar_FE| for symmetric
 ones), ``switch_force_rel_err`` (NB1, NLP1), ``switch_work_rel_err`` (both
 ways), ``force_rms_rel`` / ``force_max_rel`` (held-out, worst component, from
-the law's metadata), ``eval_us`` (one state's w and gradient by the compiled
+the law's metadata; ``k_fold``: the out-of-fold errors, every sample held
+out once, informative), ``eval_us`` (one state's w and gradient by the compiled
 kernel the simulator calls each physics step, median; ``eval_numpy_us``: the
 scalar numpy `ForceLaw.evaluate`) and
 ``mj_step_us`` (a bare `mujoco.mj_step` of the robot scene, same run; null if
@@ -709,6 +710,15 @@ def _held_out(law: ForceLaw) -> tuple[float | None, float | None]:
         return None, None
 
 
+def _k_fold(law: ForceLaw) -> dict | None:
+    """The law's out-of-fold force errors (metadata of `law_pipeline.run_fit`), worst component; None if absent."""
+    kf = law.metadata.get("k_fold_errors")
+    if not kf:
+        return None
+    return {"k": kf["k"], "n": kf["n"], "force_rms_rel": max(kf["force_rms"]), "force_max_rel": max(kf["force_max"]),
+            "n_above": kf["n_above"], "threshold": kf["threshold"], "worst": kf["worst"]}
+
+
 def design_record(law: ForceLaw, cmp: dict, fe: dict, curves: dict, options: ReportOptions = ReportOptions(),
                   mj_us: float | None = None) -> dict:
     """One design's report record from its comparison ``cmp`` (`compare`, or
@@ -733,6 +743,7 @@ def design_record(law: ForceLaw, cmp: dict, fe: dict, curves: dict, options: Rep
             "eval_over_mj_step": None if mj_us is None else e_us / mj_us,
             "eval_kind": "compiled kernel (numba)" if compiled_us is not None else "numpy scalar ForceLaw.evaluate",
             "eval_numpy_us": numpy_us,
+            "k_fold": _k_fold(law),
             "compared": {k: v for k, v in cmp.items() if not k.startswith("_") and not k.endswith("_curve")},
             "fe": fe,
             "law": {"design": law.metadata.get("design"), "family": law.family,
@@ -813,6 +824,11 @@ def markdown(records: dict[str, dict]) -> str:
             cells.append((_fmt(r[k], k in GOALS) + (" us" if k.endswith("_us") and r[k] is not None else "")) + mark)
         lines.append(f"| {k} | {goal} | " + " | ".join(cells) + " |")
     lines.append(f"| all goals met | | " + " | ".join(str(records[n]["all_goals_met"]) for n in names) + " |")
+    kf = {n: records[n].get("k_fold") for n in names}
+    if any(kf.values()):
+        lines.append("| out-of-fold forces, RMS / max (samples above the max goal) | informative | " + " | ".join(
+            "n/a" if v is None else f"{_fmt(v['force_rms_rel'])} / {_fmt(v['force_max_rel'])} ({v['n_above']} of {v['n']}, "
+            f"{v['k']} folds)" for v in kf.values()) + " |")
     for n in names:
         c, fe = records[n]["compared"], records[n]["fe"]
         if fe.get("validation") == "global switching":

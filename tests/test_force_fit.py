@@ -6,7 +6,8 @@ import warnings
 import numpy as np
 import pytest
 
-from fe_surrogate.force_fit import CVRecord, FitOptions, ForceSamples, cross_validate, fit, format_cv_table
+from fe_surrogate.force_fit import (CVRecord, FitOptions, ForceSamples, cross_validate, fit, format_cv_table,
+                                   k_fold_errors)
 from fe_surrogate.force_law import OutOfDomainWarning
 
 # Synthetic "lattice-like" potential: stiff in eps and delta_bar, a double well
@@ -196,6 +197,23 @@ def test_cross_validate_table(capsys):
     assert all(r.energy_max >= r.energy_rms > 0 and r.us_scalar > 0 and r.us_batched > 0 for r in records)
     out = capsys.readouterr().out
     assert out.strip() == format_cv_table(records) and "E rms" in out
+
+
+def test_k_fold_holds_every_sample_out_once_and_finds_a_corrupted_one():
+    samples = make_samples(3000, 20)
+    grad = samples.grad.copy()
+    bad = 1234
+    grad[bad, 0] += 0.5 * np.sqrt(np.mean(grad**2))  # one sample off the potential by half the force scale
+    corrupted = dataclasses.replace(samples, grad=grad)
+    clean = k_fold_errors(samples, box_options(n_intervals=6), k=4, seed=3)
+    got = k_fold_errors(corrupted, box_options(n_intervals=6), k=4, seed=3)
+    assert clean["n"] == got["n"] == 3000 and clean["k"] == 4
+    assert max(clean["force_max"]) < 0.03 and clean["n_above"] == 0  # a smooth potential is followed everywhere
+    # held out, the corrupted sample is predicted by its neighbours: its error is the corruption
+    assert got["worst"][0]["state"] == pytest.approx(samples.points[bad].tolist(), abs=1e-15)
+    assert got["worst"][0]["force_error"][0] == pytest.approx(0.5, rel=0.1) and got["n_above"] >= 1
+    with pytest.raises(ValueError, match="k must be"):
+        k_fold_errors(samples, box_options(), k=1)
 
 
 def test_fit_options_are_checked():

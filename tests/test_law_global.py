@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from fe_surrogate.force_fit import FitOptions, ForceSamples, fit
+from fe_surrogate.force_law import ForceLaw
 from fe_surrogate.global_switching import FORMAT
 from fe_surrogate.law_global import compare_global, load_global_reference
 from fe_surrogate.law_report import GOALS, REPORT_KEYS, ReportOptions, run_report
@@ -132,7 +133,11 @@ def test_foreign_records_are_clear_errors(pitchfork_law, tmp_path, change, match
 
 def test_the_report_validates_the_baseline_by_global_switching(pitchfork_law, tmp_path):
     law_path, ref_path = tmp_path / "law.json", tmp_path / "global_switching.json"
-    pitchfork_law.save(law_path)
+    k_fold = {"k": 5, "n": 100, "force_rms": [0.001, 0.002, 0.001], "force_max": [0.01, 0.05, 0.02], "n_above": 1,
+              "threshold": 0.03, "worst": []}
+    law = pitchfork_law
+    ForceLaw(law.basis, law.coefficients, law.domain, law.symmetric_in_gamma, law.outside_stiffness,
+             {**law.metadata, "k_fold_errors": k_fold}).save(law_path)
     ref_path.write_text(json.dumps(_reference()))
     result = run_report(["baseline"], tmp_path / "report", ReportOptions(repeats=1, mj_steps=50),
                         laws={"baseline": law_path}, global_reference=ref_path, log=lambda s: None)
@@ -142,6 +147,7 @@ def test_the_report_validates_the_baseline_by_global_switching(pitchfork_law, tm
     assert rec["passed"]["rest_state_rel_err"] and rec["passed"]["switch_force_rel_err"]
     md = (tmp_path / "report" / "fit_report.md").read_text()
     assert "baseline: global switching" in md and "| B1 eps_B1 |" in md
+    assert rec["k_fold"]["force_max_rel"] == 0.05 and "0.2 % / 5 % (1 of 100, 5 folds)" in md
     assert (tmp_path / "report" / "baseline_paths.png").stat().st_size > 10_000
 
 

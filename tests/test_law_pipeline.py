@@ -73,6 +73,8 @@ def test_design_names_resolve():
         PipelineOptions(spec=SPEC, candidates=(("spline", 4),))
     with pytest.raises(ValueError, match="not one of the candidates"):
         PipelineOptions(spec=SPEC, candidate=("bspline3", 99))
+    with pytest.raises(ValueError, match="k_folds"):
+        PipelineOptions(spec=SPEC, k_folds=1)
 
 
 def test_run_fit_writes_a_loadable_law_that_reproduces_the_samples(tmp_path):
@@ -91,6 +93,10 @@ def test_run_fit_writes_a_loadable_law_that_reproduces_the_samples(tmp_path):
     assert {r["family"] for r in summary["cv"]} == {"bspline3", "poly"}
     assert (tmp_path / "work" / "cv_table.txt").read_text().count("\n") == 4
     assert json.loads((tmp_path / "work" / "fit_summary.json").read_text())["design"] == "baseline"
+    k_fold = meta["k_fold_errors"]  # every stable sample held out once, the chosen candidate's errors
+    assert k_fold["k"] == 5 and k_fold["n"] == summary["n_stable"] and len(k_fold["worst"]) == 5
+    worst = [max(w["force_error"]) for w in k_fold["worst"]]
+    assert worst == sorted(worst, reverse=True) and worst[0] == pytest.approx(max(k_fold["force_max"]), rel=1e-12)
     # the law reproduces the stable samples it was fitted to (small grid: a few % of the force scale)
     assert max(summary["training_errors"]["force_rms"]) < 0.05
     with warnings.catch_warnings():  # corner cells of the coarse occupancy grid may be empty
