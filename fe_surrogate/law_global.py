@@ -66,27 +66,28 @@ def load_global_reference(path: str | Path, model: dict) -> dict:
     if missing:
         raise ValueError(f"{path}: the FE global-switching record lacks {missing} (rerun `python -m fe_surrogate "
                          "global` to rewrite it)")
-    fe_model, law_model = ref["model"], model
     for keys in _MODEL_KEYS:
-        a, b = fe_model, law_model
+        a, b = ref["model"], model
         for k in keys:
             a, b = (a or {}).get(k), (b or {}).get(k)
         if a != b:
-            raise ValueError(f"{path}: the FE record's {'.'.join(keys)} = {a} differs from the law's {b}: "
+            raise ValueError(f"{path}: the FE record's {'.'.join(keys)} = {a} differs from the law's model ({b}): "
                              "it is of another FE model")
-    if fe_model.get("bc") != "bonded":
-        raise ValueError(f"{path}: global switching must be under bonded BCs, got {fe_model.get('bc')!r}")
+    if ref["model"].get("bc") != "bonded":
+        raise ValueError(f"{path}: global switching must be under bonded BCs, got {ref['model'].get('bc')!r}")
     return ref
 
 
-def law_b1(law: ForceLaw, low: LawPoint, eps_high: float, step: float, tol: float = 1e-7) -> LawPoint | None:
+def law_b1(law: ForceLaw, low: LawPoint, eps_high: float, step: float,
+           tol: float = 1e-7) -> tuple[list[LawPoint], LawPoint | None]:
     """The law's B1: the first eps in (low.eps, eps_high] where the unbuckled rest state continued
-    from ``low`` loses force stability, bisected to ``tol`` in eps; the last stable state there.
-    None if it stays stable up to eps_high."""
+    from ``low`` (in eps steps of ``step``) loses force stability, bisected to ``tol`` in eps.
+    Returns the continued stable states and the last stable state at B1 (None if the state stays
+    stable up to eps_high)."""
     curve = law_eps_curve(law, low, low.eps, eps_high, step)
     stable = curve[-1]
     if stable.eps >= eps_high - 1e-12:
-        return None
+        return curve, None
     unstable = min(stable.eps + step, eps_high)
     while unstable - stable.eps > tol:
         mid = 0.5 * (stable.eps + unstable)
@@ -98,7 +99,7 @@ def law_b1(law: ForceLaw, low: LawPoint, eps_high: float, step: float, tol: floa
             stable = p
         else:
             unstable = mid
-    return stable
+    return curve, stable
 
 
 def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOptions()) -> dict:
@@ -110,6 +111,7 @@ def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOpti
     st, eps_low, eps_high = ref["states"], float(ref["eps_low"]), float(ref["eps_high"])
     out: dict = {"rest_states": [], "switch_forces": [], "switch_work": [], "law_errors": [], "law_states": {}}
     low = high = b1 = None
+    unbuckled: list[LawPoint] = []
     curve: list[LawPoint] = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OutOfDomainWarning)  # flagged in the records instead
@@ -117,7 +119,7 @@ def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOpti
             low = law_state(law, eps_low, (0.0, st["low"]["delta_bar"]))
             if not low.force_stable:
                 raise RuntimeError(f"the law's unbuckled state at eps = {eps_low:g} is unstable")
-            b1 = law_b1(law, low, eps_high, options.law_eps_step)
+            unbuckled, b1 = law_b1(law, low, eps_high, options.law_eps_step)
             if b1 is None:
                 raise RuntimeError(f"the law's unbuckled state stays stable up to eps = {eps_high:g}: no B1")
         except RuntimeError as exc:
@@ -156,7 +158,7 @@ def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOpti
     for name, p in (("low", low), ("B1", b1), ("high", high)):
         out["law_states"][name] = None if p is None else {"eps": p.eps, "gamma": p.gamma, "delta_bar": p.delta_bar,
                                                           "w": p.w, "outside": p.outside}
-    unbuckled = [] if low is None or b1 is None else law_eps_curve(law, low, low.eps, b1.eps, options.law_eps_step)
+    unbuckled = unbuckled + ([b1] if b1 is not None else [])
     out["_law_curves"] = {name: {"eps": [p.eps for p in c], "gamma": [p.gamma for p in c],
                                  "delta_bar": [p.delta_bar for p in c],
                                  "sigma": [float(law.evaluate(p.eps, p.gamma, p.delta_bar).dw_deps) * sigma_scale
