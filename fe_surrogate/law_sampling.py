@@ -208,9 +208,17 @@ class SamplingOptions:
         return {refine_index(i, g): (i, g) for i in rows for g in self.refine_gamma}
 
 
+_REFINE_ROW = 1_000_000  # refine_index = grid strain index * _REFINE_ROW + the shear's code
+
+
 def refine_index(i: int, gamma: float) -> int:
     """The task index of the refinement line at grid strain i and shear gamma (|gamma| < 1, to 1e-5)."""
-    return i * 1_000_000 + int(round((gamma + 1.0) * 1e5))
+    return i * _REFINE_ROW + int(round((gamma + 1.0) * 1e5))
+
+
+def _refine_column_row(index: int) -> tuple[int, int]:
+    """(shear code, grid strain index) of a refinement task index (`refine_index`)."""
+    return index % _REFINE_ROW, index // _REFINE_ROW
 
 
 # --------------------------------------------------------------------------- the lattice side
@@ -716,7 +724,7 @@ def loading_sheet(gamma_results: dict, delta_results: dict, n_gamma_signed: int,
         ok = seg["usable"] and seeded(seg["parent"], seg["seed_gamma"], seg["seed_w"])
         refine_masks[index] = keep if ok else np.zeros_like(keep)
     if compression_continuity:
-        _compression_continuity(refine_results, refine_masks, lambda index: (index % 1_000_000, index // 1_000_000))
+        _compression_continuity(refine_results, refine_masks, _refine_column_row)
     return gamma_masks, delta_masks, refine_masks
 
 
