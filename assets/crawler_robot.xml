@@ -7,11 +7,11 @@
     friction pad onto the worktop. "delta" is the opening of the lattice's
     central hole, driven by the central bellow. The lattice itself has no
     geometry here: its forces are the gradient of the reduced force law,
-    applied by crawler.callback on glide_top - glide_bottom (shear), delta and,
+    applied by crawler.robot.callback on glide_top - glide_bottom (shear), delta and,
     in the global gait, compress.
 
-    Base model: crawler.mjcf sets every size, mass, gain and force from
-    crawler.params and strips what a gait does not need (the compression slide
+    Base model: crawler.robot.mjcf sets every size, mass, gain and force from
+    crawler.robot.params and strips what a gait does not need (the compression slide
     for the local gait, the central bellow for the global one). The numbers
     below are the defaults at lattice scale 2.5. Units: m, kg, s, N.
   -->

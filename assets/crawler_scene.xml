@@ -1,9 +1,9 @@
 <mujoco model="crawler_scene">
   <!--
     Crawler scene: the robot on a flat worktop. Only the pad-worktop contact
-    pairs exist (every geom has contype = conaffinity = 0). crawler.mjcf sets
+    pairs exist (every geom has contype = conaffinity = 0). crawler.robot.mjcf sets
     the options, the pairs' friction and softness, nuserdata (the in-step energy
-    ledger) and the "home" keyframe from crawler.params. Units: m, kg, s, N.
+    ledger) and the "home" keyframe from crawler.robot.params. Units: m, kg, s, N.
 
     Friction: elliptic cones (the exact isotropic Coulomb limit |f_t| <= mu f_n)
     and impratio (friction-to-normal impedance ratio, SceneParams

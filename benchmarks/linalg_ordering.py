@@ -8,7 +8,7 @@ run; the times are the best of R in CPU time of this process (less disturbed
 than wall time by other jobs on the machine):
 
 * old: ``splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A")``, the ordering recomputed
-  on every call (what `fe_surrogate.linalg` did before the cache);
+  on every call (what `fe_surrogate.numerics.linalg` did before the cache);
 * cached, panel 20: ``P A P^T`` gathered with the cached ordering of A's
   pattern, ``splu(..., permc_spec="NATURAL")`` with SuperLU's default panel width;
 * cached: the same with ``linalg._PANEL_SIZE`` (what `factorize` does).
@@ -25,9 +25,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from fe_surrogate import linalg
-from fe_surrogate.lattice_problem import LatticeState
-from fe_surrogate.model import LatticeModel, ModelSpec
+from fe_surrogate.numerics import linalg
+from fe_surrogate.fem.lattice_problem import LatticeState
+from fe_surrogate.fem.model import LatticeModel, ModelSpec
 
 
 def tangent(order: int | None, level: int | None, arc: int | None) -> sp.csr_matrix:

@@ -1,11 +1,11 @@
 """Command line of the crawler package: `python -m crawler <command>`.
 
 Commands:
-    bench      speed of the lattice in the physics step (crawler.bench)
-    stability  largest stable time step per MuJoCo integrator (crawler.stability)
-    accuracy   time step and integrator against stride and energy error (crawler.accuracy)
-    sweep      resumable parallel parameter sweep of a gait evaluator (crawler.sweep)
-    report     the energy comparison report: FE assets + simulated gaits -> DIR/index.html, report.json (crawler.report)
+    bench      speed of the lattice in the physics step (crawler.experiments.bench)
+    stability  largest stable time step per MuJoCo integrator (crawler.experiments.stability)
+    accuracy   time step and integrator against stride and energy error (crawler.experiments.accuracy)
+    sweep      resumable parallel parameter sweep of a gait evaluator (crawler.experiments.sweep)
+    report     the energy comparison report: FE assets + simulated gaits -> DIR/index.html, report.json (crawler.report.build)
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import argparse
 import json
 from pathlib import Path
 
-from crawler.sweep import DEFAULT_EVALUATOR
+from crawler.experiments.sweep import DEFAULT_EVALUATOR
 
 
 _LAW_HELP = ("force law: 'robot' (default, the shipped law), 'baseline', a force-law JSON path, "
@@ -23,16 +23,16 @@ _LAW_HELP = ("force law: 'robot' (default, the shipped law), 'baseline', a force
 
 def _law(name: str):
     """"test": the analytic TEST law; else a shipped law's name ("robot", "baseline") or a force-law file."""
-    from crawler.law import LatticeLaw
-    from crawler.testing import AnalyticTestLaw
+    from crawler.robot.law import LatticeLaw
+    from crawler.robot.testing import AnalyticTestLaw
 
     return AnalyticTestLaw().lattice_law() if name == "test" else LatticeLaw.load(name)
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from crawler.bench import run_bench
-    from crawler.params import SceneParams
-    from crawler.scene import CrawlerScene
+    from crawler.experiments.bench import run_bench
+    from crawler.robot.params import SceneParams
+    from crawler.robot.scene import CrawlerScene
 
     scene = CrawlerScene(SceneParams(timestep=args.timestep), _law(args.law))
     result = run_bench(scene, nstep=args.steps, frame_skip=args.frame_skip, repeats=args.repeats)
@@ -45,9 +45,9 @@ def _bench(args: argparse.Namespace) -> int:
 def _stability(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from crawler.params import SceneParams
-    from crawler.scene import CrawlerScene
-    from crawler.stability import StabilityOptions, stability_map, table
+    from crawler.robot.params import SceneParams
+    from crawler.robot.scene import CrawlerScene
+    from crawler.experiments.stability import StabilityOptions, stability_map, table
 
     scene = CrawlerScene(SceneParams(gait=args.gait), _law(args.law))
     rows = stability_map(scene, StabilityOptions(duration=args.duration, rtol=args.rtol), tuple(args.integrators))
@@ -58,8 +58,8 @@ def _stability(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from crawler.sweep import run_sweep, summary, to_stderr
-    from crawler.sweep_spec import read_json, spec_from_args
+    from crawler.experiments.sweep import run_sweep, summary, to_stderr
+    from crawler.experiments.sweep_spec import read_json, spec_from_args
 
     base = read_json(args.spec) if args.spec else None
     spec = spec_from_args(base, args.grid, args.random, args.fixed, args.samples, args.seed, args.method)
@@ -76,7 +76,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from crawler.report import ReportOptions, build_report
+    from crawler.report.build import ReportOptions, build_report
 
     options = ReportOptions(n_cycles=args.cycles, render=not args.no_render, workers=args.workers)
     report = build_report(args.out, law=args.law, options=options)
@@ -85,7 +85,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _accuracy(args: argparse.Namespace) -> int:
-    from crawler.accuracy import AccuracyOptions, accuracy_table, table
+    from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, table
 
     options = AccuracyOptions(timesteps=tuple(args.timesteps), integrators=tuple(args.integrators))
     result = accuracy_table(_law(args.law), options)
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                     "--random NAME=LO:HI (with --samples N, --seed S); --fixed NAME=VALUE. Values are read as "
                     "int, float, true/false, else string. A rerun with the same --out skips finished points. "
                     "Exit status 1 if a point failed. Give SPEC.json before the flags.")
-    sweep.add_argument("spec", nargs="?", metavar="SPEC.json", help="sweep spec file (see crawler.sweep_spec)")
+    sweep.add_argument("spec", nargs="?", metavar="SPEC.json", help="sweep spec file (see crawler.experiments.sweep_spec)")
     sweep.add_argument("--grid", nargs="+", action="extend", default=[], metavar="NAME=VALUES",
                        help="grid parameter: NAME=V1,V2,... or NAME=LO:HI:N")
     sweep.add_argument("--random", nargs="+", action="extend", default=[], metavar="NAME=LO:HI",

@@ -13,10 +13,10 @@ import mujoco
 import numpy as np
 from gymnasium import spaces, utils
 
-from crawler.callback import lattice_callback
-from crawler.ledger import USERDATA
-from crawler.params import RobotParams, SceneParams
-from crawler.scene import CrawlerScene
+from crawler.robot.callback import lattice_callback
+from crawler.robot.ledger import USERDATA
+from crawler.robot.params import RobotParams, SceneParams
+from crawler.robot.scene import CrawlerScene
 
 from envs import lease
 from envs.laws import resolve_law
@@ -63,7 +63,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     open or pulls it shut. Switching the lattice between its symmetric and
     sheared states while swapping the pads makes the robot crawl along x. The
     lattice acts through its reduced force law w(eps, gamma, delta_bar),
-    evaluated inside every physics step (crawler.callback).
+    evaluated inside every physics step (crawler.robot.callback).
 
     Two gait families: `gait="local"` (active nudging: central bellow and pads)
     and `gait="global"` (the central bellow is absent; a servo changes the
@@ -123,13 +123,13 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
 
     Positive work is what a pump must supply: the ledger sums, per physics
     substep, only the substeps in which the actuator did positive work
-    (crawler.ledger; exact per substep for the Euler integrator). Each term is
+    (crawler.robot.ledger; exact per substep for the Euler integrator). Each term is
     in `info` and they sum exactly (in that order) to the reward.
 
     ## Info
     `x_position` (x_c, m), `x_velocity` (m/s), the three reward terms,
     `drive_energy` and `pad_energy` (J, this step), `ledger` (a
-    `LedgerSnapshot`: the full energy ledger since reset, crawler.ledger.EnergyLedger
+    `LedgerSnapshot`: the full energy ledger since reset, crawler.robot.ledger.EnergyLedger
     attributes, exact at the current state), `lattice_mode` (`LatticeMode`:
     unbuckled, symmetric, sheared_left, sheared_right; envs.modes),
     `law_outside_domain` (the force law was evaluated outside its validity

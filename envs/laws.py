@@ -3,16 +3,16 @@
 The environments accept, as `law`:
 
 * a shipped law's name (``"robot"``, ``"baseline"``) or a path to a force-law
-  JSON file, loaded once per process through `crawler.law.LatticeLaw.load`
+  JSON file, loaded once per process through `crawler.robot.law.LatticeLaw.load`
   (a missing shipped law raises FileNotFoundError naming the command that
   builds it);
-* a `crawler.law.LatticeLaw`;
+* a `crawler.robot.law.LatticeLaw`;
 * any object with a ``lattice_law()`` method returning one, e.g. the TEST
-  fixture `crawler.testing.AnalyticTestLaw()`; being a small frozen dataclass
+  fixture `crawler.robot.testing.AnalyticTestLaw()`; being a small frozen dataclass
   it pickles, so it also works in `gymnasium.vector.AsyncVectorEnv` workers.
 
 Loaded laws are cached so that every env of one law shares one numba kernel,
-hence one compiled passive callback (crawler.callback) for all of them.
+hence one compiled passive callback (crawler.robot.callback) for all of them.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from crawler.law import LatticeLaw
+from crawler.robot.law import LatticeLaw
 
 _LOADED: dict[str, LatticeLaw] = {}
 

@@ -1,7 +1,7 @@
 """Sharing MuJoCo's process-global passive callback between environments.
 
 `mujoco.set_mjcb_passive` holds one callback for the whole process, while a
-compiled `crawler.callback.LatticeCallback` serves every registered model of
+compiled `crawler.robot.callback.LatticeCallback` serves every registered model of
 one force-law kernel (its registry). Environments therefore *lease* their
 law's callback:
 
@@ -29,7 +29,7 @@ from contextlib import contextmanager
 
 import mujoco
 
-from crawler.callback import LatticeCallback
+from crawler.robot.callback import LatticeCallback
 
 _LOCK = threading.Lock()
 _COUNTS: dict[int, int] = {}  # id(LatticeCallback.pointer) -> open leases

@@ -28,8 +28,8 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-from crawler.law import LatticeLaw
-from crawler.law_states import StateSearch, local_switching, rest_state
+from crawler.robot.law import LatticeLaw
+from crawler.robot.states import StateSearch, local_switching, rest_state
 
 
 class LatticeMode(StrEnum):
@@ -101,7 +101,7 @@ class ModeThresholds:
         search: StateSearch = StateSearch(),
     ) -> ModeThresholds:
         """`from_rest_states` of the law's symmetric and sheared rest states at compression eps
-        (`crawler.law_states.local_switching`; symmetric_start as there), the closure counted
+        (`crawler.robot.states.local_switching`; symmetric_start as there), the closure counted
         from the open hole (slope 0: the local gait's lattice is symmetric from the start, as
         the robot's design nudged past the cusp, and has no unbuckled state to count from).
         ValueError as there."""
@@ -126,7 +126,7 @@ SLOPE_EPS = 0.01
 
 def unbuckled_slope(law: LatticeLaw, search: StateSearch = StateSearch()) -> float:
     """d delta_bar / d eps of the law's unbuckled lattice: delta_bar / eps of its natural rest state
-    (`crawler.law_states.rest_state`) at eps = SLOPE_EPS, clipped to <= 0. For a law whose natural
+    (`crawler.robot.states.rest_state`) at eps = SLOPE_EPS, clipped to <= 0. For a law whose natural
     state is unbuckled below B1 (the baseline lattice; the global gait); a design nudged past the
     cusp is symmetric from the start and its slope holds that mode's closure too. ValueError as
     there."""

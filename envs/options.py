@@ -1,9 +1,9 @@
 """Options of the crawler environment (frozen, checked), built from its keyword arguments, and
 what the env derives from a fitted force law: its local switching cycle and mode thresholds.
 
-Fitted laws (`is_fitted_law`: a shipped name, a force-law file or a `crawler.law.LatticeLaw`)
+Fitted laws (`is_fitted_law`: a shipped name, a force-law file or a `crawler.robot.law.LatticeLaw`)
 set the local gait's defaults from the law itself (`law_switching`, computed once per law
-and compression per process); the TEST fixtures of `crawler.testing` (objects with
+and compression per process); the TEST fixtures of `crawler.robot.testing` (objects with
 `lattice_law()`) keep the fixed defaults (`ModeThresholds()`, `LocalGait()`), which the
 tests are written against.
 """
@@ -17,9 +17,9 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from crawler.law import LatticeLaw
-from crawler.law_states import LocalSwitching, local_switching
-from crawler.params import LatticeParams, RobotParams, SceneParams
+from crawler.robot.law import LatticeLaw
+from crawler.robot.states import LocalSwitching, local_switching
+from crawler.robot.params import LatticeParams, RobotParams, SceneParams
 
 from envs.modes import ModeThresholds, unbuckled_slope
 
@@ -89,14 +89,14 @@ class EnvOptions:
 
 def is_fitted_law(law: Any) -> bool:
     """Whether `law`, as CrawlerEnv takes it (envs.laws), is a fitted force law: a shipped law's name,
-    a force-law file or a LatticeLaw. False for the TEST fixtures (crawler.testing objects with
+    a force-law file or a LatticeLaw. False for the TEST fixtures (crawler.robot.testing objects with
     `lattice_law()`), whose gaits and mode thresholds keep their fixed defaults."""
     return isinstance(law, str | Path | LatticeLaw)
 
 
 @lru_cache(maxsize=64)
 def law_switching(law: LatticeLaw, compression: float) -> LocalSwitching:
-    """`crawler.law_states.local_switching(law, compression)`, computed once per (law, compression)
+    """`crawler.robot.states.local_switching(law, compression)`, computed once per (law, compression)
     per process (a LatticeLaw hashes by identity; envs.laws loads each law once).
 
     Raises:

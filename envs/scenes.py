@@ -1,20 +1,20 @@
 """One compiled scene per (scene options, force law), shared by the envs that use them.
 
-Building a `crawler.scene.CrawlerScene` compiles the MJCF and settles the
+Building a `crawler.robot.scene.CrawlerScene` compiles the MJCF and settles the
 pads (about 0.1 s; the first scene of a law also compiles its callback).
 Envs with equal `SceneParams` and the same law (kernel) share the scene, hence one
 MjModel registered once with the law's callback, each with its own MjData.
 The cache holds scenes weakly: a scene no env uses is freed (and unregistered
-from its callback, crawler.scene).
+from its callback, crawler.robot.scene).
 """
 
 from __future__ import annotations
 
 import weakref
 
-from crawler.law import LatticeLaw
-from crawler.params import SceneParams
-from crawler.scene import CrawlerScene
+from crawler.robot.law import LatticeLaw
+from crawler.robot.params import SceneParams
+from crawler.robot.scene import CrawlerScene
 
 from envs import lease
 

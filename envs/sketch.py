@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from crawler.params import LatticeParams
+from crawler.robot.params import LatticeParams
 
 ARC_SEGMENTS = 24  # straight segments per full hole outline
 

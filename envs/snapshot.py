@@ -1,6 +1,6 @@
 """The energy ledger carried in an environment's `info`, decoded lazily.
 
-Decoding `mjData.userdata` into a `crawler.ledger.EnergyLedger` costs several
+Decoding `mjData.userdata` into a `crawler.robot.ledger.EnergyLedger` costs several
 microseconds, a large share of an env step; `LedgerSnapshot` copies the raw
 ledger vector (a fraction of a microsecond) and decodes it on first use. It
 answers every EnergyLedger attribute and property (works in J, done on the
@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from crawler.ledger import EnergyLedger
+from crawler.robot.ledger import EnergyLedger
 
 
 class LedgerSnapshot:
     """The energy ledger of one simulation at one instant (see the module docstring).
 
     Args:
-        userdata: a finalised copy of mjData.userdata (crawler.ledger.USERDATA layout).
+        userdata: a finalised copy of mjData.userdata (crawler.robot.ledger.USERDATA layout).
         actuator_names: the scene's actuator names, in model order.
     """
 

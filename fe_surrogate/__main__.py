@@ -1,6 +1,6 @@
 """``python -m fe_surrogate``: see `fe_surrogate.cli`."""
 import sys
 
-from .cli import main
+from fe_surrogate.cli import main
 
 sys.exit(main())

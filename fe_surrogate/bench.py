@@ -16,10 +16,10 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from .landscape import LandscapeOptions, Tracer, first_critical_point, run_landscape
-from .lattice_problem import LatticeState
-from .mesh import lattice_mesh
-from .model import LatticeModel, ModelSpec
+from fe_surrogate.studies.landscape import LandscapeOptions, Tracer, first_critical_point, run_landscape
+from fe_surrogate.fem.lattice_problem import LatticeState
+from fe_surrogate.fem.mesh import lattice_mesh
+from fe_surrogate.fem.model import LatticeModel, ModelSpec
 
 DEFAULT_MESH_TOLERANCE = 0.005  # relative eps_B1 difference from the finest mesh
 

@@ -30,8 +30,8 @@ def _add_model_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _landscape(args: argparse.Namespace) -> int:
-    from .landscape import LandscapeOptions, run_landscape
-    from .model import ModelSpec
+    from fe_surrogate.studies.landscape import LandscapeOptions, run_landscape
+    from fe_surrogate.fem.model import ModelSpec
 
     spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
     result = run_landscape(spec, LandscapeOptions(), out=Path(args.out), log=print)
@@ -41,8 +41,8 @@ def _landscape(args: argparse.Namespace) -> int:
 
 
 def _cusp(args: argparse.Namespace) -> int:
-    from .cusp import CuspOptions, run_cusp
-    from .model import ModelSpec
+    from fe_surrogate.studies.cusp import CuspOptions, run_cusp
+    from fe_surrogate.fem.model import ModelSpec
 
     spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
     run_cusp(spec, CuspOptions(), out=Path(args.out), log=print)
@@ -51,8 +51,8 @@ def _cusp(args: argparse.Namespace) -> int:
 
 
 def _active(args: argparse.Namespace) -> int:
-    from .active import ActiveOptions, run_active
-    from .model import ModelSpec
+    from fe_surrogate.studies.active import ActiveOptions, run_active
+    from fe_surrogate.fem.model import ModelSpec
 
     spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
     run_active(spec, ActiveOptions(eps=args.eps), Path(args.out), log=print)
@@ -61,8 +61,8 @@ def _active(args: argparse.Namespace) -> int:
 
 
 def _energy(args: argparse.Namespace) -> int:
-    from .actuation_energy import EnergyOptions, run_energy
-    from .model import ModelSpec
+    from fe_surrogate.studies.actuation_energy import EnergyOptions, run_energy
+    from fe_surrogate.fem.model import ModelSpec
 
     spec = ModelSpec.default(bc="sliding", order=args.order, level=args.level, arc_factor=args.arc_factor)
     run_energy(spec, EnergyOptions(), Path(args.out), log=print)
@@ -71,8 +71,8 @@ def _energy(args: argparse.Namespace) -> int:
 
 
 def _global(args: argparse.Namespace) -> int:
-    from .global_switching import FILENAME, GlobalSwitchingOptions, run_global_switching
-    from .model import ModelSpec
+    from fe_surrogate.studies.global_switching import FILENAME, GlobalSwitchingOptions, run_global_switching
+    from fe_surrogate.fem.model import ModelSpec
 
     spec = ModelSpec.default(bc="bonded", order=args.order, level=args.level, arc_factor=args.arc_factor)
     try:
@@ -87,8 +87,8 @@ def _global(args: argparse.Namespace) -> int:
 
 
 def _design(args: argparse.Namespace) -> int:
-    from .design import DesignOptions, run_design
-    from .model import ModelSpec
+    from fe_surrogate.studies.design import DesignOptions, run_design
+    from fe_surrogate.fem.model import ModelSpec
 
     spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
     record = run_design(spec, DesignOptions(cusp_from=args.cusp), Path(args.out), log=print,
@@ -99,12 +99,12 @@ def _design(args: argparse.Namespace) -> int:
 def _fit(args: argparse.Namespace) -> int:
     designs = list(dict.fromkeys(d for name in args.design for d in (("baseline", "robot") if name == "all" else (name,))))
     if args.report is not None:
-        from .law_report import run_report
+        from fe_surrogate.law.report import run_report
 
         result = run_report(designs, Path(args.report), log=print)
         return 0 if not result["failed"] and all(r["all_goals_met"] for r in result["designs"].values()) else 1
-    from .force_fit import parse_size
-    from .law_pipeline import PipelineOptions, run_fit
+    from fe_surrogate.law.fit import parse_size
+    from fe_surrogate.law.pipeline import PipelineOptions, run_fit
 
     if len(designs) > 1 and (args.work is not None or args.asset is not None):
         raise SystemExit("--work and --asset name one design's files: fit one design at a time with them")
@@ -125,8 +125,8 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .bench import mesh_study, profile_landscape
-    from .model import ModelSpec
+    from fe_surrogate.bench import mesh_study, profile_landscape
+    from fe_surrogate.fem.model import ModelSpec
 
     mesh_study(bc=args.bc, log=print, json_path=Path(args.json) if args.json else None,
                quick=args.quick)

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from fe_surrogate.active import (ActiveOptions, NAMED_STATES, restrict, symmetric_state, trace_active,
+from fe_surrogate.studies.active import (ActiveOptions, NAMED_STATES, restrict, symmetric_state, trace_active,
                                  transfer)
-from fe_surrogate.landscape import Tracer
-from fe_surrogate.lattice_problem import LatticeState
-from fe_surrogate.model import LatticeModel, ModelSpec
+from fe_surrogate.studies.landscape import Tracer
+from fe_surrogate.fem.lattice_problem import LatticeState
+from fe_surrogate.fem.model import LatticeModel, ModelSpec
 
 # 2.4k DOFs: the coarsest mesh on which EP1 is stable at eps = 0.0814 (order 2 level 1 has B2 at 0.098)
 SMALL = dict(order=3, level=1, arc_factor=2)

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from fe_surrogate.actuation_energy import (EnergyOptions, PathSegment, global_actuation, path_work,
+from fe_surrogate.studies.actuation_energy import (EnergyOptions, PathSegment, global_actuation, path_work,
                                            run_energy)
-from fe_surrogate.model import LatticeModel, ModelSpec
+from fe_surrogate.fem.model import LatticeModel, ModelSpec
 
 SMALL = dict(order=3, level=1, arc_factor=2)
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from fe_surrogate.assembly import Assembler
-from fe_surrogate.material import InvertedElementError, NeoHookean
-from fe_surrogate.mesh import rectangle_mesh
+from fe_surrogate.fem.assembly import Assembler
+from fe_surrogate.fem.material import InvertedElementError, NeoHookean
+from fe_surrogate.fem.mesh import rectangle_mesh
 
 MAT = NeoHookean()
 

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from scipy.sparse.linalg import spsolve
 
-from fe_surrogate import bcs
-from fe_surrogate.assembly import Assembler
-from fe_surrogate.geometry import LatticeGeometry
-from fe_surrogate.material import NeoHookean
-from fe_surrogate.mesh import MeshOptions, lattice_mesh
-from fe_surrogate.newton import NewtonOptions, solve_or_raise
+from fe_surrogate.fem import bcs
+from fe_surrogate.fem.assembly import Assembler
+from fe_surrogate.fem.geometry import LatticeGeometry
+from fe_surrogate.fem.material import NeoHookean
+from fe_surrogate.fem.mesh import MeshOptions, lattice_mesh
+from fe_surrogate.numerics.newton import NewtonOptions, solve_or_raise
 
 GEO = LatticeGeometry()
 MESH = lattice_mesh(GEO, MeshOptions.refinement(1, order=3))

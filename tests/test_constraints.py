@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from fe_surrogate.assembly import Assembler
-from fe_surrogate.constraints import ConstraintBuilder, ConstraintError
-from fe_surrogate.material import NeoHookean
-from fe_surrogate.mesh import rectangle_mesh
-from fe_surrogate.newton import NewtonOptions, solve_or_raise
+from fe_surrogate.fem.assembly import Assembler
+from fe_surrogate.fem.constraints import ConstraintBuilder, ConstraintError
+from fe_surrogate.fem.material import NeoHookean
+from fe_surrogate.fem.mesh import rectangle_mesh
+from fe_surrogate.numerics.newton import NewtonOptions, solve_or_raise
 
 MESH = rectangle_mesh(4.0, 3.0, 4, 3, 2)  # symmetric about x = 2
 BOTTOM, TOP = MESH.node_sets["bottom"], MESH.node_sets["top"]

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from fe_surrogate.contact import MIN_SEPARATION_DEG, contact_gap, hole_gaps
-from fe_surrogate.geometry import LatticeGeometry
-from fe_surrogate.mesh import MeshOptions, lattice_mesh, rectangle_mesh
+from fe_surrogate.fem.contact import MIN_SEPARATION_DEG, contact_gap, hole_gaps
+from fe_surrogate.fem.geometry import LatticeGeometry
+from fe_surrogate.fem.mesh import MeshOptions, lattice_mesh, rectangle_mesh
 
 GEO = LatticeGeometry()
 MESH = lattice_mesh(GEO, MeshOptions.refinement(1, order=2))

@@ -8,7 +8,7 @@ import pytest
 from toy_problems import Bratu
 
 from fe_surrogate.continuation import Branch, ContinuationOptions, continuation
-from fe_surrogate.newton import EvaluationError
+from fe_surrogate.numerics.newton import EvaluationError
 
 
 

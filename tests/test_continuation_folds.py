@@ -85,7 +85,7 @@ def test_bratu_fold_converges_to_continuous_value():
 
 
 def _counting_factorizations(monkeypatch):
-    import fe_surrogate.linalg as linalg
+    import fe_surrogate.numerics.linalg as linalg
 
     count = {"n": 0}
     original = linalg._factorize_sparse

@@ -1,4 +1,4 @@
-"""The time step / integrator accuracy table (crawler.accuracy) on a short switch cycle, with the
+"""The time step / integrator accuracy table (crawler.experiments.accuracy) on a short switch cycle, with the
 analytic TEST law: Euler converges to the small-step reference as h decreases, and bad
 options raise clearly."""
 
@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from crawler.accuracy import AccuracyOptions, accuracy_table, run_cycle, table
-from crawler.params import SceneParams
-from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw
+from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, run_cycle, table
+from crawler.robot.params import SceneParams
+from crawler.robot.scene import CrawlerScene
+from crawler.robot.testing import AnalyticTestLaw
 from envs import lease
 
 LAW = AnalyticTestLaw().lattice_law()

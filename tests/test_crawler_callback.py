@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from mujoco import rollout
 
-from crawler.callback import data_layout
-from crawler.gaits import control_table, switch_cycle
-from crawler.params import SceneParams
-from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw
+from crawler.robot.callback import data_layout
+from crawler.gaits.definitions import control_table, switch_cycle
+from crawler.robot.params import SceneParams
+from crawler.robot.scene import CrawlerScene
+from crawler.robot.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
 NSTEP = 3000  # 3 s: the bottom pad lifts and the push snaps the lattice to the sheared state

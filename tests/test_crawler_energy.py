@@ -7,10 +7,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from crawler.gaits import control_table, switch_cycle
-from crawler.params import SceneParams
-from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw
+from crawler.gaits.definitions import control_table, switch_cycle
+from crawler.robot.params import SceneParams
+from crawler.robot.scene import CrawlerScene
+from crawler.robot.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
 

@@ -1,23 +1,23 @@
-"""The scene with a real fitted `fe_surrogate.force_law.ForceLaw` and its numba kernel.
+"""The scene with a real fitted `fe_surrogate.law.force_law.ForceLaw` and its numba kernel.
 
-The law is fitted (fe_surrogate.force_fit) to samples of the analytic TEST law,
+The law is fitted (fe_surrogate.law.fit) to samples of the analytic TEST law,
 so its equilibria are known to the fit accuracy; the point is the plumbing:
 `LatticeLaw.from_force_law` -> `make_kernel` inside the physics step, and the
-law's states (crawler.law) computed from a real `ForceLaw`.
+law's states (crawler.robot.law) computed from a real `ForceLaw`.
 """
 
 import mujoco
 import numpy as np
 import pytest
 
-from crawler.gaits import control_table, switch_cycle
-from crawler.law import LatticeLaw
-from crawler.law_states import local_switching, rest_state
-from crawler.params import SceneParams
-from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw
+from crawler.gaits.definitions import control_table, switch_cycle
+from crawler.robot.law import LatticeLaw
+from crawler.robot.states import local_switching, rest_state
+from crawler.robot.params import SceneParams
+from crawler.robot.scene import CrawlerScene
+from crawler.robot.testing import AnalyticTestLaw
 
-force_fit = pytest.importorskip("fe_surrogate.force_fit")
+force_fit = pytest.importorskip("fe_surrogate.law.fit")
 TEST_LAW = AnalyticTestLaw()
 LO, HI = (0.0, -0.1, -0.5), (0.15, 0.4, 0.6)
 

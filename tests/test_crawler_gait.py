@@ -6,11 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from crawler.gait_run import FITTED_LAW_TIMING, evaluate_point, local_gait_for
-from crawler.gaits import LocalGait, Phase, control_table, switch_cycle
-from crawler.params import LatticeParams, SceneParams
-from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
+from crawler.gaits.run import FITTED_LAW_TIMING, evaluate_point, local_gait_for
+from crawler.gaits.definitions import LocalGait, Phase, control_table, switch_cycle
+from crawler.robot.params import LatticeParams, SceneParams
+from crawler.robot.scene import CrawlerScene
+from crawler.robot.testing import AnalyticTestLaw, PitchforkTestLaw
 
 LAW = AnalyticTestLaw()
 
@@ -83,7 +83,7 @@ class _RecordedRun:
 
 def test_sweep_point_gait_follows_the_law_unless_every_field_is_given(monkeypatch):
     """evaluate_point's local gait: the law's (at the point's compression) for the fields not given."""
-    import crawler.gait_run as gait_run
+    import crawler.gaits.run as gait_run
 
     run = _RecordedRun()
     monkeypatch.setattr(gait_run, "run_gait", run)

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from crawler.gait_run import run_gait
-from crawler.gaits import GlobalGait
-from crawler.law_states import rest_state
-from crawler.params import CompressionParams, LatticeParams, RobotParams, SceneParams
-from crawler.scene import CrawlerScene, shear_biased
-from crawler.testing import PitchforkTestLaw
+from crawler.gaits.run import run_gait
+from crawler.gaits.definitions import GlobalGait
+from crawler.robot.states import rest_state
+from crawler.robot.params import CompressionParams, LatticeParams, RobotParams, SceneParams
+from crawler.robot.scene import CrawlerScene, shear_biased
+from crawler.robot.testing import PitchforkTestLaw
 from envs.crawler_v0 import CrawlerEnv
 
 # The pitchfork TEST law without its own bias: even in gamma, a supercritical pitchfork at eps = 0.04.

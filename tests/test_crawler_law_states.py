@@ -1,4 +1,4 @@
-"""Rest states, switching points and the global switch of a force law from the law alone (crawler.law),
+"""Rest states, switching points and the global switch of a force law from the law alone (crawler.robot.law),
 on TEST laws with analytic answers and on the shipped baseline law, and the mode thresholds derived
 from them (envs.modes)."""
 
@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crawler.law import LatticeLaw
-from crawler.law_states import (LEG_NAMES, StateSearch, _descend, force_controlled_cycle, global_switching,
+from crawler.robot.law import LatticeLaw
+from crawler.robot.states import (LEG_NAMES, StateSearch, _descend, force_controlled_cycle, global_switching,
                                 local_switching, rest_state)
-from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
+from crawler.robot.testing import AnalyticTestLaw, PitchforkTestLaw
 from envs.modes import LatticeMode, ModeThresholds
 
 LAW = AnalyticTestLaw()

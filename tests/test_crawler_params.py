@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from crawler.params import LatticeParams, PadParams, RobotParams, SceneParams
+from crawler.robot.params import LatticeParams, PadParams, RobotParams, SceneParams
 
 
 def test_lattice_derived_quantities_at_scale_2_5():

@@ -4,19 +4,19 @@
   states predict, and the energy ledger closes over it;
 * robustness: the central bellow at its force limit, held for a long time, and the pushes
   that used to make delta run away (the outside extension's stiffness jump, see
-  fe_surrogate.force_law) leave the lattice bounded, finite and flagged outside its domain;
+  fe_surrogate.law.force_law) leave the lattice bounded, finite and flagged outside its domain;
 * long rollout (slow): 200 cycles without drift of stride or energy per cycle.
 """
 
 import numpy as np
 import pytest
 
-from crawler.gait_run import local_gait_for, run_gait
-from crawler.gaits import LocalGait
-from crawler.law_states import local_switching
+from crawler.gaits.run import local_gait_for, run_gait
+from crawler.gaits.definitions import LocalGait
+from crawler.robot.states import local_switching
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
 from envs.laws import resolve_law
-from fe_surrogate.force_law import SATURATION_FRACTION, ForceLaw
+from fe_surrogate.law.force_law import SATURATION_FRACTION, ForceLaw
 
 EPS = 0.06  # CrawlerEnv's default compression
 GAMMA, DELTA_BAR = OBSERVATION_NAMES.index("gamma"), OBSERVATION_NAMES.index("delta_bar")

@@ -7,10 +7,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from crawler.law_states import rest_state
-from crawler.params import SceneParams
-from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw
+from crawler.robot.states import rest_state
+from crawler.robot.params import SceneParams
+from crawler.robot.scene import CrawlerScene
+from crawler.robot.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
 

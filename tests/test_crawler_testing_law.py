@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from crawler.law_states import rest_state
-from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
+from crawler.robot.states import rest_state
+from crawler.robot.testing import AnalyticTestLaw, PitchforkTestLaw
 
 LAW = AnalyticTestLaw()
 PITCHFORK = PitchforkTestLaw()

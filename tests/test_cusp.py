@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from fe_surrogate.continuation.critical import CriticalOptions, pitchfork_system
-from fe_surrogate.cusp import CuspOptions, run_cusp
-from fe_surrogate.landscape import LandscapeOptions, Tracer, first_critical_point, trace_fundamental
-from fe_surrogate.model import LatticeModel, ModelSpec
-from fe_surrogate.nudge import Nudge, NudgeFamily
+from fe_surrogate.studies.cusp import CuspOptions, run_cusp
+from fe_surrogate.studies.landscape import LandscapeOptions, Tracer, first_critical_point, trace_fundamental
+from fe_surrogate.fem.model import LatticeModel, ModelSpec
+from fe_surrogate.studies.nudge import Nudge, NudgeFamily
 
 HOLE_DIAMETER = 2 * 5.46  # mm
 

@@ -13,11 +13,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fe_surrogate.cusp import CuspOptions
-from fe_surrogate.design import DESIGN_FORMAT, Design, DesignOptions, load_design, run_design, save_design
-from fe_surrogate.mesh import lattice_mesh
-from fe_surrogate.model import ModelSpec
-from fe_surrogate.nudge import antisymmetric_fraction
+from fe_surrogate.studies.cusp import CuspOptions
+from fe_surrogate.studies.design import DESIGN_FORMAT, Design, DesignOptions, load_design, run_design, save_design
+from fe_surrogate.fem.mesh import lattice_mesh
+from fe_surrogate.fem.model import ModelSpec
+from fe_surrogate.studies.nudge import antisymmetric_fraction
 
 HOLE_DIAMETER = 2 * 5.46  # mm
 SMALL = ModelSpec.default(bc="bonded", order=3, level=1, arc_factor=2)

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from fe_surrogate.element import LagrangeLine, LagrangeQuad, gauss_legendre_line, gauss_legendre_square
+from fe_surrogate.fem.element import LagrangeLine, LagrangeQuad, gauss_legendre_line, gauss_legendre_square
 
 ORDERS = (1, 2, 3)
 RNG_SEED = 1234

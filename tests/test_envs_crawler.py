@@ -11,10 +11,10 @@ from gymnasium.utils.env_checker import check_env
 
 import envs
 import envs.laws
-from crawler.law_states import rest_state
-from crawler.gaits import control_table, switch_cycle
-from crawler.params import BellowParams, RobotParams
-from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
+from crawler.robot.states import rest_state
+from crawler.gaits.definitions import control_table, switch_cycle
+from crawler.robot.params import BellowParams, RobotParams
+from crawler.robot.testing import AnalyticTestLaw, PitchforkTestLaw
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
 from envs.modes import LatticeMode, ModeThresholds
 from envs.options import law_switching, law_unbuckled_slope
@@ -64,7 +64,7 @@ def test_registered_and_made_by_module_path():
 def test_default_robot_law_names_the_command_that_builds_it(tmp_path, monkeypatch):
     """Without the shipped robot law (an empty assets folder), the default env says how to build it."""
     import envs.laws
-    from fe_surrogate import force_law
+    from fe_surrogate.law import force_law
 
     monkeypatch.setattr(force_law, "ASSETS_DIR", tmp_path)
     monkeypatch.setattr(envs.laws, "_LOADED", {})
@@ -121,7 +121,7 @@ def test_reward_terms_sum_exactly_and_energies_match_the_ledger(env):
         drive += info["drive_energy"]
         pads += info["pad_energy"]
         forward += info["reward_forward"]
-    exact = env.scene.ledger(env.data)  # finalised independently of the env (crawler.scene)
+    exact = env.scene.ledger(env.data)  # finalised independently of the env (crawler.robot.scene)
     ledger = info["ledger"]
     assert ledger.steps == exact.steps == len(actions) * env.frame_skip
     np.testing.assert_array_equal(ledger.actuator_work_positive, exact.actuator_work_positive)

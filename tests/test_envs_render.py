@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crawler.params import LatticeParams
+from crawler.robot.params import LatticeParams
 from envs.sketch import ARC_SEGMENTS, lattice_segments
 
 LATTICE = LatticeParams()
@@ -49,7 +49,7 @@ def test_rgb_array_shows_the_deformed_lattice():
     script = textwrap.dedent(
         """
         import numpy as np
-        from crawler.testing import AnalyticTestLaw
+        from crawler.robot.testing import AnalyticTestLaw
         from envs.crawler_v0 import CrawlerEnv
         env = CrawlerEnv(law=AnalyticTestLaw(), render_mode="rgb_array", width=320, height=240)
         env.reset(seed=0)

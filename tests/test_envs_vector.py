@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import envs  # noqa: F401  (registers Crawler-v0)
-from crawler.testing import AnalyticTestLaw
+from crawler.robot.testing import AnalyticTestLaw
 from envs import lease
 from envs.crawler_v0 import CrawlerEnv
 

@@ -12,13 +12,13 @@ import pytest
 from scipy.optimize import brentq
 from scipy.sparse.linalg import spsolve
 
-from fe_surrogate.assembly import Assembler
-from fe_surrogate.constraints import ConstraintBuilder
-from fe_surrogate.geometry import LatticeGeometry
-from fe_surrogate.linalg import factorize
-from fe_surrogate.material import NeoHookean
-from fe_surrogate.mesh import MeshOptions, lattice_mesh, rectangle_mesh
-from fe_surrogate.newton import NewtonOptions, solve_or_raise
+from fe_surrogate.fem.assembly import Assembler
+from fe_surrogate.fem.constraints import ConstraintBuilder
+from fe_surrogate.fem.geometry import LatticeGeometry
+from fe_surrogate.numerics.linalg import factorize
+from fe_surrogate.fem.material import NeoHookean
+from fe_surrogate.fem.mesh import MeshOptions, lattice_mesh, rectangle_mesh
+from fe_surrogate.numerics.newton import NewtonOptions, solve_or_raise
 
 MAT = NeoHookean()
 F0 = np.array([[1.08, 0.21], [-0.13, 0.87]])  # an arbitrary affine deformation, det > 0

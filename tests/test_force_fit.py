@@ -6,9 +6,9 @@ import warnings
 import numpy as np
 import pytest
 
-from fe_surrogate.force_fit import (CVRecord, FitOptions, ForceSamples, cross_validate, fit, format_cv_table,
+from fe_surrogate.law.fit import (CVRecord, FitOptions, ForceSamples, cross_validate, fit, format_cv_table,
                                    k_fold_errors)
-from fe_surrogate.force_law import OutOfDomainWarning
+from fe_surrogate.law.force_law import OutOfDomainWarning
 
 # Synthetic "lattice-like" potential: stiff in eps and delta_bar, a double well
 # in gamma whose wells open beyond eps_c(delta_bar) = EPS_C + KAPPA delta_bar

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fe_surrogate import force_law
-from fe_surrogate.force_fit import fit
-from fe_surrogate.force_law import Domain, ForceLaw, ForceLawFormatError, OutOfDomainWarning
+from fe_surrogate.law import force_law
+from fe_surrogate.law.fit import fit
+from fe_surrogate.law.force_law import Domain, ForceLaw, ForceLawFormatError, OutOfDomainWarning
 from test_force_fit import HI, LO, box_options, make_samples, uniform_states
 
 REPO = Path(__file__).resolve().parent.parent
@@ -334,7 +334,7 @@ import importlib.abc, sys
 class Block(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path, target=None):
         if name.split('.')[0] in ('scipy', 'numba') or (
-                name.startswith('fe_surrogate.') and name != 'fe_surrogate.force_law'):
+                name.startswith('fe_surrogate.') and name not in ('fe_surrogate.law', 'fe_surrogate.law.force_law')):
             raise ImportError('blocked import of ' + name)
 sys.meta_path.insert(0, Block())
 """
@@ -351,7 +351,7 @@ def _run_blocked(code, tmp_path):
 def test_force_law_imports_and_evaluates_without_scipy(spline_law, tmp_path):
     path = spline_law.save(tmp_path / "law.json")
     result = _run_blocked(
-        "from fe_surrogate.force_law import ForceLaw\n"
+        "from fe_surrogate.law.force_law import ForceLaw\n"
         f"v = ForceLaw.load({str(path)!r}).evaluate(0.05, 0.1, 0.02)\n"
         "print(repr(v.w))\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'numba', 'fe_surrogate')))\n",
@@ -359,14 +359,14 @@ def test_force_law_imports_and_evaluates_without_scipy(spline_law, tmp_path):
     assert result.returncode == 0, result.stderr
     w, modules = result.stdout.strip().splitlines()
     assert float(w) == spline_law.evaluate(0.05, 0.1, 0.02).w
-    assert modules == "['fe_surrogate', 'fe_surrogate.force_law']"
+    assert modules == "['fe_surrogate', 'fe_surrogate.law', 'fe_surrogate.law.force_law']"
     blocked = _run_blocked("import scipy.sparse\n", tmp_path)  # the blocker does block
     assert blocked.returncode != 0 and "blocked import of scipy" in blocked.stderr
 
 
 @pytest.mark.parametrize("name", ["spline_law", "asym_law"])
 def test_numba_kernel_matches_evaluate(request, name):
-    from fe_surrogate.force_law_kernel import make_kernel
+    from fe_surrogate.law.kernel import make_kernel
     law = request.getfixturevalue(name)
     occupancy = np.ones((3, 4, 5), bool)
     occupancy[1, 2, 3] = occupancy[2, 0, 0] = False
@@ -388,6 +388,6 @@ def test_numba_kernel_matches_evaluate(request, name):
 
 
 def test_kernel_needs_the_spline_family(poly_law):
-    from fe_surrogate.force_law_kernel import make_kernel
+    from fe_surrogate.law.kernel import make_kernel
     with pytest.raises(ValueError, match="bspline3"):
         make_kernel(poly_law)

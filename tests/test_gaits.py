@@ -1,4 +1,4 @@
-"""Open-loop gaits (crawler.gaits) run on Crawler-v0 (crawler.gait_run), with analytic TEST laws."""
+"""Open-loop gaits (crawler.gaits.definitions) run on Crawler-v0 (crawler.gaits.run), with analytic TEST laws."""
 
 import dataclasses
 import json
@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from crawler.gait_run import POINT_KEYS, GaitResult, evaluate_point, robot_mass, run_gait
-from crawler.gaits import ACTION_NAMES, GlobalGait, LocalGait, gait_from_json, load_gait
-from crawler.params import STANDARD_GRAVITY, LatticeParams, RobotParams
-from crawler.testing import AnalyticTestLaw, PitchforkTestLaw
+from crawler.gaits.run import POINT_KEYS, GaitResult, evaluate_point, robot_mass, run_gait
+from crawler.gaits.definitions import ACTION_NAMES, GlobalGait, LocalGait, gait_from_json, load_gait
+from crawler.robot.params import STANDARD_GRAVITY, LatticeParams, RobotParams
+from crawler.robot.testing import AnalyticTestLaw, PitchforkTestLaw
 from envs.crawler_v0 import CrawlerEnv
 
 LAW = AnalyticTestLaw()

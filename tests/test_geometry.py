@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fe_surrogate.geometry import LatticeGeometry
+from fe_surrogate.fem.geometry import LatticeGeometry
 
 
 def test_baseline_dimensions_match_the_reference_lattice():

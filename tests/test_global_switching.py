@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from fe_surrogate.global_switching import FILENAME, GlobalSwitchingOptions, global_switching
-from fe_surrogate.landscape import (LandscapeOptions, Tracer, first_critical_point, samples_at, trace_fundamental,
+from fe_surrogate.studies.global_switching import FILENAME, GlobalSwitchingOptions, global_switching
+from fe_surrogate.studies.landscape import (LandscapeOptions, Tracer, first_critical_point, samples_at, trace_fundamental,
                                     trace_sheared)
-from fe_surrogate.model import LatticeModel, ModelSpec
+from fe_surrogate.fem.model import LatticeModel, ModelSpec
 
 SMALL = dict(order=3, level=1, arc_factor=2)
 EPS_LOW, EPS_HIGH = 0.03, 0.0845

@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from fe_surrogate.landscape import (LandscapeOptions, Tracer, first_critical_point, run_landscape,
+from fe_surrogate.studies.landscape import (LandscapeOptions, Tracer, first_critical_point, run_landscape,
                                     trace_fundamental, work_energy_mismatch)
-from fe_surrogate.lattice_problem import LatticeState
+from fe_surrogate.fem.lattice_problem import LatticeState
 from fe_surrogate.cli import main
-from fe_surrogate.model import LatticeModel, ModelSpec
+from fe_surrogate.fem.model import LatticeModel, ModelSpec
 
 COARSE = ModelSpec.default(order=2, level=1, arc_factor=2)
 
@@ -202,7 +202,7 @@ def test_bonded_landscape_has_the_same_structure(tmp_path):
 def test_deflation_finds_symmetric_states_off_the_fundamental_path():
     """Deflated Newton from the fundamental state finds other symmetric equilibria
     at fixed compression: each a converged, mirror-symmetric, distinct solution."""
-    from fe_surrogate.landscape import deflated_symmetric_states
+    from fe_surrogate.studies.landscape import deflated_symmetric_states
 
     model = LatticeModel(COARSE)
     opts = LandscapeOptions()

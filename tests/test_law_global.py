@@ -1,4 +1,4 @@
-"""The baseline law's validation by global switching (`fe_surrogate.law_global`): against an analytic
+"""The baseline law's validation by global switching (`fe_surrogate.law.validation_global`): against an analytic
 pitchfork potential whose B1, sheared branch and work are known in closed form, a wrong reference
 that must fail, clear errors for foreign records, and the report's record and files."""
 from __future__ import annotations
@@ -10,11 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from fe_surrogate.force_fit import FitOptions, ForceSamples, fit
-from fe_surrogate.force_law import ForceLaw
-from fe_surrogate.global_switching import FORMAT
-from fe_surrogate.law_global import compare_global, load_global_reference
-from fe_surrogate.law_report import GOALS, REPORT_KEYS, ReportOptions, run_report
+from fe_surrogate.law.fit import FitOptions, ForceSamples, fit
+from fe_surrogate.law.force_law import ForceLaw
+from fe_surrogate.studies.global_switching import FORMAT
+from fe_surrogate.law.validation_global import compare_global, load_global_reference
+from fe_surrogate.law.report import GOALS, REPORT_KEYS, ReportOptions, run_report
 
 # w = K_A eps^2/2 + A (E_C - eps) gamma^2/2 + B gamma^4/4 + K_D (dbar + C_A eps)^2/2, even in gamma:
 # rest states dbar = -C_A eps; gamma = 0 up to B1 at eps = E_C, then gamma^2 = A (eps - E_C)/B.

@@ -7,11 +7,11 @@ import warnings
 
 import pytest
 
-from fe_surrogate.force_fit import CVRecord, parse_size, size_label
-from fe_surrogate.force_law import FORMAT_VERSION, ForceLaw, OutOfDomainWarning
-from fe_surrogate.law_pipeline import PipelineOptions, choose, design_by_name, goal_ratio, run_fit
-from fe_surrogate.law_sampling import SamplingOptions
-from fe_surrogate.model import ModelSpec
+from fe_surrogate.law.fit import CVRecord, parse_size, size_label
+from fe_surrogate.law.force_law import FORMAT_VERSION, ForceLaw, OutOfDomainWarning
+from fe_surrogate.law.pipeline import PipelineOptions, choose, design_by_name, goal_ratio, run_fit
+from fe_surrogate.law.sampling import SamplingOptions
+from fe_surrogate.fem.model import ModelSpec
 
 SPEC = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
 
@@ -123,9 +123,9 @@ def test_an_fe_reference_of_another_design_or_mesh_is_not_used(tmp_path):
     """The choice compares candidates with a shipped FE switching reference only if it is of this design on this mesh."""
     from dataclasses import asdict
 
-    from fe_surrogate.design import baseline_design
-    from fe_surrogate.jsonio import json_default
-    from fe_surrogate.law_report import load_fe_reference
+    from fe_surrogate.studies.design import baseline_design
+    from fe_surrogate.numerics.jsonio import json_default
+    from fe_surrogate.law.report import load_fe_reference
 
     design, logs = baseline_design(SPEC), []
     key = json.loads(json.dumps({"design": design.describe(), "spec": asdict(SPEC)}, default=json_default))

@@ -9,15 +9,15 @@ import warnings
 import numpy as np
 import pytest
 
-from fe_surrogate.force_fit import FitOptions, ForceSamples, fit
-from fe_surrogate.force_law import ForceLaw, OutOfDomainWarning
-from fe_surrogate.law_pipeline import PipelineOptions, run_fit
-from fe_surrogate.law_report import (GOALS, REPORT_KEYS, ReportOptions, compare, law_eps_curve, law_state,
+from fe_surrogate.law.fit import FitOptions, ForceSamples, fit
+from fe_surrogate.law.force_law import ForceLaw, OutOfDomainWarning
+from fe_surrogate.law.pipeline import PipelineOptions, run_fit
+from fe_surrogate.law.report import (GOALS, REPORT_KEYS, ReportOptions, compare, law_eps_curve, law_state,
                                      law_switching, positive_work, run_report)
-from fe_surrogate.law_sampling import SamplingOptions
-from fe_surrogate.model import ModelSpec
+from fe_surrogate.law.sampling import SamplingOptions
+from fe_surrogate.fem.model import ModelSpec
 
-# The analytic potential of crawler.testing (written out here: the FE tests do not import the
+# The analytic potential of crawler.robot.testing (written out here: the FE tests do not import the
 # robot layer): w = k_a eps^2/2 + k_g gamma^2 (gamma - g1 eps)^2 + k_d (dbar + c_a eps - m gamma)^2/2.
 # At fixed eps: rest states S = (0, -c_a eps) and E = (g1 eps, -c_a eps + m g1 eps); with gamma
 # free a hole force f = dw/ddbar snaps S -> E at f = sqrt(3)/9 k_g (g1 eps)^3 / m and back at -f.
@@ -162,7 +162,7 @@ def test_a_scaled_law_fails_the_force_and_work_comparison(coarse_report):
 
 
 def test_a_report_of_one_design_keeps_the_earlier_records_of_the_others(tmp_path):
-    from fe_surrogate.law_report import _other_designs
+    from fe_surrogate.law.report import _other_designs
 
     path = tmp_path / "fit_report.json"
     assert _other_designs(path, ["robot"], log=lambda s: None) == {}
@@ -175,9 +175,9 @@ def test_a_report_of_one_design_keeps_the_earlier_records_of_the_others(tmp_path
 
 
 def test_the_fe_reference_is_reused_only_for_the_same_comparison(tmp_path, monkeypatch):
-    import fe_surrogate.law_report as lr
-    from fe_surrogate.design import baseline_design
-    from fe_surrogate.model import ModelSpec
+    import fe_surrogate.law.report as lr
+    from fe_surrogate.studies.design import baseline_design
+    from fe_surrogate.fem.model import ModelSpec
 
     spec = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
     design, calls = baseline_design(spec), []
@@ -198,7 +198,7 @@ def test_the_fe_reference_is_reused_only_for_the_same_comparison(tmp_path, monke
 
 
 def test_a_failing_fe_reference_is_reported_and_loses_no_other_design(tmp_path, monkeypatch):
-    import fe_surrogate.law_report as lr
+    import fe_surrogate.law.report as lr
 
     def failing(*args, **kwargs):
         raise RuntimeError("no limit point in delta on the return from ES1 (NDLP2)")

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from fe_surrogate.design import baseline_design
-from fe_surrogate.law_sampling import (SamplingOptions, _compression_continuity, branch_checks, loading_path,
+from fe_surrogate.studies.design import baseline_design
+from fe_surrogate.law.sampling import (SamplingOptions, _compression_continuity, branch_checks, loading_path,
                                       refine_index, sample)
-from fe_surrogate.model import ModelSpec
+from fe_surrogate.fem.model import ModelSpec
 
 SPEC = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
 OPTIONS = SamplingOptions(eps_max=0.08, n_eps=3, delta_bar_range=(-0.3, 0.1), n_delta=3, gamma_max=0.2,
@@ -136,7 +136,7 @@ def test_bad_options_are_refused(kw, match):
 
 
 def test_the_robot_design_gets_its_refinement_lines():
-    from fe_surrogate.law_pipeline import DESIGN_SAMPLING, PipelineOptions
+    from fe_surrogate.law.pipeline import DESIGN_SAMPLING, PipelineOptions
 
     robot, baseline = PipelineOptions.for_design("robot"), PipelineOptions.for_design("baseline")
     assert robot.sampling.refine_gamma == DESIGN_SAMPLING["robot"]["refine_gamma"] and baseline.sampling.refine_gamma == ()
@@ -160,7 +160,7 @@ def test_bad_design_and_bc_are_refused(tmp_path):
 
 def test_a_failing_line_loses_no_finished_line_and_a_rerun_completes(tmp_path, monkeypatch):
     """One delta line fails: the others are saved, the stage says which failed, a rerun redoes only it."""
-    import fe_surrogate.law_sampling as ls
+    import fe_surrogate.law.sampling as ls
 
     options = replace(OPTIONS, n_eps=2, workers=1)
     real = ls._run_task

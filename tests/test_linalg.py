@@ -5,8 +5,8 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-import fe_surrogate.linalg as linalg
-from fe_surrogate.linalg import SingularMatrixError, factorize, is_symmetric, lowest_eigenpairs
+import fe_surrogate.numerics.linalg as linalg
+from fe_surrogate.numerics.linalg import SingularMatrixError, factorize, is_symmetric, lowest_eigenpairs
 
 
 def random_symmetric_indefinite(n, seed, density=0.02, shift=0.0):

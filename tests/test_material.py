@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from fe_surrogate.material import InvertedElementError, NeoHookean
-from fe_surrogate.newton import EvaluationError
+from fe_surrogate.fem.material import InvertedElementError, NeoHookean
+from fe_surrogate.numerics.newton import EvaluationError
 
 MAT = NeoHookean()
 

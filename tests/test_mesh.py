@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from fe_surrogate.element import LagrangeLine, LagrangeQuad, gauss_legendre_line
-from fe_surrogate.geometry import LatticeGeometry
-from fe_surrogate.mesh import Mesh, MeshOptions, lattice_mesh, rectangle_mesh
+from fe_surrogate.fem.element import LagrangeLine, LagrangeQuad, gauss_legendre_line
+from fe_surrogate.fem.geometry import LatticeGeometry
+from fe_surrogate.fem.mesh import Mesh, MeshOptions, lattice_mesh, rectangle_mesh
 
 GEOMETRY = LatticeGeometry()
 # Isoparametric convergence rates of the boundary (area and perimeter): chords

@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from fe_surrogate.linalg import factorize
-from fe_surrogate.newton import EvaluationError, NewtonError, NewtonOptions, chord, newton, solve_or_raise
+from fe_surrogate.numerics.linalg import factorize
+from fe_surrogate.numerics.newton import EvaluationError, NewtonError, NewtonOptions, chord, newton, solve_or_raise
 
 
 def rosen_like(x):

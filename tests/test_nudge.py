@@ -8,13 +8,13 @@ import json
 import numpy as np
 import pytest
 
-from fe_surrogate.assembly import Assembler
-from fe_surrogate.bcs import point_opening
+from fe_surrogate.fem.assembly import Assembler
+from fe_surrogate.fem.bcs import point_opening
 from fe_surrogate.continuation import continuation
-from fe_surrogate.landscape import LandscapeOptions, Tracer, first_critical_point, trace_fundamental
-from fe_surrogate.lattice_problem import LatticeState
-from fe_surrogate.model import LatticeModel, ModelSpec
-from fe_surrogate.nudge import Nudge, NudgeFamily, antisymmetric_fraction, field_from_states, nudged_mesh
+from fe_surrogate.studies.landscape import LandscapeOptions, Tracer, first_critical_point, trace_fundamental
+from fe_surrogate.fem.lattice_problem import LatticeState
+from fe_surrogate.fem.model import LatticeModel, ModelSpec
+from fe_surrogate.studies.nudge import Nudge, NudgeFamily, antisymmetric_fraction, field_from_states, nudged_mesh
 
 
 @pytest.fixture(scope="module")

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from crawler.params import LatticeParams
-from crawler.report import ReportOptions, build_report
-from crawler.report_fe import (ASSETS, GLOBAL_COMPRESSION_HIGH, GLOBAL_COMPRESSION_LOW, GLOBAL_SWITCHING, ROBOT_SWITCHING,
+from crawler.robot.params import LatticeParams
+from crawler.report.build import ReportOptions, build_report
+from crawler.report.fe import (ASSETS, GLOBAL_COMPRESSION_HIGH, GLOBAL_COMPRESSION_LOW, GLOBAL_SWITCHING, ROBOT_SWITCHING,
                                MissingAsset, Provenance, fe_reference, force_controlled_work_bar,
                                global_switching_section, nudging_section, robot_switch_work, switch_work)
-from crawler.report_section import missing_section, rel_err
-from crawler.testing import AnalyticTestLaw
+from crawler.report.section import missing_section, rel_err
+from crawler.robot.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
 SMALL = ReportOptions(n_cycles=1, sweep_compressions=(0.05, 0.06), sweep_force_factors=(1.5,), sweep_cycles=1,
@@ -146,8 +146,8 @@ def test_law_stride_is_reported_beside_the_fe_stride(built):
 
 def test_law_energy_is_the_laws_quasi_static_cycle_at_the_gaits_own_drive(built):
     """energy_law_qs_per_cycle_J: local, the TEST law's force-controlled cycle at the gait's 6 N push and pull
-    (crawler.law_states.force_controlled_cycle); global, the baseline law's loading work w_high - w_low."""
-    from crawler.law_states import force_controlled_cycle, global_switching
+    (crawler.robot.states.force_controlled_cycle); global, the baseline law's loading work w_high - w_low."""
+    from crawler.robot.states import force_controlled_cycle, global_switching
     from envs.laws import resolve_law
 
     _, report = built
@@ -218,11 +218,11 @@ def test_switch_work_without_a_snap_is_the_energy_change_and_with_one_dissipates
 
 
 def test_importing_the_report_does_not_import_the_fe_stack():
-    code = ("import sys, crawler.report, crawler.report_figures; "
+    code = ("import sys, crawler.report.build, crawler.report.figures; "
             "print(sorted(m for m in sys.modules if m.startswith('fe_surrogate')))")
     found = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                            cwd=Path(__file__).resolve().parents[1]).stdout
-    assert set(eval(found)) <= {"fe_surrogate", "fe_surrogate.force_law"}
+    assert set(eval(found)) <= {"fe_surrogate", "fe_surrogate.law", "fe_surrogate.law.force_law"}
 
 
 @pytest.mark.slow
@@ -238,7 +238,7 @@ def test_cli_report_with_the_test_law(tmp_path):
 def test_bar_figures_leave_out_non_finite_values(tmp_path):
     """A gait that does not advance has an infinite cost of transport, a missing FE value is NaN: neither
     draws a bar (an infinite height made matplotlib warn, and the report's gait sections fail)."""
-    from crawler.report_figures import grouped_bars
+    from crawler.report.figures import grouped_bars
 
     panels = [("cost of transport", {"local": {"simulated": 2.0, "FE": math.nan}, "global": {"simulated": math.inf}})]
     assert grouped_bars(tmp_path / "bars.png", panels, "bars").stat().st_size > 1000

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fe_surrogate.continuation import ContinuationOptions, SingularStartError, continuation, switch_branch
-from fe_surrogate.newton import EvaluationError, NewtonOptions, newton
+from fe_surrogate.numerics.newton import EvaluationError, NewtonOptions, newton
 from test_continuation_bifurcation import BP_LAM, Pitchforks
 
 

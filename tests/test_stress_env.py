@@ -1,5 +1,5 @@
 """Stress tests of Crawler-v0 and its scene (issue 7), all with the analytic TEST law
-(crawler.testing.AnalyticTestLaw; the fitted robot law does not exist yet).
+(crawler.robot.testing.AnalyticTestLaw; the fitted robot law does not exist yet).
 
 * seeded fuzzing with random and adversarial action sequences (1e5 env steps by
   default, at frame_skip 1 to keep it cheap; 1e6 at the default frame_skip under
@@ -24,9 +24,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from crawler.params import LatticeParams, RobotParams, SceneParams
-from crawler.scene import CrawlerScene
-from crawler.testing import AnalyticTestLaw
+from crawler.robot.params import LatticeParams, RobotParams, SceneParams
+from crawler.robot.scene import CrawlerScene
+from crawler.robot.testing import AnalyticTestLaw
 from envs import lease
 from envs.crawler_v0 import CrawlerEnv
 
@@ -408,9 +408,9 @@ def test_energy_oscillation_is_first_order_in_the_time_step(energy_traces):
 
 @pytest.mark.timeout(120)
 def test_default_time_step_sits_well_inside_the_euler_stability_limit():
-    """Bisection (crawler.stability) on the default scene: Euler is stable to > 2x the default 1 ms,
+    """Bisection (crawler.experiments.stability) on the default scene: Euler is stable to > 2x the default 1 ms,
     and the bracket is tight (the run just above it reports why it failed)."""
-    from crawler.stability import StabilityOptions, largest_stable_timestep
+    from crawler.experiments.stability import StabilityOptions, largest_stable_timestep
 
     with lease.suspended():
         scene = CrawlerScene(SceneParams(), LAW.lattice_law())

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from fe_surrogate.continuation import ContinuationOptions, continuation, switch_branch
-from fe_surrogate.geometry import LatticeGeometry
-from fe_surrogate.lattice_problem import LatticeState
-from fe_surrogate.model import LatticeModel, ModelSpec
-from fe_surrogate.newton import NewtonOptions
+from fe_surrogate.fem.geometry import LatticeGeometry
+from fe_surrogate.fem.lattice_problem import LatticeState
+from fe_surrogate.fem.model import LatticeModel, ModelSpec
+from fe_surrogate.numerics.newton import NewtonOptions
 
 COARSE = ModelSpec.default(order=2, level=1, arc_factor=2)
 

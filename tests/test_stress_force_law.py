@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fe_surrogate.force_law import (
+from fe_surrogate.law.force_law import (
     SATURATION_FRACTION,
     BSpline3Basis,
     Domain,
@@ -21,7 +21,7 @@ from fe_surrogate.force_law import (
     ForceLawFormatError,
     OutOfDomainWarning,
 )
-from fe_surrogate.force_law_kernel import make_kernel
+from fe_surrogate.law.kernel import make_kernel
 
 LO, HI = (0.0, -0.3, -0.5), (0.1, 0.3, 0.5)
 STIFFNESS = (1.0, 2.0, 3.0)
@@ -204,7 +204,7 @@ def test_a_directory_is_not_a_law(tmp_path):
 
 
 def test_the_robot_layer_surfaces_the_same_errors(law, tmp_path):
-    """crawler.law.LatticeLaw.load and the env's law= keyword pass format errors through unchanged."""
+    """crawler.robot.law.LatticeLaw.load and the env's law= keyword pass format errors through unchanged."""
     from envs.laws import resolve_law
 
     path = tmp_path / "half.json"

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from crawler.cli import main
-from crawler.sweep import ResultsTable, best_rows, evaluate_one, run_sweep, summary
-from crawler.sweep_spec import RandomDesign, SweepSpec, parse_assignment, point_id, spec_from_args
+from crawler.experiments.sweep import ResultsTable, best_rows, evaluate_one, run_sweep, summary
+from crawler.experiments.sweep_spec import RandomDesign, SweepSpec, parse_assignment, point_id, spec_from_args
 
 KILL_X = 0.5  # a point with this x kills its worker process
 RAISE_X = 0.75  # a point with this x raises
@@ -237,8 +237,8 @@ def test_a_second_sweep_on_a_locked_table_is_refused(tmp_path):
     ({"allowed_failures": -1}, "allowed_failures"),
     ({"no_worker_timeout": 0}, "no_worker_timeout"),
     ({"evaluate": "tests.nowhere:f"}, "cannot import module"),
-    ({"evaluate": "crawler.sweep:nothing"}, "has no function"),
-    ({"evaluate": "crawler.sweep.evaluate_one"}, "module:function"),
+    ({"evaluate": "crawler.experiments.sweep:nothing"}, "has no function"),
+    ({"evaluate": "crawler.experiments.sweep.evaluate_one"}, "module:function"),
 ])
 def test_bad_run_arguments_are_rejected(tmp_path, kwargs, message):
     with pytest.raises(ValueError, match=message):

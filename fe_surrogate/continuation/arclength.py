@@ -37,8 +37,8 @@ from fe_surrogate.continuation.detection import locate
 from fe_surrogate.continuation.options import ContinuationOptions
 from fe_surrogate.continuation.problem import ResolvedProblem, resolve
 from fe_surrogate.continuation.results import Branch, SpecialPoint
-from fe_surrogate.linalg import SingularMatrixError, factorize
-from fe_surrogate.newton import EvaluationError
+from fe_surrogate.numerics.linalg import SingularMatrixError, factorize
+from fe_surrogate.numerics.newton import EvaluationError
 
 __all__ = ["SingularStartError", "continuation", "leave_along", "start_point", "trace"]
 

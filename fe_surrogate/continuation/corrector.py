@@ -6,7 +6,7 @@ z = (x, lam) (the pseudo-arclength hyperplane ``<z - z_P, t_P> = ds``, or
 ``lam = value`` to land on a target), with the bordered matrix
 ``[[J, R_lam], [g]]``.
 
-Two correctors share one convergence test (`fe_surrogate.newton`):
+Two correctors share one convergence test (`fe_surrogate.numerics.newton`):
 
 * chord (given a `Chord`): modified Newton with the factorization of J and
   R_lam at a nearby converged point, bordered with the new row g by block
@@ -37,8 +37,8 @@ import numpy as np
 from fe_surrogate.continuation.options import ContinuationOptions
 from fe_surrogate.continuation.problem import (BorderedFactorization, ResolvedProblem, bordered_matrix,
                                                bordered_solver)
-from fe_surrogate.linalg import Factorization, SingularMatrixError, factorize
-from fe_surrogate.newton import EvaluationError, NewtonOptions, chord, newton
+from fe_surrogate.numerics.linalg import Factorization, SingularMatrixError, factorize
+from fe_surrogate.numerics.newton import EvaluationError, NewtonOptions, chord, newton
 
 __all__ = ["Chord", "Point", "correct"]
 
@@ -87,7 +87,7 @@ class Chord:
 
     max_iter: chord iterations before handing over to full Newton;
     contraction: hand over when an iteration reduces |R| by less than this factor;
-    broyden: secant updates of the chord matrix (`fe_surrogate.newton.chord`);
+    broyden: secant updates of the chord matrix (`fe_surrogate.numerics.newton.chord`);
     refactorizations: times the matrix may be refactorized at the best iterate.
     """
 

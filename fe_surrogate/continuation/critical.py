@@ -59,7 +59,7 @@ import scipy.sparse as sp
 from fe_surrogate.continuation.arclength import continuation
 from fe_surrogate.continuation.options import ContinuationOptions
 from fe_surrogate.continuation.results import Branch, SpecialPoint
-from fe_surrogate.linalg import is_symmetric
+from fe_surrogate.numerics.linalg import is_symmetric
 
 __all__ = ["CriticalOptions", "CriticalPointSystem", "FixedParameter", "critical_locus", "fold_system",
            "mirror_bases", "pitchfork_system"]

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from fe_surrogate.continuation.problem import resolve
-from fe_surrogate.newton import NewtonOptions, NewtonResult, newton
+from fe_surrogate.numerics.newton import NewtonOptions, NewtonResult, newton
 
 __all__ = ["deflated_newton", "deflation_factor", "find_solutions"]
 

@@ -38,7 +38,7 @@ from fe_surrogate.continuation.corrector import Chord, Point, correct
 from fe_surrogate.continuation.options import ContinuationOptions
 from fe_surrogate.continuation.problem import ResolvedProblem
 from fe_surrogate.continuation.results import SpecialPoint
-from fe_surrogate.linalg import lowest_eigenpairs
+from fe_surrogate.numerics.linalg import lowest_eigenpairs
 
 __all__ = ["locate"]
 

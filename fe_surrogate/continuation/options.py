@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from fe_surrogate.newton import NewtonOptions
+from fe_surrogate.numerics.newton import NewtonOptions
 
 __all__ = ["ContinuationOptions", "PINPOINT_POLICIES"]
 
@@ -61,7 +61,7 @@ class ContinuationOptions:
     chord_contraction: full Newton takes over when a chord iteration reduces
         the residual norm by less than this factor (in (0, 1)).
     chord_broyden: Broyden (secant) updates of the chord matrix during the
-        chord iterations (see `fe_surrogate.newton.chord`).
+        chord iterations (see `fe_surrogate.numerics.newton.chord`).
     chord_refactorizations: where the chord iteration contracts too slowly,
         refactorize at its best iterate and restart it, at most this many
         times, before full Newton takes over.

@@ -19,7 +19,7 @@ The metric is diagonal (weights) rather than a general inner product because
 the bordered arclength equation needs the Riesz representer W t of the
 tangent as a matrix row; per-DOF weights cover the FE need (scaling
 displacements against multipliers). ``linearize`` may raise
-`fe_surrogate.newton.EvaluationError` where R is undefined.
+`fe_surrogate.numerics.newton.EvaluationError` where R is undefined.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import scipy.sparse as sp
 
-from fe_surrogate.linalg import Factorization, SingularMatrixError, factorize, is_symmetric
-from fe_surrogate.newton import dot
+from fe_surrogate.numerics.linalg import Factorization, SingularMatrixError, factorize, is_symmetric
+from fe_surrogate.numerics.newton import dot
 
 __all__ = ["ContinuationProblem", "ResolvedProblem", "resolve"]
 

@@ -1,0 +1,471 @@
+"""Running an open-loop gait (crawler.gaits.definitions) on `Crawler-v0`, and its per-cycle metrics.
+
+    result = run_gait(LocalGait(), n_cycles=5, env={"law": AnalyticTestLaw()})
+    result.summary()["stride_m"]            # mean over the cycles after the warm-up
+
+`run_gait` resets a CrawlerEnv (envs.crawler_v0), steps it through
+`warmup_cycles + n_cycles` gait cycles and records, per env step, the time
+series of `SERIES` and the lattice mode, and per cycle (boundaries every
+`steps_per_cycle` env steps, where the commands are the gait's rest action):
+
+* stride (m): displacement of the fixtures' midpoint x_c = (x_top + x_bottom)/2
+  over the cycle, signed along the gait's direction of travel (> 0: it advanced);
+* speed = stride / period (m/s);
+* actuation energy by actuator (`ACTION_NAMES`: drive = central bellow or
+  compression servo, pad_top, pad_bottom), positive work (what a pump supplies)
+  and net work (J), as differences of the env's energy ledger (info["ledger"]) at
+  the cycle boundaries;
+* cost of transport = positive actuation work of all actuators /
+  (m_total g stride) with m_total = `robot_mass` (dimensionless);
+* whether every intended mode switch happened: the lattice mode
+  (info["lattice_mode"]) at the end of each stroke's drive phases is the
+  stroke's `mode_after` (local: sheared then symmetric; global: sheared then unbuckled);
+* slip of the held fixture (m) per stroke: the largest |x - x(stroke start)| of
+  the fixture whose pad holds it, from the release of the other pad to its press;
+* whether the force law was evaluated outside its validity domain.
+
+An instability (info["instability"]) ends the run: the result keeps the cycles
+completed before it and names the reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from crawler.gaits.definitions import ACTION_NAMES, Gait, GlobalGait, LocalGait, gait_from_dict
+from crawler.robot.params import GAITS, STANDARD_GRAVITY, LatticeParams, RobotParams
+from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
+from envs.laws import resolve_law
+from envs.options import is_fitted_law
+
+SERIES = ("t", "x_top", "x_bottom", "gamma", "delta_bar", "eps")  # t (s), x (m), reduced coordinates (1)
+_OBS = {name: OBSERVATION_NAMES.index(name) for name in SERIES[1:]}
+
+
+def robot_mass(robot: RobotParams, gait: str) -> float:
+    """m_total of the cost of transport (kg) of the `gait` ("local" or "global") robot: everything that crawls.
+
+    Counted: the two fixtures, their carriages and pads, and the lattice,
+    2 (fixture_mass + carriage_mass + pad.mass) + lattice.mass; for the global
+    gait also the compression servo's slide (compression_drive.rail_mass), which
+    rides the top carriage with the top fixture. Not counted: the delta
+    coordinate's modal mass (a share of the lattice mass, already counted).
+    """
+    if gait not in GAITS:
+        raise ValueError(f"gait must be one of {GAITS}, got {gait!r}")
+    servo = robot.compression_drive.rail_mass if gait == "global" else 0.0
+    return 2.0 * (robot.fixture_mass + robot.carriage_mass + robot.pad.mass) + robot.lattice.mass + servo
+
+
+#: LocalGait timing (s) of fitted laws: the fitted robot law's sheared state is only shallowly
+#: stable (return switching force ~ -0.08 N against +1.1 N forward), so a bellow released before
+#: the snap has settled lets the overshoot carry the lattice back (LocalGait's 0.5 s ramp / 1 s
+#: hold, tuned to the TEST law, does so with force_law_robot_v2). These are the settling times of
+#: crawler.gaits.definitions.switch_cycle, the accuracy study's cycle.
+FITTED_LAW_TIMING = {"bellow_ramp": 1.0, "bellow_hold": 4.0, "pad_time": 0.5}
+_LAW_DERIVED = ("push_force", "pull_force", "shear_sign")  # LocalGait.for_law's fields
+
+
+def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields) -> LocalGait:
+    """The local gait a force law runs by default: bellow forces and timing matched to the law.
+
+    A fitted law (`envs.options.is_fitted_law`: a shipped name, a force-law file or a
+    LatticeLaw): `FITTED_LAW_TIMING` and `LocalGait.for_law(law, lattice)`, i.e. push and pull
+    1.5 and 2 times the law's forward and return switching forces at lattice.compression (N)
+    and the law's shear sign; any of these given in `fields` wins (given all of push_force,
+    pull_force and shear_sign, the law's switching cycle is not computed). A TEST fixture
+    (crawler.robot.testing, e.g. AnalyticTestLaw()): `LocalGait(**fields)`, whose 6 N defaults and
+    timing are tuned to the analytic TEST law.
+
+    Raises:
+        ValueError: a fitted law with no switching cycle at lattice.compression when it is
+            needed (the message of `crawler.robot.states.local_switching`), or invalid `fields`.
+    """
+    if not is_fitted_law(law):
+        return LocalGait(**fields)
+    fields = {**FITTED_LAW_TIMING, **fields}
+    given = {name: fields.pop(name) for name in _LAW_DERIVED if name in fields}
+    if len(given) == len(_LAW_DERIVED):
+        return LocalGait(**fields, **given)
+    return dataclasses.replace(LocalGait.for_law(resolve_law(law), lattice, **fields), **given)
+
+
+def _mean_std(values: np.ndarray) -> tuple[float, float]:
+    """(mean, population std) of a 1-d array; (nan, nan) when it is empty (no measured cycle)."""
+    if values.size == 0:
+        return math.nan, math.nan
+    return float(np.mean(values)), float(np.std(values))
+
+
+@dataclass(frozen=True, eq=False)
+class GaitResult:
+    """A gait run: time series and per-cycle metrics (SI units; see the module docstring).
+
+    Per-cycle arrays have one entry per completed cycle, warm-up cycles first.
+
+    Attributes:
+        gait: the gait that ran.
+        dt: env step (s).
+        steps_per_cycle: env steps per cycle.
+        warmup_cycles: leading cycles left out of `summary`.
+        robot_mass: m_total of the cost of transport (kg), `robot_mass`.
+        series: SERIES name -> (n_steps + 1,) array, row 0 at reset, row k after k
+            env steps; "mode": the lattice mode (str) at each row.
+        stride: (n,) m, along the direction of travel.
+        energy_positive, energy_net: (n, 3) J, columns `ACTION_NAMES`.
+        switched: (n,) whether both intended mode switches happened.
+        slip: (n, 2) m, slip of the held fixture in stroke 1 and stroke 2.
+        law_outside_domain: (n,) the law was evaluated outside its domain in the cycle.
+        instability: "" or why the run stopped early.
+        wall_time: wall-clock time of the stepping (s).
+    """
+
+    gait: Gait
+    dt: float
+    steps_per_cycle: int
+    warmup_cycles: int
+    robot_mass: float
+    series: dict[str, np.ndarray]
+    stride: np.ndarray
+    energy_positive: np.ndarray
+    energy_net: np.ndarray
+    switched: np.ndarray
+    slip: np.ndarray
+    law_outside_domain: np.ndarray
+    instability: str
+    wall_time: float
+
+    @property
+    def period(self) -> float:
+        """Simulated duration of one cycle (s)."""
+        return self.steps_per_cycle * self.dt
+
+    @property
+    def n_cycles(self) -> int:
+        """Completed cycles, warm-up included."""
+        return len(self.stride)
+
+    @property
+    def speed(self) -> np.ndarray:
+        """(n,) mean speed of each cycle along the direction of travel (m/s)."""
+        return self.stride / self.period
+
+    @property
+    def cost_of_transport(self) -> np.ndarray:
+        """(n,) positive actuation work / (m_total g stride) per cycle; inf where stride <= 0."""
+        work = self.energy_positive.sum(axis=1)
+        advanced = self.stride > 0.0
+        return np.where(advanced, work / (self.robot_mass * STANDARD_GRAVITY * np.where(advanced, self.stride, 1.0)), math.inf)
+
+    @property
+    def wall_ms_per_cycle(self) -> float:
+        """Wall-clock time per simulated cycle (ms); nan if no cycle completed."""
+        return 1e3 * self.wall_time / self.n_cycles if self.n_cycles else math.nan
+
+    def summary(self) -> dict[str, float | int | bool]:
+        """Flat dict over the cycles after the warm-up: means and population spreads (`_std`).
+
+        Keys: cycles_measured (completed cycles after the warm-up; not "n_cycles", the sweep
+        point key), period_s, stride_m(_std), speed_m_s(_std),
+        energy_positive_J(_std) and energy_net_J (all actuators), energy_positive_J_<a>
+        and energy_net_J_<a> for a in ACTION_NAMES, cost_of_transport (mean positive
+        work / (m_total g mean stride); inf if the mean stride <= 0), switches_ok (every
+        measured cycle switched), switch_fraction, slip_max_m, slip_mean_m,
+        law_outside_domain (in any cycle, warm-up included), unstable, robot_mass_kg,
+        wall_ms_per_cycle. Means are nan when no measured cycle completed
+        (cycles_measured == 0, which `unstable` explains).
+        """
+        k = self.warmup_cycles
+        stride, speed = self.stride[k:], self.speed[k:]
+        positive, net = self.energy_positive[k:], self.energy_net[k:]
+        out: dict[str, float | int | bool] = {"cycles_measured": len(stride), "period_s": self.period}
+        out["stride_m"], out["stride_m_std"] = _mean_std(stride)
+        out["speed_m_s"], out["speed_m_s_std"] = _mean_std(speed)
+        out["energy_positive_J"], out["energy_positive_J_std"] = _mean_std(positive.sum(axis=1))
+        out["energy_net_J"] = _mean_std(net.sum(axis=1))[0]
+        for j, name in enumerate(ACTION_NAMES):
+            out[f"energy_positive_J_{name}"] = _mean_std(positive[:, j])[0]
+            out[f"energy_net_J_{name}"] = _mean_std(net[:, j])[0]
+        mean_stride = out["stride_m"]
+        weight = self.robot_mass * STANDARD_GRAVITY
+        out["cost_of_transport"] = out["energy_positive_J"] / (weight * mean_stride) if mean_stride > 0.0 else (
+            math.inf if len(stride) else math.nan
+        )
+        out["switches_ok"] = bool(len(stride)) and bool(np.all(self.switched[k:]))
+        out["switch_fraction"] = _mean_std(self.switched[k:].astype(float))[0]
+        slip = self.slip[k:]
+        out["slip_max_m"] = float(slip.max()) if slip.size else math.nan
+        out["slip_mean_m"] = _mean_std(slip.ravel())[0]
+        out["law_outside_domain"] = bool(np.any(self.law_outside_domain))
+        out["unstable"] = bool(self.instability)
+        out["robot_mass_kg"] = self.robot_mass
+        out["wall_ms_per_cycle"] = self.wall_ms_per_cycle
+        return out
+
+    def to_dict(self, series: bool = False) -> dict[str, Any]:
+        """JSON-ready record: gait, summary, per-cycle arrays, and the time series if `series`."""
+        record: dict[str, Any] = {
+            "gait": self.gait.to_dict(),
+            "dt": self.dt,
+            "steps_per_cycle": self.steps_per_cycle,
+            "warmup_cycles": self.warmup_cycles,
+            "robot_mass": self.robot_mass,
+            "instability": self.instability,
+            "wall_time": self.wall_time,
+            "summary": self.summary(),
+            "actuators": list(ACTION_NAMES),
+            "cycles": {
+                name: getattr(self, name).tolist()
+                for name in ("stride", "energy_positive", "energy_net", "switched", "slip", "law_outside_domain")
+            },
+        }
+        if series:
+            record["series"] = {name: values.tolist() for name, values in self.series.items()}
+        return record
+
+    def to_json(self, series: bool = False) -> str:
+        """`to_dict` as JSON (inf and nan written as Infinity and NaN)."""
+        return json.dumps(self.to_dict(series), indent=1)
+
+    @classmethod
+    def from_dict(cls, record: dict[str, Any]) -> GaitResult:
+        """The result of a `to_dict` record (an empty series when it was written without one)."""
+        cycles = record["cycles"]
+        series = {name: np.asarray(v) for name, v in record.get("series", {}).items()}
+        return cls(
+            gait=gait_from_dict(record["gait"]),
+            dt=record["dt"],
+            steps_per_cycle=record["steps_per_cycle"],
+            warmup_cycles=record["warmup_cycles"],
+            robot_mass=record["robot_mass"],
+            series=series,
+            stride=np.asarray(cycles["stride"], dtype=float),
+            energy_positive=np.asarray(cycles["energy_positive"], dtype=float).reshape(-1, len(ACTION_NAMES)),
+            energy_net=np.asarray(cycles["energy_net"], dtype=float).reshape(-1, len(ACTION_NAMES)),
+            switched=np.asarray(cycles["switched"], dtype=bool),
+            slip=np.asarray(cycles["slip"], dtype=float).reshape(-1, 2),
+            law_outside_domain=np.asarray(cycles["law_outside_domain"], dtype=bool),
+            instability=record["instability"],
+            wall_time=record["wall_time"],
+        )
+
+
+def _make_env(gait: Gait, env: CrawlerEnv | dict | None) -> tuple[CrawlerEnv, bool]:
+    """(the env to run on, whether run_gait made it and must close it)."""
+    if isinstance(env, CrawlerEnv):
+        return env, False
+    kwargs = dict(env or {})
+    if kwargs.setdefault("gait", gait.env_gait) != gait.env_gait:
+        raise ValueError(f"a {gait.kind} gait runs on gait={gait.env_gait!r} envs, env kwargs say gait={kwargs['gait']!r}")
+    if isinstance(gait, GlobalGait):
+        kwargs.setdefault("compression", gait.compression_low)
+    kwargs.setdefault("forward_direction", gait.direction)
+    return CrawlerEnv(**kwargs), True
+
+
+def _check_env(gait: Gait, env: CrawlerEnv, table: np.ndarray) -> None:
+    """ValueError unless `env` runs `gait` as scheduled: its gait kind, start compression, action bounds."""
+    if env.options.scene.gait != gait.env_gait:
+        raise ValueError(f"a {gait.kind} gait needs an env with gait={gait.env_gait!r}, got {env.options.scene.gait!r}")
+    if isinstance(gait, GlobalGait):
+        eps = env.options.scene.robot.lattice.compression
+        if not math.isclose(eps, gait.compression_low, rel_tol=1e-9):
+            raise ValueError(f"the global gait starts at compression_low={gait.compression_low}; the env starts at compression={eps}")
+    commands = table.astype(np.float32)
+    low, high = env.action_space.low, env.action_space.high
+    for j, name in enumerate(ACTION_NAMES):
+        lo, hi = float(commands[:, j].min()), float(commands[:, j].max())
+        if lo < low[j] or hi > high[j]:
+            raise ValueError(
+                f"the gait commands {name} in [{lo:.6g}, {hi:.6g}], outside the env's action range [{low[j]:.6g}, {high[j]:.6g}]"
+            )
+
+
+def _stroke_windows(gait: Gait, dt: float) -> list[tuple[str, int, int, int, str]]:
+    """Per stroke: (held fixture, first row, mode-check row, last row, expected mode), rows within a cycle."""
+    ends = np.concatenate(([0], np.cumsum(gait.phase_steps(dt))))
+    windows, phase = [], 0
+    for stroke in gait.strokes():
+        n = len(stroke.drive) + 2  # release, drive phases, press
+        windows.append((stroke.held_fixture, int(ends[phase]), int(ends[phase + n - 1]), int(ends[phase + n]), stroke.mode_after))
+        phase += n
+    return windows
+
+
+def run_gait(
+    gait: Gait,
+    *,
+    n_cycles: int,
+    env: CrawlerEnv | dict | None = None,
+    warmup_cycles: int = 1,
+    seed: int | None = 0,
+) -> GaitResult:
+    """Run `warmup_cycles + n_cycles` cycles of `gait` on a CrawlerEnv from reset.
+
+    Args:
+        gait: a LocalGait or GlobalGait.
+        n_cycles: measured cycles (>= 1).
+        env: a CrawlerEnv of the gait's kind (reset and stepped, not closed), or
+            CrawlerEnv keyword arguments (None: {}); the force law goes in as
+            `law` (default "robot", the shipped law). Made envs get the gait's
+            `gait`, `forward_direction` and, for a global gait, `compression=compression_low`
+            unless given, and are closed afterwards.
+        warmup_cycles: leading cycles (>= 0) recorded but left out of `summary`.
+        seed: passed to `env.reset`.
+
+    Raises:
+        ValueError: bad cycle counts, an env of the other gait kind, a global gait whose
+            compression_low is not the env's compression, commands outside the env's
+            action space (the env would clip them), or a phase shorter than the env step.
+    """
+    for name, value, least in (("n_cycles", n_cycles, 1), ("warmup_cycles", warmup_cycles, 0)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+    env, owned = _make_env(gait, env)
+    try:
+        table = gait.cycle_actions(env.dt)
+        _check_env(gait, env, table)
+        return _run(gait, env, table, n_cycles + warmup_cycles, warmup_cycles, seed)
+    finally:
+        if owned:
+            env.close()
+
+
+def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int, seed: int | None) -> GaitResult:
+    obs, info = env.reset(seed=seed)
+    names = info["ledger"].actuator_names
+    drive = [n for n in names if not n.startswith("pad_")]
+    columns = [names.index(n) for n in (*drive, "pad_top", "pad_bottom")]
+    if len(columns) != len(ACTION_NAMES):
+        raise RuntimeError(f"expected one drive actuator and two pads, the scene has {names}")
+    rows, modes = [obs], [str(info["lattice_mode"])]
+    positive, net = [info["ledger"].actuator_work_positive[columns]], [info["ledger"].actuator_work_net[columns]]
+    outside, instability = [], ""
+    start = time.perf_counter()
+    for _ in range(total):
+        outside_now = False
+        for action in table:
+            obs, _, terminated, _, info = env.step(action)
+            rows.append(obs)
+            modes.append(str(info["lattice_mode"]))
+            outside_now = outside_now or info["law_outside_domain"]
+            if terminated:
+                instability = info["instability"]
+                break
+        if instability:
+            break
+        ledger = info["ledger"]
+        positive.append(ledger.actuator_work_positive[columns])
+        net.append(ledger.actuator_work_net[columns])
+        outside.append(outside_now)
+    wall_time = time.perf_counter() - start
+
+    observations = np.array(rows)
+    series = {"t": env.dt * np.arange(len(rows))}
+    series.update({name: observations[:, k] for name, k in _OBS.items()})
+    series["mode"] = np.array(modes)
+    n, done = len(table), len(outside)
+    x_c = 0.5 * (series["x_top"] + series["x_bottom"])
+    boundaries = n * np.arange(done + 1)
+    stride = gait.direction * np.diff(x_c[boundaries])
+    switched = np.ones(done, dtype=bool)
+    slip = np.zeros((done, 2))
+    for s, (held, first, check, last, mode_after) in enumerate(_stroke_windows(gait, env.dt)):
+        x = series[f"x_{held}"]
+        for c in range(done):
+            base = c * n
+            window = x[base + first : base + last + 1]
+            slip[c, s] = float(np.max(np.abs(window - window[0])))
+            switched[c] &= series["mode"][base + check] == mode_after
+    return GaitResult(
+        gait=gait,
+        dt=env.dt,
+        steps_per_cycle=n,
+        warmup_cycles=warmup,
+        robot_mass=robot_mass(env.options.scene.robot, env.options.scene.gait),
+        series=series,
+        stride=stride,
+        energy_positive=np.diff(np.array(positive), axis=0),
+        energy_net=np.diff(np.array(net), axis=0),
+        switched=switched,
+        slip=slip,
+        law_outside_domain=np.array(outside, dtype=bool),
+        instability=instability,
+        wall_time=wall_time,
+    )
+
+
+# -- sweeps ------------------------------------------------------------------------------
+POINT_KEYS = {
+    "gait": '"local" (default) or "global"',
+    "compression": "local: the env's compression eps (default LatticeParams'); global: compression_high (default GlobalGait's)",
+    "compression_low": "global only: compression_low, where the env starts (default GlobalGait's)",
+    "bellow_push_N": "local only: push_force (N, default local_gait_for's)",
+    "bellow_pull_N": "local only: pull_force (N, default local_gait_for's)",
+    "shear_sign": "local only: sign of gamma in the law's sheared state, +1 or -1 (default local_gait_for's)",
+    "period_s": "cycle period (s); all phase durations scaled (default: local_gait_for's or GlobalGait's)",
+    "pad_friction": "pad-worktop friction coefficient, PadParams.friction (default PadParams')",
+    "direction": "+1 or -1 (default +1)",
+    "law": 'force law: shipped name or path, or an object CrawlerEnv takes (default "robot")',
+    "n_cycles": "measured cycles (default 3)",
+    "warmup_cycles": "warm-up cycles (default 1)",
+    "timestep": "physics time step (s, default CrawlerEnv's)",
+}
+_LOCAL_ONLY, _GLOBAL_ONLY = ("bellow_push_N", "bellow_pull_N", "shear_sign"), ("compression_low",)
+_LOCAL_GIVEN = {"bellow_push_N": "push_force", "bellow_pull_N": "pull_force", "shear_sign": "shear_sign"}
+
+
+def evaluate_point(point: dict[str, Any]) -> dict[str, float | int | bool]:
+    """`run_gait(...).summary()` of one sweep point (module level, picklable for worker pools).
+
+    `point` keys, all optional (POINT_KEYS): gait, compression, compression_low,
+    bellow_push_N, bellow_pull_N, shear_sign, period_s, pad_friction, direction, law,
+    n_cycles, warmup_cycles, timestep.
+
+    Local gait: `local_gait_for(law, lattice at the point's compression)` with the given bellow
+    forces and shear sign (a fitted law's switching cycle there is computed only for the ones
+    not given).
+
+    Raises:
+        ValueError: unknown keys (the message lists the allowed ones), keys of the
+            other gait, invalid values (from the gait and parameter classes), or a fitted
+            law with no switching cycle at the compression when a local gait field is not given.
+    """
+    unknown = sorted(set(point) - set(POINT_KEYS))
+    if unknown:
+        raise ValueError(f"unknown sweep point keys {unknown}; allowed: {sorted(POINT_KEYS)}")
+    kind = point.get("gait", "local")
+    if kind not in ("local", "global"):
+        raise ValueError(f'sweep point gait must be "local" or "global", got {kind!r}')
+    wrong = sorted(set(point) & set(_GLOBAL_ONLY if kind == "local" else _LOCAL_ONLY))
+    if wrong:
+        raise ValueError(f"sweep point keys {wrong} do not apply to the {kind} gait")
+    robot = RobotParams()
+    if "pad_friction" in point:
+        robot = dataclasses.replace(robot, pad=dataclasses.replace(robot.pad, friction=point["pad_friction"]))
+    env: dict[str, Any] = {"law": point.get("law", "robot"), "robot": robot}
+    if "timestep" in point:
+        env["timestep"] = point["timestep"]
+    direction = point.get("direction", 1)
+    if kind == "local":
+        env["compression"] = point.get("compression", robot.lattice.compression)
+        lattice = dataclasses.replace(robot.lattice, compression=env["compression"])
+        given = {field: point[key] for key, field in _LOCAL_GIVEN.items() if key in point}
+        gait: Gait = local_gait_for(env["law"], lattice, direction=direction, **given)
+    else:
+        defaults = GlobalGait()
+        gait = GlobalGait(
+            compression_low=point.get("compression_low", defaults.compression_low),
+            compression_high=point.get("compression", defaults.compression_high),
+            direction=direction,
+        )
+    if "period_s" in point:
+        gait = gait.with_period(point["period_s"])
+    return run_gait(gait, n_cycles=point.get("n_cycles", 3), env=env, warmup_cycles=point.get("warmup_cycles", 1)).summary()

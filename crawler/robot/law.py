@@ -1,0 +1,54 @@
+"""The reduced lattice force law as the robot layer uses it.
+
+A force law is a dimensionless potential w(eps, gamma, delta_bar) = W/(mu L^2
+depth) with eps = u_a/H (compression), gamma = u_s/H (shear of the top edge
+relative to the bottom) and delta_bar = delta/(2r) (opening of the central
+hole). The robot needs it twice: as a numpy `evaluate` for Python-side work
+(rest states, the reference stepping path, reading the ledger) and as a numba
+`kernel` called inside the physics step. Fitted laws come from
+`fe_surrogate.law.force_law` (numpy only) and `fe_surrogate.law.kernel`;
+nothing else of `fe_surrogate` is imported here.
+
+The states of a law at a fixed compression (rest states, switching points)
+are in `crawler.robot.states`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True, eq=False)
+class LatticeLaw:
+    """A force law in the two forms the robot layer calls.
+
+    Attributes:
+        name: label for reports.
+        evaluate: numpy function (eps, gamma, delta_bar) -> (w, dw_deps,
+            dw_dgamma, dw_ddelta_bar, outside), broadcasting over its inputs;
+            `outside` is True where the law is evaluated outside its validity domain.
+        kernel: numba-jitted function kernel(eps, gamma, delta_bar, out) -> int
+            that writes out[0:4] = (w, dw_deps, dw_dgamma, dw_ddelta_bar) and
+            returns 1 outside the validity domain, else 0.
+    """
+
+    name: str
+    evaluate: Callable[..., tuple]
+    kernel: Any
+
+    @classmethod
+    def from_force_law(cls, law: Any, name: str = "force law") -> LatticeLaw:
+        """Wrap a loaded `fe_surrogate.law.force_law.ForceLaw` with its numba kernel."""
+        from fe_surrogate.law.kernel import make_kernel
+
+        return cls(name=name, evaluate=law.evaluate, kernel=make_kernel(law))
+
+    @classmethod
+    def load(cls, path: str | Path) -> LatticeLaw:
+        """Load a fitted force law shipped in `assets/`."""
+        from fe_surrogate.law.force_law import ForceLaw
+
+        return cls.from_force_law(ForceLaw.load(path), name=Path(path).stem)

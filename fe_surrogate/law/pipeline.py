@@ -1,0 +1,320 @@
+"""Sample -> cross-validate -> fit -> ship one lattice design's force law.
+
+`run_fit(design, ...)` (the `python -m fe_surrogate fit --design NAME` command):
+
+1. FE samples of w(eps, gamma, delta_bar) (`fe_surrogate.law.sampling`; resumable
+   in ``out_dir/samples``), the branch sheet checks;
+2. cross-validation of the candidate (family, size) pairs on a seeded held-out
+   fraction of the stable samples; table printed and written to ``out_dir``;
+   where the design has a shipped FE switching reference (`switching_reference`:
+   for the robot the local switching that `fit --report` writes, shipped in
+   assets/fe/robot_switching/; for the baseline the global switching of
+   assets/fe/global_switching/), every candidate is also fitted on all samples
+   and compared with it as `fit --report` does (rest states, switching forces,
+   switch work): held-out errors alone do not see the curvature of a shallow
+   fold (the robot's return switch) or at a pitchfork (the baseline's B1),
+   which decide the switching forces;
+3. choice by measurement (`choose`): the candidate with the smallest worst
+   ratio of its errors to their GOALS (held-out force RMS and max relative to
+   the force scale, every component; and the switching errors where
+   compared); it meets the goal if that ratio is <= 1. Evaluation cost is in
+   the table but does not decide: every cubic B-spline costs the same per
+   state (4^3 basis products), whatever its knot count;
+4. the chosen candidate's out-of-fold errors (`force_fit.k_fold_errors`:
+   every stable sample held out once; informative, they do not decide);
+5. the chosen law refitted on all stable samples, with metadata (material,
+   geometry, nudge, FE mesh, held-out and out-of-fold errors, the command, format version),
+   saved as ``assets/force_law_<design>.json`` (or ``asset_path``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+from fe_surrogate.law.fit import (FAMILIES, CVRecord, FitOptions, candidate_options, cross_validate, fit, format_cv_table,
+                        k_fold_errors, parse_size, size_label)
+from fe_surrogate.law.force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION, ForceLaw
+from fe_surrogate.studies.design import Design, baseline_design, load_design
+from fe_surrogate.law.sampling import SamplingOptions, branch_checks, sample
+from fe_surrogate.fem.model import ModelSpec
+
+Log = Callable[[str], None]
+# Knot intervals per axis (eps, gamma, delta_bar) besides equal ones: the shear axis (the
+# sheared states' wells and the folds between them) needs the finest knots.
+DEFAULT_CANDIDATES = (("bspline3", 6), ("bspline3", 8), ("bspline3", 10), ("bspline3", 12), ("bspline3", 14),
+                      ("bspline3", (8, 16, 12)), ("bspline3", (10, 16, 12)), ("bspline3", (10, 16, 14)),
+                      ("bspline3", (12, 16, 12)), ("bspline3", (12, 16, 16)), ("bspline3", (12, 20, 12)),
+                      ("bspline3", (12, 24, 12)), ("bspline3", (10, 18, 14)), ("bspline3", (10, 20, 14)),
+                      ("poly", 6), ("poly", 8), ("poly", 10))
+# The law's goals (relative errors): held-out forces (of the force scale) and, against direct FE,
+# resting states, switching forces and the work of one switch each way.
+GOALS = {"force_rms_rel": 0.01, "force_max_rel": 0.03, "rest_state_rel_err": 0.01,
+         "switch_force_rel_err": 0.03, "switch_work_rel_err": 0.03}
+SWITCHING_KEYS = ("rest_state_rel_err", "switch_force_rel_err", "switch_work_rel_err")
+# How each design is validated against FE: where the robot uses it (SPEC section 2). The robot's design
+# drives the local gait (bellow switching, `law_report`); the baseline the global gait (compression
+# switching, `law_global`).
+VALIDATION = {"robot": "local", "baseline": "global"}
+
+
+# Sampling per design (`SamplingOptions` fields over the defaults).
+# Refinement lines (`refine_gamma`, `refine_eps`). The robot's local
+# switching cycle at its compression eps = 0.06 (SPEC 2) runs between gamma = 0 and 0.15; its
+# return switch (NLP1: gamma 0.137, a shallow fold of the free-shear path) lies between the grid
+# shears 0.10 and 0.15, whose opening lines leave the potential's curvature there unpinned:
+# opening lines every 0.0125 to 0.025 in gamma over eps = 0.04 to 0.08. (Measured: extending
+# them to eps = 0.1 and gamma = 0.225 made the law worse, the sheared state at eps = 0.1 by
+# 1-4 %: at eps = 0.1 the opening lines at gamma 0.2-0.25 fold before they reach the free
+# sheared state, and their stable samples lie on another sheet. For the baseline, opening lines
+# at gamma 0.075 to 0.325 over eps 0.03 to 0.12 raised the held-out max from 5.4 % to 9 %.)
+# Compression continuity (`compression_continuity`): the baseline's opening lines at gamma >= 0.1
+# fold at eps 0.08 to 0.09 and closing the hole beyond delta_bar -0.25; the stable states past
+# those folds at higher strains bent its fit (held-out dw/deps error 5.4 % of the force scale at
+# eps 0.05 to 0.07); without them the held-out max is 3.0 %. The robot's rule would drop 35 stable
+# samples at eps 0.09 to 0.11 near folds, and the fits' return switch (NLP1, at eps 0.06) moved
+# by up to 2 % of its force with them (bspline3 10x16x14: 2.0 % -> 4.3 %), no size then meeting
+# every goal: it keeps them.
+DESIGN_SAMPLING = {
+    "robot": {"refine_gamma": (0.025, 0.075, 0.125, 0.1375, 0.1625, 0.175), "refine_eps": (0.04, 0.08)},
+    "baseline": {"compression_continuity": True},
+}
+
+
+@dataclass(frozen=True)
+class PipelineOptions:
+    """Options of `run_fit`.
+
+    spec: FE model (bonded BCs). sampling: the sample grid. fit: base fit
+    options (family and size are set per candidate). candidates: (family,
+    size) pairs cross-validated. holdout_fraction, seed: the held-out split.
+    force_rms_goal, force_max_goal: held-out force errors relative to the
+    force scale that a candidate must meet. check_eps: grid strains of the
+    branch sheet checks (empty: none). candidate: (family, size), one of the
+    candidates, to fit instead of the one `choose` picks; None: by `choose`.
+    use_switching: compare every candidate with the design's shipped FE
+    switching reference, when there is one (module docstring).
+    k_folds: the chosen candidate's out-of-fold errors over that many folds
+    (`force_fit.k_fold_errors`, in the law's metadata; 0: none). They do not
+    decide the choice.
+    """
+
+    spec: ModelSpec = field(default_factory=lambda: ModelSpec.default(bc="bonded"))
+    sampling: SamplingOptions = field(default_factory=SamplingOptions)
+    fit: FitOptions = field(default_factory=FitOptions)
+    candidates: tuple[tuple[str, int], ...] = DEFAULT_CANDIDATES
+    holdout_fraction: float = 0.2
+    seed: int = 0
+    force_rms_goal: float = GOALS["force_rms_rel"]
+    force_max_goal: float = GOALS["force_max_rel"]
+    check_eps: tuple[float, ...] = (0.06, 0.08, 0.1)
+    candidate: tuple[str, int | tuple[int, int, int]] | None = None
+    use_switching: bool = True
+    k_folds: int = 5
+
+    def __post_init__(self):
+        if self.spec.bc != "bonded":
+            raise ValueError(f"the force law needs bonded BCs, got spec.bc = {self.spec.bc!r}")
+        if not self.candidates:
+            raise ValueError("candidates must not be empty")
+        for family, size in self.candidates:
+            per_axis = family == "bspline3" and isinstance(size, tuple) and len(size) == 3
+            if family not in FAMILIES or not all(isinstance(v, int) and v >= 1 for v in (size if per_axis else (size,))):
+                raise ValueError(f"candidate ({family!r}, {size!r}) must be (one of {FAMILIES}, int >= 1, or for "
+                                 "bspline3 three of them, one per axis)")
+        if not 0 < self.holdout_fraction < 1:
+            raise ValueError(f"holdout_fraction must lie in (0, 1), got {self.holdout_fraction}")
+        if not (0 < self.force_rms_goal <= self.force_max_goal):
+            raise ValueError(f"need 0 < force_rms_goal <= force_max_goal, got "
+                             f"{self.force_rms_goal}, {self.force_max_goal}")
+        if self.candidate is not None and tuple(self.candidate) not in self.candidates:
+            raise ValueError(f"candidate {self.candidate!r} is not one of the candidates {self.candidates}")
+        if not (isinstance(self.k_folds, int) and (self.k_folds == 0 or self.k_folds >= 2)):
+            raise ValueError(f"k_folds must be 0 (none) or an int >= 2, got {self.k_folds!r}")
+        if any(not 0 < e <= self.sampling.eps_max for e in self.check_eps):
+            raise ValueError(f"check_eps must lie in (0, sampling.eps_max], got {self.check_eps}")
+
+    @classmethod
+    def for_design(cls, name: str, **kw) -> "PipelineOptions":
+        """The options `fit --design NAME` uses: the default grid with the design's refinement
+        lines and sample selection (DESIGN_SAMPLING; the defaults for an unlisted design); kw as the constructor's."""
+        sampling = kw.pop("sampling", SamplingOptions())
+        return cls(sampling=replace(sampling, **DESIGN_SAMPLING.get(name, {})), **kw)
+
+
+def goal_ratio(record: CVRecord, rms_goal: float, max_goal: float, switching: dict | None = None,
+               missing: float = math.inf) -> float:
+    """The worst ratio of a candidate's errors to their goals: held-out force RMS / rms_goal, max /
+    max_goal and, with `switching` (SWITCHING_KEYS -> relative error, None where the law could
+    not reproduce a state FE has), each switching error over its GOALS entry (`missing` for None)."""
+    ratios = [max(record.force_rms) / rms_goal, max(record.force_max) / max_goal]
+    for key in SWITCHING_KEYS if switching is not None else ():
+        ratios.append(missing if switching[key] is None else switching[key] / GOALS[key])
+    return max(ratios)
+
+
+def choose(records: list[CVRecord], rms_goal: float, max_goal: float,
+           switching: dict[tuple[str, str], dict] | None = None) -> tuple[CVRecord, bool]:
+    """The candidate picked by measurement (module docstring): the smallest `goal_ratio` (switching
+    keyed by (family, size label), for every candidate or none; among candidates that all miss a
+    state, the smallest ratio of what they have), and whether it meets the goals."""
+    def ratio(r: CVRecord) -> tuple[float, float]:
+        sw = None if switching is None else switching[(r.family, r.size)]
+        return goal_ratio(r, rms_goal, max_goal, sw), goal_ratio(r, rms_goal, max_goal, sw, missing=0.0)
+
+    best = min(records, key=ratio)
+    return best, ratio(best)[0] <= 1.0
+
+
+def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
+                        log: Log) -> tuple[Callable[[ForceLaw, dict], dict], dict] | None:
+    """The design's shipped FE switching reference and the comparison of a law with it, as
+    `fit --report` makes them (VALIDATION): local, the direct-FE reference of
+    `fe_surrogate.law.report.fe_reference` (assets/fe/<name>_switching/<name>_fe_reference.json) and
+    `law_report.compare`; global, the record of `fe_surrogate.studies.global_switching` (checked against the
+    samples' FE ``model``) and `law_global.compare_global`. None (logged) when there is none or it
+    was computed for another design or mesh."""
+    from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference  # they import this module
+    from fe_surrogate.law.report import compare, load_fe_reference
+
+    if VALIDATION.get(name) == "global":
+        path, kind = REFERENCE, "global"
+    else:
+        path, kind = ASSETS_DIR / "fe" / f"{name}_switching" / f"{name}_fe_reference.json", "local"
+    if not path.is_file():
+        log(f"no FE switching reference of {name} ({path}): the choice uses the held-out errors alone")
+        return None
+    if kind == "global":
+        try:
+            return compare_global, load_global_reference(path, model)
+        except ValueError as exc:
+            log(f"ignoring the FE global-switching record: {exc}")
+            return None
+    fe = load_fe_reference(path, design, spec, log)
+    return None if fe is None else (compare, fe)
+
+
+ROBOT_DESIGN = ASSETS_DIR / "robot_design"
+
+
+def design_by_name(name: str, spec: ModelSpec) -> Design:
+    """The named designs the CLI knows: "baseline" (the un-nudged lattice of
+    spec) and "robot" (the shipped `assets/robot_design`, made by
+    `python -m fe_surrogate design`)."""
+    if name == "baseline":
+        return baseline_design(spec)
+    if name == "robot":
+        if not ROBOT_DESIGN.with_suffix(".json").exists():
+            raise FileNotFoundError(f"no robot design at {ROBOT_DESIGN}.json: build it with "
+                                    "`python -m fe_surrogate design`")
+        return load_design(ROBOT_DESIGN)
+    raise ValueError(f"unknown design {name!r}: 'baseline' or 'robot', or pass a Design")
+
+
+def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = None,
+            asset_path: str | Path | None = None, options: PipelineOptions = PipelineOptions(),
+            log: Log = print) -> dict:
+    """Sample, cross-validate, fit and save one design's law; returns a JSON-ready summary.
+
+    out_dir: work folder (samples, cv table, summary; resumable); default
+    ``out/force_law_<name>_work`` below the current directory. asset_path:
+    the law file; default ``assets/force_law_<name>.json``.
+    """
+    name = design if isinstance(design, str) else design.name  # the law's name: "robot", not "robot_design"
+    design = design_by_name(design, options.spec) if isinstance(design, str) else design
+    out = Path(out_dir) if out_dir is not None else Path("out") / f"force_law_{name}_work"
+    asset = Path(asset_path) if asset_path is not None else ASSETS_DIR / f"force_law_{name}.json"
+    t0 = time.perf_counter()
+    samples = sample(options.spec, design, options.sampling, out / "samples", log=log)
+    t_sample = time.perf_counter() - t0
+    # The sheet checks start from the mirror-symmetric landscape; a biased design has none (its
+    # free states are checked against FE by `fit --report`).
+    checks = (branch_checks(options.spec, design, options.sampling, options.check_eps, log=log)
+              if options.check_eps and samples.metadata["mirror_symmetric"] else [])
+
+    fit_base = replace(options.fit, symmetric_in_gamma=samples.metadata["mirror_symmetric"])
+    meta = samples.metadata
+    law_meta = {"design": name, "design_record": design.name, "nudge": meta["design"]["nudge"],
+                "material": meta["model"]["material"], "geometry": meta["model"]["geometry"],
+                "fe_mesh": meta["model"]["mesh"], "bc": meta["bc"]}
+    records = cross_validate(samples, options.candidates, holdout_fraction=options.holdout_fraction,
+                             seed=options.seed, options=fit_base, verbose=False)
+    reference = (switching_reference(name, design, options.spec, meta["model"], log)
+                 if options.use_switching else None)
+    switching = (None if reference is None
+                 else _switching_errors(samples, options.candidates, fit_base, law_meta, *reference, log))
+    table = format_cv_table(records) + ("" if switching is None else "\n" + _switching_table(switching))
+    log(table)
+    best, meets = choose(records, options.force_rms_goal, options.force_max_goal, switching)
+    command = BUILD_COMMAND.format(name=name)
+    if options.candidate is not None:
+        family, label = options.candidate[0], size_label(options.candidate[1])
+        log(f"held-out errors choose {best.family} size {best.size}; fitting the given candidate {family} {label}")
+        best = next(r for r in records if (r.family, r.size) == (family, label))
+        chosen_switching = None if switching is None else switching[(family, label)]
+        meets = goal_ratio(best, options.force_rms_goal, options.force_max_goal, chosen_switching) <= 1.0
+        command += f" --candidate {family}:{label}"
+    switched = {} if switching is None else switching[(best.family, best.size)]
+    log(f"chosen: {best.family} size {best.size} (held-out force RMS {max(best.force_rms):.2%}, "
+        f"max {max(best.force_max):.2%} of the force scale; goal {options.force_rms_goal:.0%} / "
+        f"{options.force_max_goal:.0%}" + "".join(f"; {k} {_pct(v)}" for k, v in switched.items())
+        + f": {'met' if meets else 'NOT met'})")
+
+    held_out = asdict(best)
+    chosen = candidate_options(fit_base, best.family, parse_size(best.size))
+    k_fold = (k_fold_errors(samples, chosen, options.k_folds, options.seed, options.force_max_goal)
+              if options.k_folds else None)
+    if k_fold is not None:
+        log(f"{options.k_folds}-fold out-of-fold errors of {best.family} {best.size}: force RMS "
+            f"{max(k_fold['force_rms']):.2%}, max {max(k_fold['force_max']):.2%} of the force scale; "
+            f"{k_fold['n_above']} of {k_fold['n']} samples above {options.force_max_goal:.0%}, the worst at "
+            + ", ".join(f"({', '.join(f'{v:.3g}' for v in w['state'])})" for w in k_fold["worst"][:3]))
+    law = fit(samples, chosen, metadata={
+        **law_meta, "held_out_errors": held_out, "k_fold_errors": k_fold, "switching_errors": switched or None,
+        "goal_met": meets,
+        "sheet_checks": checks, "build_command": command, "format_version": FORMAT_VERSION})
+    law.save(asset)
+    summary = {"design": name, "asset": str(asset), "n_samples": len(samples),
+               "n_stable": int(samples.stable.sum()), "sampling_seconds_this_run": t_sample,
+               "task_seconds_per_sample": meta["diagnostics"]["task_seconds_per_sample"],
+               "diagnostics": meta["diagnostics"], "sheet_checks": checks,
+               "cv": [asdict(r) for r in records], "chosen": held_out, "k_fold": k_fold, "goal_met": meets,
+               "switching": None if switching is None else [{"family": f, "size": z, **v} for (f, z), v in switching.items()],
+               "training_errors": law.metadata["fit"]["training_errors"],
+               "wall_seconds": time.perf_counter() - t0}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "cv_table.txt").write_text(table + "\n")
+    (out / "fit_summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
+    log(f"wrote {asset} ({summary['wall_seconds']:.0f} s)")
+    return summary
+
+
+def _switching_errors(samples, candidates, fit_base: FitOptions, law_meta: dict,
+                      compare: Callable[[ForceLaw, dict], dict], fe: dict, log: Log) -> dict[tuple[str, str], dict]:
+    """Per candidate (family, size label): SWITCHING_KEYS of the candidate fitted on all stable samples
+    (metadata law_meta: the comparison reads the geometry) against the FE switching reference fe
+    (`switching_reference`)."""
+    errors = {}
+    for family, size in candidates:
+        law = fit(samples, candidate_options(fit_base, family, size), metadata=law_meta)
+        cmp = compare(law, fe)
+        errors[(family, size_label(size))] = {k: cmp[k] for k in SWITCHING_KEYS}
+        if cmp["missing"]:  # a state FE has and the law does not reproduce fails the rest states (as in fit --report)
+            errors[(family, size_label(size))]["rest_state_rel_err"] = None
+        notes = cmp["law_errors"] + ([f"missing: {', '.join(cmp['missing'])}"] if cmp["missing"] else [])
+        log(f"[switching] {family} {size_label(size)}: " + ", ".join(f"{k} {_pct(cmp[k])}" for k in SWITCHING_KEYS)
+            + "".join(f" ({note})" for note in notes))
+    return errors
+
+
+def _pct(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2%}"
+
+
+def _switching_table(switching: dict[tuple[str, str], dict]) -> str:
+    head = f"{'family':9s} {'size':>10s} " + " ".join(f"{k:>22s}" for k in SWITCHING_KEYS)
+    rows = [f"{f:9s} {z:>10s} " + " ".join(f"{_pct(v[k]):>22s}" for k in SWITCHING_KEYS) for (f, z), v in switching.items()]
+    return "\n".join(["against the FE switching reference (fit on all samples):", head, *rows])
