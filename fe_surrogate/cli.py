@@ -17,24 +17,103 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import traceback
+from contextlib import contextmanager
 from pathlib import Path
 
 
+class UsageError(Exception):
+    """A user error: printed as one line on stderr, exit code 2, before any expensive work."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line on stderr (exit code 2), like every other user error."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+#: Largest mesh level and arc factor the command line accepts: the mesh study's finest mesh is
+#: level 4 (33.8k DOFs at order 3); level 12 is already ~300k DOFs and hours per landscape.
+MAX_MESH_LEVEL = 12
+
+
+def _mesh_count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 1 <= value <= MAX_MESH_LEVEL:
+        raise argparse.ArgumentTypeError(f"must lie in 1..{MAX_MESH_LEVEL}, got {value}")
+    return value
+
+
 def _add_model_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--order", type=int, default=None,
+    p.add_argument("--order", type=int, choices=(2, 3), default=None,
                    help="element order (2: 9-node, 3: 16-node); default from the mesh study")
-    p.add_argument("--level", type=int, default=None,
-                   help="mesh refinement level (MeshOptions.refinement); default from the mesh study")
-    p.add_argument("--arc-factor", type=int, default=None,
-                   help="elements along each quarter hole wall per level; default from the mesh study")
+    p.add_argument("--level", type=_mesh_count, default=None,
+                   help=f"mesh refinement level 1..{MAX_MESH_LEVEL} (MeshOptions.refinement); default from the "
+                        "mesh study")
+    p.add_argument("--arc-factor", type=_mesh_count, default=None,
+                   help="elements along each quarter hole wall per level (arc factor x level even); default from "
+                        "the mesh study")
+
+
+@contextmanager
+def _user_input(what: str):
+    """ValueErrors raised while checking `what` (options built from the arguments) are user errors."""
+    try:
+        yield
+    except ValueError as exc:
+        raise UsageError(f"{what}: {exc}") from exc
+
+
+def output_file(text: str | None, option: str) -> Path | None:
+    """An output file checked before any work: a regular file or a new name in a creatable, writable folder
+    (not a folder, a device or a pipe). None stays None."""
+    if text is None:
+        return None
+    path = Path(text)
+    if path.exists() and not path.is_file():
+        raise UsageError(f"{option} {text}: exists and is not a regular file")
+    folder = output_dir(str(path.parent), option)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UsageError(f"{option} {text}: the file is not writable")
+    return folder / path.name
+
+
+def _spec(args: argparse.Namespace, bc: str):
+    """The FE model's options from the arguments, checked before any work."""
+    from fe_surrogate.fem.model import ModelSpec
+
+    with _user_input("mesh"):
+        return ModelSpec.default(bc=bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+
+
+def output_dir(text: str | None, option: str = "--out") -> Path | None:
+    """An output folder checked before any work: not empty, not an existing file or device, creatable and
+    writable (created here). None stays None (the command's default applies)."""
+    if text is None:
+        return None
+    if not str(text).strip():
+        raise UsageError(f"{option} must name a folder, got an empty string")
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {text}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{option} {text}: cannot create the folder ({exc.strerror})") from exc
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {text}: the folder is not writable")
+    return path
 
 
 def _landscape(args: argparse.Namespace) -> int:
     from fe_surrogate.studies.landscape import LandscapeOptions, run_landscape
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
-    result = run_landscape(spec, LandscapeOptions(), out=Path(args.out), log=print)
+    out, spec = output_dir(args.out), _spec(args, args.bc)
+    result = run_landscape(spec, LandscapeOptions(), out=out, log=print)
     print(f"wrote {args.out}/landscape.json, branches.npz and figures "
           f"({result['wall_time_s']:.1f} s)")
     return 0
@@ -42,57 +121,53 @@ def _landscape(args: argparse.Namespace) -> int:
 
 def _cusp(args: argparse.Namespace) -> int:
     from fe_surrogate.studies.cusp import CuspOptions, run_cusp
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
-    run_cusp(spec, CuspOptions(), out=Path(args.out), log=print)
+    out, spec = output_dir(args.out), _spec(args, args.bc)
+    run_cusp(spec, CuspOptions(), out=out, log=print)
     print(f"wrote {args.out}/cusp.json and cusp.png")
     return 0
 
 
 def _active(args: argparse.Namespace) -> int:
     from fe_surrogate.studies.active import ActiveOptions, run_active
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
-    run_active(spec, ActiveOptions(eps=args.eps), Path(args.out), log=print)
+    out, spec = output_dir(args.out), _spec(args, args.bc)
+    with _user_input("--eps"):
+        options = ActiveOptions(eps=args.eps)
+    run_active(spec, options, out, log=print)
     print(f"wrote {args.out}/active.json and figures")
     return 0
 
 
 def _energy(args: argparse.Namespace) -> int:
     from fe_surrogate.studies.actuation_energy import EnergyOptions, run_energy
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc="sliding", order=args.order, level=args.level, arc_factor=args.arc_factor)
-    run_energy(spec, EnergyOptions(), Path(args.out), log=print)
+    out, spec = output_dir(args.out), _spec(args, "sliding")
+    run_energy(spec, EnergyOptions(), out, log=print)
     print(f"wrote {args.out}/energy.json and energy.png")
     return 0
 
 
 def _global(args: argparse.Namespace) -> int:
     from fe_surrogate.studies.global_switching import FILENAME, GlobalSwitchingOptions, run_global_switching
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc="bonded", order=args.order, level=args.level, arc_factor=args.arc_factor)
-    try:
+    out, spec = output_dir(args.out), _spec(args, "bonded")
+    with _user_input("global"):
         rest = args.rest_eps if args.rest_eps is not None else tuple(
             e for e in GlobalSwitchingOptions.rest_eps if args.eps_low < e < args.eps_high)
         options = GlobalSwitchingOptions(eps_low=args.eps_low, eps_high=args.eps_high, rest_eps=tuple(rest))
-    except ValueError as exc:
-        raise SystemExit(f"global: {exc}") from exc
-    result = run_global_switching(spec, options, Path(args.out), log=print)
+    result = run_global_switching(spec, options, out, log=print)
     print(f"wrote {args.out}/{FILENAME}")
     return 0 if result["checks"]["converged"] else 1
 
 
 def _design(args: argparse.Namespace) -> int:
     from fe_surrogate.studies.design import DesignOptions, run_design
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
-    record = run_design(spec, DesignOptions(cusp_from=args.cusp), Path(args.out), log=print,
-                        figures=Path(args.figures))
+    out, figures, spec = output_dir(args.out), output_dir(args.figures, "--figures"), _spec(args, args.bc)
+    with _user_input("--cusp"):
+        options = DesignOptions(cusp_from=args.cusp)
+    record = run_design(spec, options, out, log=print, figures=figures)
     return 0 if record["passed"] else 1
 
 
@@ -101,26 +176,27 @@ def _fit(args: argparse.Namespace) -> int:
     if args.report is not None:
         from fe_surrogate.law.report import run_report
 
-        result = run_report(designs, Path(args.report), log=print)
+        result = run_report(designs, output_dir(args.report, "--report"), log=print)
         return 0 if not result["failed"] and all(r["all_goals_met"] for r in result["designs"].values()) else 1
     from fe_surrogate.law.fit import parse_size
     from fe_surrogate.law.pipeline import PipelineOptions, run_fit
 
     if len(designs) > 1 and (args.work is not None or args.asset is not None):
-        raise SystemExit("--work and --asset name one design's files: fit one design at a time with them")
+        raise UsageError("--work and --asset name one design's files: fit one design at a time with them")
+    work = output_dir(args.work, "--work")
     chosen = {}
     if args.candidate is not None:
         family, _, label = args.candidate.partition(":")
         try:
             chosen = {"candidate": (family, parse_size(label))}
         except ValueError as exc:
-            raise SystemExit(f"--candidate must be FAMILY:SIZE (e.g. bspline3:12 or bspline3:10x16x12): {exc}") from exc
+            raise UsageError(f"--candidate must be FAMILY:SIZE (e.g. bspline3:12 or bspline3:10x16x12): {exc}") from exc
     for name in designs:
         try:
             options = PipelineOptions.for_design(name, **chosen)
         except ValueError as exc:
-            raise SystemExit(f"--candidate: {exc}") from exc
-        run_fit(name, out_dir=args.work, asset_path=args.asset, options=options, log=print)
+            raise UsageError(f"--candidate: {exc}") from exc
+        run_fit(name, out_dir=work, asset_path=args.asset, options=options, log=print)
     return 0
 
 
@@ -128,7 +204,7 @@ def _bench(args: argparse.Namespace) -> int:
     from fe_surrogate.bench import mesh_study, profile_landscape
     from fe_surrogate.fem.model import ModelSpec
 
-    mesh_study(bc=args.bc, log=print, json_path=Path(args.json) if args.json else None,
+    mesh_study(bc=args.bc, log=print, json_path=output_file(args.json, "--json"),
                quick=args.quick)
     if not args.no_profile:
         print()
@@ -146,9 +222,10 @@ BLAS_THREADS = "1"
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
-    parser = argparse.ArgumentParser(prog="python -m fe_surrogate", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="python -m fe_surrogate", description=__doc__,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true", help="show the traceback of a user error")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("landscape", help="trace the bifurcation landscape of the baseline lattice")
     p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
@@ -218,7 +295,13 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(run=_bench)
 
     args = parser.parse_args(argv)
-    return args.run(args)
+    try:
+        return args.run(args)
+    except UsageError as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -129,14 +129,14 @@ def test_fundamental_path_retraces_itself():
         assert np.abs(bw[lam] - x).max() < 1e-8 * np.abs(x).max()
 
 
-def test_command_line_rejects_bad_arguments(capsys):
+def test_command_line_rejects_bad_arguments(capsys, tmp_path):
     with pytest.raises(SystemExit):
         main(["landscape", "--bc", "glued", "--out", "x"])
     with pytest.raises(SystemExit):
         main(["landscape", "--bc", "sliding"])  # --out is required
     assert "--out" in capsys.readouterr().err
-    with pytest.raises(ValueError, match="arc_factor"):
-        main(["landscape", "--level", "1", "--arc-factor", "3", "--out", "x"])
+    assert main(["landscape", "--level", "1", "--arc-factor", "3", "--out", str(tmp_path / "x")]) == 2
+    assert "arc_factor" in capsys.readouterr().err
 
 
 def test_bad_options_are_rejected():

@@ -32,7 +32,7 @@ from __future__ import annotations
 import multiprocessing
 import queue
 import time
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable
@@ -47,6 +47,7 @@ from fe_surrogate.fem.model import LatticeModel, ModelSpec
 from fe_surrogate.numerics.jsonio import write_json
 from fe_surrogate.numerics.linalg import factorize
 from fe_surrogate.numerics.newton import NewtonOptions
+from fe_surrogate.numerics.workers import worker_pool
 
 Log = Callable[[str], None]
 
@@ -442,8 +443,7 @@ class _Stages:
         if workers > 1:
             ctx = multiprocessing.get_context()
             self._messages = ctx.Queue()
-            self._pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                             initargs=(self._messages,))
+            self._pool = worker_pool(workers, _init_worker, (self._messages,), mp_context=ctx)
 
     def submit(self, label: str, stage: Callable, *args) -> tuple[str, Future]:
         if self._pool is not None:
