@@ -334,7 +334,7 @@ import importlib.abc, sys
 class Block(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path, target=None):
         if name.split('.')[0] in ('scipy', 'numba') or (
-                name.startswith('fe_surrogate.') and name not in ('fe_surrogate.law', 'fe_surrogate.law.force_law')):
+                name.startswith('fe_surrogate.') and name not in ('fe_surrogate.law', 'fe_surrogate.law.basis', 'fe_surrogate.law.force_law')):
             raise ImportError('blocked import of ' + name)
 sys.meta_path.insert(0, Block())
 """
@@ -359,7 +359,7 @@ def test_force_law_imports_and_evaluates_without_scipy(spline_law, tmp_path):
     assert result.returncode == 0, result.stderr
     w, modules = result.stdout.strip().splitlines()
     assert float(w) == spline_law.evaluate(0.05, 0.1, 0.02).w
-    assert modules == "['fe_surrogate', 'fe_surrogate.law', 'fe_surrogate.law.force_law']"
+    assert modules == "['fe_surrogate', 'fe_surrogate.law', 'fe_surrogate.law.basis', 'fe_surrogate.law.force_law']"
     blocked = _run_blocked("import scipy.sparse\n", tmp_path)  # the blocker does block
     assert blocked.returncode != 0 and "blocked import of scipy" in blocked.stderr
 
