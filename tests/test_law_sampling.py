@@ -8,8 +8,8 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 from fe_surrogate.studies.design import baseline_design
-from fe_surrogate.law.sampling import (SamplingOptions, _compression_continuity, branch_checks, loading_path,
-                                      refine_index, sample)
+from fe_surrogate.law.sampling import SamplingOptions, branch_checks, loading_path, refine_index, sample
+from fe_surrogate.law.sampling.sheet import _compression_continuity
 from fe_surrogate.fem.model import ModelSpec
 
 SPEC = ModelSpec.default(bc="bonded", order=2, level=1, arc_factor=2)
@@ -160,7 +160,7 @@ def test_bad_design_and_bc_are_refused(tmp_path):
 
 def test_a_failing_line_loses_no_finished_line_and_a_rerun_completes(tmp_path, monkeypatch):
     """One delta line fails: the others are saved, the stage says which failed, a rerun redoes only it."""
-    import fe_surrogate.law.sampling as ls
+    import fe_surrogate.law.sampling.tasks as ls
 
     options = replace(OPTIONS, n_eps=2, workers=1)
     real = ls._run_task
