@@ -2,7 +2,7 @@
 
 Commands
 --------
-landscape   the bifurcation landscape of a lattice (SPEC section 1)
+landscape   the bifurcation landscape of a lattice
 cusp        locus of B1 against a symmetric-mode nudge, and its cusp
 active      active nudging by a force pair in the central hole at fixed compression
 energy      actuation energy: local (active nudging) against global (compression)
@@ -11,6 +11,11 @@ design      the robot's nudged lattice (bonded): cusp, nudges, landscape checks,
 fit         sample the reduced potential by FE, fit and ship the force law;
             --report DIR: the shipped laws against direct FE
 bench       mesh-convergence and timing table of the critical strain B1
+
+Each command imports its modules inside its function: the command line itself
+loads in ~0.1 s, all the FE modules behind it in 5 to 30 s (scipy, matplotlib,
+the FE stack; measured 0.10 s against 31 s on a loaded 2-core machine), and
+numpy loads only after `main` has pinned the BLAS threads (`BLAS_THREADS`).
 """
 from __future__ import annotations
 
@@ -29,11 +34,19 @@ def _add_model_arguments(p: argparse.ArgumentParser) -> None:
                    help="elements along each quarter hole wall per level; default from the mesh study")
 
 
-def _landscape(args: argparse.Namespace) -> int:
-    from fe_surrogate.studies.landscape import LandscapeOptions, run_landscape
+def _model_spec(args: argparse.Namespace, bc: str):
+    """The command's FE model (`ModelSpec.default`) under ``bc`` with its mesh arguments."""
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+    return ModelSpec.default(bc=bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+
+
+def _landscape(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
+    from fe_surrogate.studies.landscape import LandscapeOptions, run_landscape
+
+    spec = _model_spec(args, args.bc)
     result = run_landscape(spec, LandscapeOptions(), out=Path(args.out), log=print)
     print(f"wrote {args.out}/landscape.json, branches.npz and figures "
           f"({result['wall_time_s']:.1f} s)")
@@ -41,40 +54,40 @@ def _landscape(args: argparse.Namespace) -> int:
 
 
 def _cusp(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.cusp import CuspOptions, run_cusp
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+    spec = _model_spec(args, args.bc)
     run_cusp(spec, CuspOptions(), out=Path(args.out), log=print)
     print(f"wrote {args.out}/cusp.json and cusp.png")
     return 0
 
 
 def _active(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.active import ActiveOptions, run_active
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+    spec = _model_spec(args, args.bc)
     run_active(spec, ActiveOptions(eps=args.eps), Path(args.out), log=print)
     print(f"wrote {args.out}/active.json and figures")
     return 0
 
 
 def _energy(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.actuation_energy import EnergyOptions, run_energy
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc="sliding", order=args.order, level=args.level, arc_factor=args.arc_factor)
+    spec = _model_spec(args, "sliding")
     run_energy(spec, EnergyOptions(), Path(args.out), log=print)
     print(f"wrote {args.out}/energy.json and energy.png")
     return 0
 
 
 def _global(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.global_switching import FILENAME, GlobalSwitchingOptions, run_global_switching
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc="bonded", order=args.order, level=args.level, arc_factor=args.arc_factor)
+    spec = _model_spec(args, "bonded")
     try:
         rest = args.rest_eps if args.rest_eps is not None else tuple(
             e for e in GlobalSwitchingOptions.rest_eps if args.eps_low < e < args.eps_high)
@@ -87,10 +100,10 @@ def _global(args: argparse.Namespace) -> int:
 
 
 def _design(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.design import DesignOptions, run_design
-    from fe_surrogate.fem.model import ModelSpec
 
-    spec = ModelSpec.default(bc=args.bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
+    spec = _model_spec(args, args.bc)
     record = run_design(spec, DesignOptions(cusp_from=args.cusp), Path(args.out), log=print,
                         figures=Path(args.figures))
     return 0 if record["passed"] else 1
@@ -99,10 +112,12 @@ def _design(args: argparse.Namespace) -> int:
 def _fit(args: argparse.Namespace) -> int:
     designs = list(dict.fromkeys(d for name in args.design for d in (("baseline", "robot") if name == "all" else (name,))))
     if args.report is not None:
+        # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
         from fe_surrogate.law.report import run_report
 
         result = run_report(designs, Path(args.report), log=print)
         return 0 if not result["failed"] and all(r["all_goals_met"] for r in result["designs"].values()) else 1
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.law.fit import parse_size
     from fe_surrogate.law.pipeline import PipelineOptions, run_fit
 
@@ -125,6 +140,7 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.bench import mesh_study, profile_landscape
     from fe_surrogate.fem.model import ModelSpec
 
@@ -162,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_model_arguments(p)
     p.set_defaults(run=_cusp)
 
-    p = sub.add_parser("active", help="F_n against delta from the symmetric state EP1 (SPEC: active nudging)")
+    p = sub.add_parser("active", help="F_n against delta from the symmetric state EP1 (active nudging)")
     p.add_argument("--eps", type=float, default=0.0814, help="fixed compression u_a/H")
     p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
     p.add_argument("--out", required=True, help="output folder (created)")

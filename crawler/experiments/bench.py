@@ -12,7 +12,7 @@ timed on the same commands: `env_step_us` per `env.step` call of the
 unwrapped env, `env_physics_us` for its `frame_skip` physics substeps alone
 (`mj_step(m, d, frame_skip)` on the env's own model and data, replaying the
 env's controls) and `env_overhead_us` their difference: what `env.step`
-costs beyond its physics. The crawler layer imports `envs` only here.
+costs beyond its physics.
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from crawler.robot.scene import CrawlerScene
 from crawler.gaits.definitions import control_table, switch_cycle
+from crawler.robot.scene import CrawlerScene
+from envs.crawler_v0 import CrawlerEnv
 
 
 @dataclass(frozen=True)
@@ -136,8 +137,6 @@ def _time_env(scene: CrawlerScene, commands: np.ndarray, frame_skip: int, repeat
     replayed from the chunk's start state (mj_setState) on the same controls,
     back to back. Returned: the medians over all chunks and repeats.
     """
-    from envs.crawler_v0 import CrawlerEnv
-
     params = scene.params
     # scene.law is the law itself for the local scene run_bench requires (no shear bias to add twice)
     env = CrawlerEnv(law=scene.law, gait=params.gait, robot=params.robot, compression=params.robot.lattice.compression,

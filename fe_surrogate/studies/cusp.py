@@ -1,4 +1,4 @@
-"""The cusp of passive modal nudging: the locus of B1 against the nudge amplitude (SPEC section 1).
+"""The cusp of passive modal nudging: the locus of B1 against the nudge amplitude.
 
 Procedure (`run_cusp`):
 
@@ -37,6 +37,7 @@ import numpy as np
 from fe_surrogate.continuation import Branch
 from fe_surrogate.continuation.critical import CriticalOptions, critical_locus, pitchfork_system
 from fe_surrogate.numerics.jsonio import write_json
+from fe_surrogate.studies.figures import plt
 from fe_surrogate.studies.landscape import LandscapeOptions, Tracer, first_critical_point, trace_fundamental
 from fe_surrogate.fem.model import LatticeModel, ModelSpec
 from fe_surrogate.studies.nudge import Nudge, NudgeFamily, symmetric_mode_state
@@ -209,11 +210,6 @@ def _end_record(locus: Branch, table: dict) -> dict:
 
 def locus_figure(path: Path, table: dict, result: dict, title: str) -> Path:
     """eps and sigma of the critical point against eta (top) and the nudge's hole closure (bottom)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
     cusp_pct = result["hole_closure_pct"]
     for row, (xkey, xlabel, x_cusp) in enumerate((
