@@ -5,7 +5,7 @@ The base model is `assets/crawler_robot.xml` (the robot) included by
 dm_control's `suite/swimmer.py::_make_model`: the templates fix the
 structure and the default classes by role (glide, pad, bellow, compression,
 visual, collision); this module writes every number from `crawler.robot.params`
-and removes what the scene's gait does not use. Units: m, kg, s, N.
+and removes what the scene's gait does not use. Units: SI (the `crawler` package docstring).
 """
 
 from __future__ import annotations

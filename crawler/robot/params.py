@@ -1,10 +1,7 @@
 """Typed parameters of the crawler robot and its MuJoCo scenes.
 
-Units are SI throughout the robot layer (MuJoCo): m, kg, s, N, J. The FE layer
-works in mm/MPa; the only quantities crossing the boundary are the
-dimensionless reduced coordinates of the force law (eps = u_a/H,
-gamma = u_s/H, delta_bar = delta/(2r)) and the dimensionless energy
-w = W/(mu L^2 depth).
+Units: SI, and the force law's groups eps, gamma, delta_bar, w, as the `crawler`
+package docstring states them (`energy_scale`, `hole_force_scale`).
 
 Frame: the lattice lies flat on the worktop (plane z = 0). x is the shear
 direction (along the glides), y the lattice height direction (compression
@@ -17,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-# Reference lattice geometry (SPEC section 1), scale 1, in metres.
+# Reference lattice geometry, scale 1, in metres.
 _LATTICE_SIZE_1 = 50.2e-3  # L = H = 4a (m)
 _HOLE_SPACING_1 = 12.55e-3  # a (m)
 _HOLE_RADIUS_1 = 5.46e-3  # r (m)

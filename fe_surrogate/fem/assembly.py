@@ -7,8 +7,8 @@ points, det(dX/dxi) x Gauss weights, and the CSR sparsity pattern of the
 tangent with a scatter map, so that each tangent assembly only fills the CSR
 data array (same pattern, same index arrays, every call).
 
-Units: u in mm; energy per unit depth in N (= J/m = N mm/mm); internal forces
-per unit depth in N/mm; tangent in N/mm^2 (force per depth per mm).
+Units: the `fe_surrogate` package docstring (u in mm, energy in N, internal
+forces in N/mm, all per unit depth); the tangent in N/mm^2 (force per depth per mm).
 DOF numbering is interleaved: u[2 i] = u_x, u[2 i + 1] = u_y of node i.
 """
 

@@ -1,12 +1,12 @@
-"""Boundary conditions of the lattice (SPEC section 1) as reduced spaces.
+"""Boundary conditions of the lattice as reduced spaces.
 
-Sign conventions (all per unit depth; u in mm, forces in N/mm, energy in N):
+Sign conventions (units and the groups eps, gamma, sigma: the `fe_surrogate` package docstring):
   * "u_a" (mm): compression; the top edge moves by u_y = -u_a, so u_a > 0
     compresses. F_a = space.reaction("u_a", f_int) = dE/du_a > 0 under
-    compression. eps = u_a/H, sigma = F_a/(L mu).
+    compression.
   * "u_s" (mm): horizontal displacement of the top edge (its midpoint for
-    `sliding`), positive to +x; gamma = u_s/H. For `bonded` the reaction
-    F_s = dE/du_s is the horizontal force the top fixture exerts on the lattice.
+    `sliding`), positive to +x. For `bonded` the reaction F_s = dE/du_s is
+    the horizontal force the top fixture exerts on the lattice.
   * "delta" (mm): opening of the central hole, delta = coeffs . u[dofs] (for
     the point pair: u_y(top point) - u_y(bottom point)), positive = the hole
     opens vertically. F_n = reaction of "delta" = dE/d delta, positive when the

@@ -11,11 +11,10 @@ N/mm).  Every other control and load keeps the value given at construction.
 Residual (N/mm):  R(q, lam) = T^T (f_int(u) - sum_j P_j f_j),
 with P_j the load amplitudes and f_j their unit load vectors.
 
-Read-outs (`monitor`): eps = u_a/H, gamma = u_s/H, sigma = F_a/(L mu),
-energy (N = J/m), F_n (N/mm, positive pushes the central hole open), delta
-(mm), the central hole's top-to-bottom distance change (mm, positive = the
-hole opens) and the contact gap (mm; negative once hole walls pass through
-each other).
+Read-outs (`monitor`; units and groups: the `fe_surrogate` package docstring):
+eps, gamma, sigma, energy, F_n, delta, the central hole's top-to-bottom
+distance change (mm, positive = the hole opens) and the contact gap (mm;
+negative once hole walls pass through each other).
 """
 from __future__ import annotations
 
@@ -70,7 +69,7 @@ class LatticeProblem:
         and replaced by ``lam`` in every call).
     symmetric:
         Restrict Newton updates to the mirror-symmetric subspace (for
-        symmetric branches; SPEC section 4).
+        symmetric branches).
     stop_on_contact:
         End branches where hole walls would touch (self-contact is not
         modelled).

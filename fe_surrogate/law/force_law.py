@@ -5,22 +5,14 @@ and `envs` import this module, so it depends on numpy alone (no scipy; of
 `fe_surrogate` only its numpy-only bases, `fe_surrogate.law.basis`, whose
 public names it re-exports).
 
-Quantities (all dimensionless)
-------------------------------
-* ``eps = u_a / H``: vertical compression of the lattice (positive = shorter).
-* ``gamma = u_s / H``: shear, horizontal displacement of the top edge relative
-  to the bottom edge (positive = top edge moves towards +x).
-* ``delta_bar = delta / (2 r)``: opening of the central hole, change of the
-  distance between its top and bottom points (positive = hole opens
-  vertically), over the hole diameter.
-* ``w(eps, gamma, delta_bar)``: strain energy per unit depth of the `bonded`
-  lattice with those three quantities controlled and every other degree of
-  freedom relaxed, divided by ``mu L^2``.
-
-The reactions follow as gradients, per unit depth (N/mm when mu is in MPa and
-lengths in mm): ``F_a = mu L^2 / H * dw/deps`` (compressive force), ``F_s =
-mu L^2 / H * dw/dgamma`` (shear force on the top fixture along +x) and
-``F_n = mu L^2 / (2 r) * dw/ddelta_bar`` (force pair opening the hole).
+Quantities
+----------
+The non-dimensional groups eps, gamma, delta_bar and w of the `fe_surrogate`
+package docstring, which also gives the forces as w's gradients (the robot's
+SI scales: the `crawler` package docstring). ``w(eps, gamma, delta_bar)`` is
+the strain energy of the `bonded` lattice with those three quantities
+controlled (delta by the spread pair, `fe_surrogate.law.sampling`) and every
+other degree of freedom relaxed.
 
 Families
 --------

@@ -1,4 +1,4 @@
-"""The robot's lattice: a passively nudged design, checked by its landscape (SPEC sections 1, 2).
+"""The robot's lattice: a passively nudged design, checked by its landscape.
 
 Design (`run_design`, for the spec's BCs; the robot's are `bonded`):
 
@@ -35,10 +35,10 @@ mirror symmetry), with free shear and stability from the inertia:
   side, NLP1) and the symmetric state EP0 at F_ret on EP1's stable segment
   it snaps back to (then, released, it rests in EP1).
 
-Units: mm, N/mm (force per unit depth; N/m in records ``*_N_per_m``),
-F_bar = F_n/(mu L), gamma = u_s/H, eps = u_a/H. The nudge's eta is in mm on
-the mesh it refers to; its mesh-independent measure is the change of the
-central hole's top-to-bottom distance (mm, % of 2r).
+Units and the groups F_bar, gamma, eps: the `fe_surrogate` package docstring
+(records ``*_N_per_m`` hold forces per unit depth in N/m). The nudge's eta is
+in mm on the mesh it refers to; its mesh-independent measure is the change of
+the central hole's top-to-bottom distance (mm, % of 2r).
 
 Output (`save_design`, `load_design`): ``<name>.npz`` (the unit nudge fields
 and the baseline nodes, plain float arrays) and ``<name>.json`` (format tag,

@@ -1,4 +1,4 @@
-"""Global switching of the baseline lattice at the robot's compressions (SPEC section 2).
+"""Global switching of the baseline lattice at the robot's compressions.
 
 The robot's global gait moves one glide between two compressions: eps_low,
 below B1 (unbuckled, on the fundamental path), and eps_high, past B1 (on the
@@ -15,7 +15,7 @@ the central hole free (F_n = 0). Procedure (`global_switching`):
    resisting compression) from eps_low to eps_high, int F_a du_a
    (`actuation_energy.path_work`): the fundamental piece eps_low -> B1 plus the
    sheared piece B1 -> eps_high, checked against the change of strain energy
-   (`energy_mismatch`, SPEC section 4);
+   (`energy_mismatch`);
 4. the sheared rest states on the way, landed on at the strains ``rest_eps``
    between B1 and eps_high (the curve gamma(eps) that the baseline force law
    must reproduce, `fit --report`).
@@ -26,12 +26,10 @@ then retraces the path (a supercritical pitchfork has no hysteresis) and gives
 the work back, so the servo's positive work per quasi-static cycle is the
 loading work.
 
-Read-outs at both ends: gamma = u_s/H (> 0: the top edge moved in +x relative
-to the bottom), delta_bar = delta/(2r) with delta the force law's opening (the
-spread pair's work-conjugate mean opening over +-half_angle_deg arcs, mm, > 0
-opens the hole; as `law_sampling`), strain energy E (J/m) and w = E/(mu L^2)
-with L the FE lattice width (dimensionless, per unit depth; at a lattice scaled
-by s with depth d: E = w mu (s L)^2 d). `run_global_switching` repeats
+Read-outs at both ends (the groups of the `fe_surrogate` package docstring):
+gamma, delta_bar with delta the force law's opening (the spread pair over
++-half_angle_deg arcs, as `fe_surrogate.law.sampling`), the strain energy E
+and w = E/(mu L^2) with L the FE lattice width. `run_global_switching` repeats
 everything with halved continuation steps and reports the halved-step run.
 """
 from __future__ import annotations
