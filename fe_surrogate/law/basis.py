@@ -52,7 +52,6 @@ def triple(value: Any, name: str, kind: type = float) -> tuple:
     return items
 
 
-
 def cubic_bspline_table(t: np.ndarray, inv_h: float, max_order: int) -> np.ndarray:
     """Uniform cubic B-spline values and derivatives on one span.
 

@@ -89,7 +89,6 @@ def _refine_tasks(options: SamplingOptions, seeds: list, gamma_results: dict, ga
     return tasks
 
 
-
 def _diagnostics(seed_results: dict, line_results: list[dict], cols: dict) -> dict:
     everything = (*seed_results.values(), *line_results)
     lines = [ln for r in everything for ln in r["lines"]]

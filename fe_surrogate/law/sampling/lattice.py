@@ -99,7 +99,6 @@ class Sampler:
                 "stability_changes": changes, "work_energy_rel_mismatch": mismatch}
 
 
-
 def spine(sampler: Sampler, log: Log) -> list[tuple[dict, np.ndarray]]:
     """Fundamental states at the grid strains, moved to the all-controlled BC: (controls, u) each."""
     model, H = sampler.model, sampler.H

@@ -57,7 +57,6 @@ def _run_task(kind: str, index: int, controls: dict, u: np.ndarray, both_ways: b
     return kind, index, result, time.perf_counter() - t0
 
 
-
 def _chunk_path(folder: Path, kind: str, index: int) -> Path:
     return folder / f"{kind}_{index:05d}.npz"
 
@@ -105,7 +104,6 @@ def check_plan(folder: Path, plan: dict) -> None:
     else:
         folder.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(plan, indent=1, allow_nan=False))
-
 
 
 def _chunk_matches(task: tuple, result: dict) -> bool:
