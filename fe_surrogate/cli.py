@@ -2,7 +2,7 @@
 
 Commands
 --------
-landscape   the bifurcation landscape of a lattice (SPEC section 1)
+landscape   the bifurcation landscape of a lattice
 cusp        locus of B1 against a symmetric-mode nudge, and its cusp
 active      active nudging by a force pair in the central hole at fixed compression
 energy      actuation energy: local (active nudging) against global (compression)
@@ -11,6 +11,11 @@ design      the robot's nudged lattice (bonded): cusp, nudges, landscape checks,
 fit         sample the reduced potential by FE, fit and ship the force law;
             --report DIR: the shipped laws against direct FE
 bench       mesh-convergence and timing table of the critical strain B1
+
+Each command imports its modules inside its function: the command line itself
+loads in ~0.1 s, all the FE modules behind it in 5 to 30 s (scipy, matplotlib,
+the FE stack; measured 0.10 s against 31 s on a loaded 2-core machine), and
+numpy loads only after `main` has pinned the BLAS threads (`BLAS_THREADS`).
 """
 from __future__ import annotations
 
@@ -84,6 +89,7 @@ def output_file(text: str | None, option: str) -> Path | None:
 
 def _spec(args: argparse.Namespace, bc: str):
     """The FE model's options from the arguments, checked before any work."""
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.fem.model import ModelSpec
 
     with _user_input("mesh"):
@@ -110,6 +116,7 @@ def output_dir(text: str | None, option: str = "--out") -> Path | None:
 
 
 def _landscape(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.landscape import LandscapeOptions, run_landscape
 
     out, spec = output_dir(args.out), _spec(args, args.bc)
@@ -120,6 +127,7 @@ def _landscape(args: argparse.Namespace) -> int:
 
 
 def _cusp(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.cusp import CuspOptions, run_cusp
 
     out, spec = output_dir(args.out), _spec(args, args.bc)
@@ -129,6 +137,7 @@ def _cusp(args: argparse.Namespace) -> int:
 
 
 def _active(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.active import ActiveOptions, run_active
 
     out, spec = output_dir(args.out), _spec(args, args.bc)
@@ -140,6 +149,7 @@ def _active(args: argparse.Namespace) -> int:
 
 
 def _energy(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.actuation_energy import EnergyOptions, run_energy
 
     out, spec = output_dir(args.out), _spec(args, "sliding")
@@ -149,6 +159,7 @@ def _energy(args: argparse.Namespace) -> int:
 
 
 def _global(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.global_switching import FILENAME, GlobalSwitchingOptions, run_global_switching
 
     out, spec = output_dir(args.out), _spec(args, "bonded")
@@ -162,6 +173,7 @@ def _global(args: argparse.Namespace) -> int:
 
 
 def _design(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.design import DesignOptions, run_design
 
     out, figures, spec = output_dir(args.out), output_dir(args.figures, "--figures"), _spec(args, args.bc)
@@ -174,10 +186,12 @@ def _design(args: argparse.Namespace) -> int:
 def _fit(args: argparse.Namespace) -> int:
     designs = list(dict.fromkeys(d for name in args.design for d in (("baseline", "robot") if name == "all" else (name,))))
     if args.report is not None:
+        # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
         from fe_surrogate.law.report import run_report
 
         result = run_report(designs, output_dir(args.report, "--report"), log=print)
         return 0 if not result["failed"] and all(r["all_goals_met"] for r in result["designs"].values()) else 1
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.law.fit import parse_size
     from fe_surrogate.law.pipeline import PipelineOptions, run_fit
 
@@ -201,6 +215,7 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.bench import mesh_study, profile_landscape
     from fe_surrogate.fem.model import ModelSpec
 
@@ -239,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_model_arguments(p)
     p.set_defaults(run=_cusp)
 
-    p = sub.add_parser("active", help="F_n against delta from the symmetric state EP1 (SPEC: active nudging)")
+    p = sub.add_parser("active", help="F_n against delta from the symmetric state EP1 (active nudging)")
     p.add_argument("--eps", type=float, default=0.0814, help="fixed compression u_a/H")
     p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
     p.add_argument("--out", required=True, help="output folder (created)")
