@@ -22,7 +22,7 @@ from envs import lease
 from envs.laws import resolve_law
 from envs.modes import ModeThresholds
 from envs.options import EnvOptions, RewardWeights, global_mode_thresholds, is_fitted_law, law_mode_thresholds
-from envs.rendering import OffscreenRenderer, WindowRenderer
+from envs.rendering import OffscreenRenderer, WindowRenderer, display_available, require_display
 from envs.scenes import shared_scene
 from envs.sketch import capsule_frames, lattice_segments
 from envs.snapshot import LedgerSnapshot
@@ -167,7 +167,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     | `reset_noise_scale` | float | `0.0` | reset noise half width (m) |
     | `max_speed` | float | `10.0` | joint speed treated as an instability (m/s) |
     | `mode_thresholds` | ModeThresholds or None | None | lattice mode classification; None: for a fitted law (name, file or LatticeLaw) in the local gait halfway between the law's rest states at `compression` (`ModeThresholds.for_law`, computed once per law and compression: envs.options.law_mode_thresholds; the fixed `ModeThresholds()` with a warning if the law has no switching cycle there); for a fitted law in the global gait the fixed thresholds with the law's unbuckled hole closure (envs.options.global_mode_thresholds); TEST fixtures: `ModeThresholds()` |
-    | `render_mode` | str or None | None | `"rgb_array"`, `"depth_array"` (offscreen; MUJOCO_GL defaults to egl) or `"human"` (window) |
+    | `render_mode` | str or None | None | `"rgb_array"`, `"depth_array"` (offscreen; MUJOCO_GL defaults to egl) or `"human"` (window; without a display, i.e. neither DISPLAY nor WAYLAND_DISPLAY set on Linux, it raises `envs.rendering.NoDisplayError` and the instance's `metadata["render_modes"]` leaves it out, so `check_env` passes headless). None never opens a window or a GL context |
     | `width`, `height` | int | `480` | image size (pixels) |
     | `default_camera_config` | dict or None | top view | mjvCamera attributes (lookat, distance, elevation, azimuth) |
 
@@ -217,6 +217,8 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         )  # fmt: skip
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if render_mode == "human":
+            require_display()  # a clear error before any window system is touched
         robot = robot if robot is not None else RobotParams()
         robot = dataclasses.replace(robot, lattice=dataclasses.replace(robot.lattice, compression=compression))
         self.options = EnvOptions(
@@ -236,7 +238,8 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self.model = self.scene.model
         self.data = self.scene.make_data()
         self.frame_skip = frame_skip
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+        modes = [m for m in self.metadata["render_modes"] if m != "human" or display_available()]
+        self.metadata = {**self.metadata, "render_modes": modes, "render_fps": int(round(1.0 / self.dt))}
         self._callback = lattice_callback(self.scene.law.kernel, self.model)
         self._pointer = self._callback.pointer
         lease.acquire(self._callback)

@@ -5,7 +5,9 @@ set by the env when unset; egl works headless on these machines, osmesa did
 not load here), chosen when the first renderer is made, so it works even
 though `mujoco` is already imported. (gymnasium's MujocoRenderer would need
 imageio and glfw, which the robot layers do not depend on.) Human: MuJoCo's
-passive viewer (`mujoco.viewer.launch_passive`, needs a display).
+passive viewer (`mujoco.viewer.launch_passive`, needs a display). Without one,
+GLFW would end the whole process, so `display_available` is asked first and
+`WindowRenderer` raises `NoDisplayError` instead.
 
 Extra geoms (the lattice sketch) are appended to the scene after
 `mjv_updateScene` for every frame.
@@ -15,11 +17,34 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
 
 import mujoco
 import numpy as np
 
 OFFSCREEN_BACKENDS = ("egl", "osmesa")
+DESKTOP_PLATFORMS = ("darwin", "win32")  # a window needs no DISPLAY variable there
+
+
+class NoDisplayError(RuntimeError):
+    """A window was asked for on a machine without a display."""
+
+
+def display_available() -> bool:
+    """Whether a window can be opened: always on macOS and Windows; elsewhere (X11, Wayland)
+    only when DISPLAY or WAYLAND_DISPLAY is set."""
+    if sys.platform in DESKTOP_PLATFORMS:
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def require_display() -> None:
+    """Raise NoDisplayError (one clear sentence) unless `display_available()`."""
+    if not display_available():
+        raise NoDisplayError(
+            'render_mode="human" needs a display, and neither DISPLAY nor WAYLAND_DISPLAY is set; use '
+            'render_mode="rgb_array" (offscreen, works headless) or None'
+        )
 
 
 class OffscreenRenderer:
@@ -68,7 +93,8 @@ class WindowRenderer:
     """MuJoCo's passive viewer window, synced with the extra capsules."""
 
     def __init__(self, model, data, camera: dict) -> None:
-        import mujoco.viewer
+        require_display()  # before GLFW, which would end the process
+        import mujoco.viewer  # loads GLFW: only when a window is wanted
 
         self.viewer = mujoco.viewer.launch_passive(model, data)
         for key, value in camera.items():
