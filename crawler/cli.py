@@ -1,4 +1,4 @@
-"""Command line of the crawler package: `python -m crawler <command>`.
+"""Command line of the crawler package: `crawler <command>` (also `python -m crawler <command>`).
 
 Commands:
     bench      speed of the lattice in the physics step (crawler.experiments.bench)
@@ -6,19 +6,40 @@ Commands:
     accuracy   time step and integrator against stride and energy error (crawler.experiments.accuracy)
     sweep      resumable parallel parameter sweep of a gait evaluator (crawler.experiments.sweep)
     report     the energy comparison report: FE assets + simulated gaits -> DIR/index.html, report.json (crawler.report.build)
+
+Errors (docs/cli.md): bad input (a missing or malformed file, a bad range, an unknown parameter,
+an unwritable output, a bad force-law file) prints one line to stderr, `crawler <command>: error:
+...`, and exits with status 2; `--debug` shows the traceback instead. Ctrl-C exits with status
+130 after a one-line note (a sweep keeps its finished rows and removes its lock).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
-from crawler.experiments.sweep import DEFAULT_EVALUATOR
+from crawler.experiments.sweep import DEFAULT_EVALUATOR, SweepError
 
-
+PROG = "crawler"
+USAGE_ERROR, INTERRUPTED = 2, 130  # exit statuses (130 = 128 + SIGINT, as shells report it)
+#: What a user's bad input raises: ValueError (bad values, malformed files), OSError (missing or
+#: unwritable files), SweepError (the table is held by another sweep, the cluster cannot go on).
+USER_ERRORS = (ValueError, OSError, SweepError)
 _LAW_HELP = ("force law: 'robot' (default, the shipped law), 'baseline', a force-law JSON path, "
              "or 'test' (the analytic TEST law)")
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C, with the one line to print about what was kept."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors on one line (exit status 2, as argparse's own)."""
+
+    def error(self, message: str):
+        self.exit(USAGE_ERROR, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _law(name: str):
@@ -29,11 +50,54 @@ def _law(name: str):
     return AnalyticTestLaw().lattice_law() if name == "test" else LatticeLaw.load(name)
 
 
+def _check_law(name: object, flag: str = "--law", test: bool = True) -> None:
+    """ValueError naming `flag` unless `name` is a loadable force law (read, not compiled) or, if
+    `test`, "test"."""
+    from fe_surrogate.law.force_law import ForceLaw
+
+    if test and name == "test":
+        return
+    if not isinstance(name, str):
+        raise ValueError(f"{flag} {name!r}: a law is 'robot', 'baseline'{', test' if test else ''} "
+                         "or a force-law JSON file")
+    try:
+        ForceLaw.load(name)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{flag} {name}: {_first_line(exc)}") from exc
+
+
+def _check_writable(path: str | Path, flag: str, folder: bool = False) -> Path:
+    """`path` (a file, or with folder=True a folder, created if missing) if this process can write
+    there; ValueError naming `flag` and the reason otherwise."""
+    path = Path(path)
+    try:
+        if folder:
+            path.mkdir(parents=True, exist_ok=True)
+            probe = path / ".write-test"
+            probe.touch()
+            probe.unlink()
+        else:
+            if path.is_dir():
+                raise IsADirectoryError(f"{path} is a folder; give a file name, e.g. {path / 'sweep.csv'}")
+            with open(path, "a"):
+                pass
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ValueError(f"{flag} {path}: cannot write there ({reason})") from exc
+    return path
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text.splitlines()[0]
+
+
 def _bench(args: argparse.Namespace) -> int:
     from crawler.experiments.bench import run_bench
     from crawler.robot.params import SceneParams
     from crawler.robot.scene import CrawlerScene
 
+    _check_law(args.law)
     scene = CrawlerScene(SceneParams(timestep=args.timestep), _law(args.law))
     result = run_bench(scene, nstep=args.steps, frame_skip=args.frame_skip, repeats=args.repeats)
     print(result.table())
@@ -49,6 +113,7 @@ def _stability(args: argparse.Namespace) -> int:
     from crawler.robot.scene import CrawlerScene
     from crawler.experiments.stability import StabilityOptions, stability_map, table
 
+    _check_law(args.law)
     scene = CrawlerScene(SceneParams(gait=args.gait), _law(args.law))
     rows = stability_map(scene, StabilityOptions(duration=args.duration, rtol=args.rtol), tuple(args.integrators))
     print(table(rows, scene))
@@ -58,19 +123,35 @@ def _stability(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from crawler.experiments.sweep import run_sweep, summary, to_stderr
+    from crawler.experiments.sweep import (ResultsTable, accepted_parameters, check_parameters, resolve_evaluator,
+                                           run_sweep, summary, to_stderr)
     from crawler.experiments.sweep_spec import read_json, spec_from_args
 
     base = read_json(args.spec) if args.spec else None
-    spec = spec_from_args(base, args.grid, args.random, args.fixed, args.samples, args.seed, args.method)
+    try:
+        spec = spec_from_args(base, args.grid, args.random, args.fixed, args.samples, args.seed, args.method)
+    except ValueError as exc:
+        if base is None or str(exc).startswith("--"):  # a flag's error names the flag
+            raise
+        raise ValueError(f"sweep spec {args.spec} (with the flags): {exc}") from exc
     metric, _, direction = (args.best or "").partition(":")
     if direction not in ("", "max", "min"):
         raise ValueError(f"--best {args.best!r}: expected METRIC, METRIC:max or METRIC:min")
+    evaluator = resolve_evaluator(args.evaluator)
+    check_parameters(spec, accepted_parameters(evaluator))
+    if args.evaluator == DEFAULT_EVALUATOR:
+        for law in {point["law"] for point in spec.points() if "law" in point}:
+            _check_law(law, "law", test=False)
+    out = _check_writable(args.out, "--out")
     workers = 1 if args.serial else args.workers
-    rows = run_sweep(spec, args.evaluator, args.out, scheduler=args.scheduler, workers=workers,
-                     retry_failed=args.retry_failed, allowed_failures=args.allowed_failures,
-                     no_worker_timeout=args.no_worker_timeout,
-                     progress=None if args.quiet else to_stderr)
+    try:
+        rows = run_sweep(spec, evaluator, out, scheduler=args.scheduler, workers=workers,
+                         retry_failed=args.retry_failed, allowed_failures=args.allowed_failures,
+                         no_worker_timeout=args.no_worker_timeout,
+                         progress=None if args.quiet else to_stderr)
+    except KeyboardInterrupt:
+        kept = len(ResultsTable.open(out).rows)
+        raise Interrupted(f"interrupted; {kept} finished rows kept in {out}, rerun the same command to resume") from None
     print(summary(rows, metric or None, args.top, maximize=direction != "min"))
     return 1 if any(row["status"] != "ok" for row in rows) else 0
 
@@ -78,8 +159,10 @@ def _sweep(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from crawler.report.build import ReportOptions, build_report
 
+    _check_law(args.law)
+    out = _check_writable(args.out, "--out", folder=True)
     options = ReportOptions(n_cycles=args.cycles, render=not args.no_render, workers=args.workers)
-    report = build_report(args.out, law=args.law, options=options)
+    report = build_report(out, law=args.law, options=options)
     print(f"wrote {Path(args.out) / 'index.html'} and report.json ({report['wall_time_s']:.1f} s)")
     return 0
 
@@ -87,6 +170,7 @@ def _report(args: argparse.Namespace) -> int:
 def _accuracy(args: argparse.Namespace) -> int:
     from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, table
 
+    _check_law(args.law)
     options = AccuracyOptions(timesteps=tuple(args.timesteps), integrators=tuple(args.integrators))
     result = accuracy_table(_law(args.law), options)
     print(table(result))
@@ -95,9 +179,10 @@ def _accuracy(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m crawler", description="Crawler robot scenes in MuJoCo.")
-    commands = parser.add_subparsers(dest="command", required=True)
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Crawler robot scenes in MuJoCo (docs/cli.md).")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     bench = commands.add_parser("bench", help="time bare mj_step, the compiled lattice and the Python reference path")
     bench.add_argument("--json", metavar="FILE", help="also save the numbers as JSON")
     bench.add_argument("--law", default="robot", help=_LAW_HELP)
@@ -162,5 +247,24 @@ def main(argv: list[str] | None = None) -> int:
     report.add_argument("--workers", type=int, default=None, help="sweep worker processes (default: one per core)")
     report.add_argument("--no-render", action="store_true", help="skip the offscreen picture of the scene")
     report.set_defaults(handler=_report)
-    args = parser.parse_args(argv)
-    return args.handler(args)
+    for command in commands.choices.values():  # --debug also after the command's name
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command; its exit status (0 ok, 1 a sweep point or check failed, 2 bad input, 130 Ctrl-C)."""
+    args = _parser().parse_args(argv)
+    where = f"{PROG} {args.command}"
+    try:
+        return args.handler(args)
+    except KeyboardInterrupt as exc:
+        if args.debug:
+            raise
+        print(f"{where}: {exc if isinstance(exc, Interrupted) else 'interrupted'}", file=sys.stderr)
+        return INTERRUPTED
+    except USER_ERRORS as exc:
+        if args.debug:
+            raise
+        print(f"{where}: error: {' | '.join(str(exc).split(chr(10)))} (--debug for the traceback)", file=sys.stderr)
+        return USAGE_ERROR

@@ -188,12 +188,59 @@ def test_failed_points_are_recorded_and_rerun_only_when_asked(tmp_path):
 @pytest.mark.parametrize("result, message", [
     ([1, 2], "must return a dict"),
     ({"speed": [1.0]}, "must be a scalar"),
-    ({"x": 1.0}, "not a parameter name"),
-    ({"status": "ok"}, "not a parameter name"),
+    ({"status": "ok"}, "not one of"),
 ])
 def test_bad_evaluator_results_are_failures(result, message):
     row = evaluate_one(lambda point: result, {"x": 1.0})
     assert row["status"] == "failed" and message in row["error"]
+
+
+def echo(point):
+    """Returns its parameter x as a metric x, as crawler.gaits.run.evaluate_point returns period_s."""
+    return {"x": float(point["x"]), "twice": 2.0 * point["x"]}
+
+
+def test_a_metric_named_like_a_parameter_gets_its_own_column(tmp_path):
+    out = tmp_path / "r.csv"
+    rows = run_sweep(SweepSpec(grid={"x": [6, 8]}), echo, out, workers=1, progress=None)
+    assert [(r["x"], r["result.x"], r["twice"], r["status"]) for r in rows] == [(6, 6.0, 12, "ok"), (8, 8.0, 16, "ok")]
+    assert ResultsTable.open(out).columns == ["id", "status", "error", "seconds", "x", "result.x", "twice"]
+    with pytest.raises(ValueError, match="may not start with 'result.'"):
+        SweepSpec(grid={"result.x": [1]})
+
+
+def test_unknown_parameters_are_refused_before_any_point_runs(tmp_path):
+    def evaluate(point):
+        raise AssertionError("not run")
+
+    evaluate.parameters = ("period_s", "compression")
+    with pytest.raises(ValueError, match="unknown parameter 'periods_s'; did you mean 'period_s'\\? valid parameters: "
+                                         "compression, period_s"):
+        run_sweep(SweepSpec(grid={"periods_s": [6, 8]}), evaluate, tmp_path / "r.csv", workers=1, progress=None)
+
+
+def test_the_lock_file_is_removed_when_the_sweep_ends(tmp_path):
+    out = tmp_path / "r.csv"
+    run_sweep(SweepSpec(grid={"x": [1]}), echo, out, workers=1, progress=None)
+    assert out.exists() and not (tmp_path / "r.csv.lock").exists()
+
+    def interrupt(point):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(SweepSpec(grid={"x": [2]}), interrupt, out, workers=1, progress=None)
+    assert not (tmp_path / "r.csv.lock").exists() and len(ResultsTable.open(out).rows) == 1
+
+
+@pytest.mark.slow  # the shipped robot law's kernel compiles (20-80 s) and two gait cycles run
+def test_cli_period_sweep_with_the_default_evaluator(tmp_path, capsys):
+    out = tmp_path / "r.csv"
+    argv = ["sweep", "--grid", "period_s=6,8", "--fixed", "n_cycles=1", "warmup_cycles=0", "--serial", "--quiet",
+            "--out", str(out)]
+    assert main(argv) == 0, capsys.readouterr().err
+    rows = list(ResultsTable.open(out).rows.values())
+    assert [(r["period_s"], r["result.period_s"], r["status"]) for r in rows] == [(6, 6.0, "ok"), (8, 8.0, "ok")]
+    assert all(r["stride_m"] > 0 for r in rows)
 
 
 def test_truncated_last_line_is_repaired_and_its_point_recomputed(tmp_path):
@@ -275,8 +322,8 @@ def test_cli_sweep_prints_the_summary_and_best_rows(tmp_path, capsys):
                "--evaluator", f"{__name__}:flaky"]
     assert main(failing) == 1  # a failed point: exit status 1
     assert capsys.readouterr().out.startswith("1 ok, 1 failed")
-    with pytest.raises(ValueError, match="METRIC:min"):
-        main(argv[:-2] + ["--best", "speed:low"])
+    assert main(argv[:-2] + ["--best", "speed:low"]) == 2
+    assert "METRIC:min" in capsys.readouterr().err
 
 
 def test_killed_sweep_process_loses_nothing_and_a_rerun_completes(tmp_path):

@@ -9,7 +9,10 @@ Results table
     Columns: id, status ("ok" or "failed"), error (one line, None when ok),
     seconds (wall time of the evaluation on its worker, s; None for a point
     whose worker died), the parameters,
-    then the metrics (in the order they first appeared). A row is appended,
+    then the metrics (in the order they first appeared). Parameters and
+    metrics are separate namespaces: a metric named like a parameter of the
+    point (an evaluator echoing its input, e.g. `period_s`) is recorded as
+    `result.<name>` (METRIC_PREFIX), so `--grid period_s=6,8` works. A row is appended,
     flushed and fsync'ed as soon as its point finishes, as one whole line
     written by one O_APPEND write (no value holds a newline: strings are
     flattened to one line), so a killed sweep loses only the points that were
@@ -20,7 +23,9 @@ Results table
     A rerun resumes: points whose id (a hash of all their parameters) has an
     "ok" row are not recomputed, nor are "failed" ones unless retry_failed;
     the last row of an id wins. One results file belongs to one evaluator.
-    An advisory lock (`out` + ".lock") keeps two sweeps off one file.
+    An advisory lock (`out` + ".lock") keeps two sweeps off one file; it is
+    removed when the sweep ends, also by Ctrl-C (KeyboardInterrupt: the rows
+    finished so far stay in the table).
 
     Why CSV, not Parquet: a Parquet file is written whole (row groups and a
     footer), so it cannot take one row per finished point, and a crash while
@@ -65,7 +70,7 @@ Execution
     did not come back: seen on an overloaded machine), the scheduler is lost,
     or a point fails outside the evaluator (the
     evaluator cannot be imported on a worker, ...), the sweep stops with a
-    RuntimeError; the finished rows are on disk and a rerun resumes.
+    SweepError (a RuntimeError); the finished rows are on disk and a rerun resumes.
 
     Why Dask distributed, not Ray: it is pure Python from PyPI (Ray is a
     large binary wheel, not built for every Python/platform); a LocalCluster
@@ -83,6 +88,7 @@ Progress
 from __future__ import annotations
 
 import csv
+import difflib
 import importlib
 import io
 import logging
@@ -99,11 +105,16 @@ from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
-from crawler.experiments.sweep_spec import RESERVED, SweepSpec, point_id
+from crawler.experiments.sweep_spec import METRIC_PREFIX, RESERVED, SweepSpec, point_id
 
 DEFAULT_EVALUATOR = "crawler.gaits.run:evaluate_point"
 Evaluator = Callable[[dict], Mapping[str, Any]]
 Row = dict[str, Any]
+
+
+class SweepError(RuntimeError):
+    """The sweep cannot go on (another sweep holds the table, the cluster lost its workers, a point
+    failed outside the evaluator); the finished rows are on disk and a rerun resumes."""
 
 
 # --------------------------------------------------------------------------- evaluator
@@ -137,14 +148,41 @@ def _describe(exc: BaseException) -> str:
     return _one_line(f"{type(exc).__name__}: {exc}") + at
 
 
-def _check_metrics(metrics: object, point: Mapping[str, Any]) -> dict[str, Any]:
+def accepted_parameters(evaluate: Evaluator) -> tuple[str, ...] | None:
+    """The parameter names an evaluator takes: its `parameters` attribute, else its module's
+    `POINT_KEYS` (crawler.gaits.run.POINT_KEYS for the default evaluator), else None (not known)."""
+    names = getattr(evaluate, "parameters", None)
+    if names is None:
+        names = getattr(sys.modules.get(getattr(evaluate, "__module__", "") or ""), "POINT_KEYS", None)
+    return None if names is None else tuple(names)
+
+
+def check_parameters(spec: SweepSpec, accepted: tuple[str, ...] | None) -> None:
+    """ValueError naming the first parameter of `spec` not in `accepted` (None: no check), with
+    the closest accepted name and the list of all of them."""
+    if accepted is None:
+        return
+    for name in spec.names:
+        if name not in accepted:
+            close = difflib.get_close_matches(name, accepted, n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            raise ValueError(f"unknown parameter {name!r}; {hint}valid parameters: {', '.join(sorted(accepted))}")
+
+
+def metric_column(name: str, point: Mapping[str, Any]) -> str:
+    """The table column of metric `name` of a point: the name, or `result.<name>` when the point
+    has a parameter of that name."""
+    return METRIC_PREFIX + name if name in point else name
+
+
+def _check_metrics(metrics: object) -> dict[str, Any]:
     if not isinstance(metrics, Mapping):
         raise ValueError(f"the evaluator must return a dict of metrics, got {type(metrics).__name__}")
     checked = {}
     for name, value in metrics.items():
-        if not isinstance(name, str) or not name or name in RESERVED or name in point:
+        if not isinstance(name, str) or not name or name in RESERVED:
             raise ValueError(f"metric name {name!r} is not allowed: it must be a non-empty string, "
-                             f"not a parameter name nor one of {RESERVED}")
+                             f"not one of {RESERVED}")
         if isinstance(value, np.generic):
             value = value.item()
         if value is not None and not isinstance(value, (str, bool, int, float)):
@@ -158,7 +196,7 @@ def evaluate_one(evaluate: Evaluator, point: Mapping[str, Any]) -> Row:
     """Run the evaluator on one point: {"status", "error", "seconds", **metrics}; never raises an Exception."""
     start = time.perf_counter()
     try:
-        metrics = _check_metrics(evaluate(dict(point)), point)
+        metrics = _check_metrics(evaluate(dict(point)))
         status, error = "ok", ""
     except Exception as exc:  # noqa: BLE001 - every evaluator failure becomes a "failed" row
         metrics, status, error = {}, "failed", _describe(exc)
@@ -287,22 +325,38 @@ class ResultsTable:
 
 @contextmanager
 def _locked(path: Path) -> Iterator[None]:
-    """Hold an exclusive advisory lock on `path`.lock while the sweep writes `path` (POSIX only)."""
+    """Hold an exclusive advisory lock on `path`.lock while the sweep writes `path` (POSIX only);
+    the lock file is removed on the way out (normal end, error or Ctrl-C).
+
+    The file is unlinked while still locked; a sweep that opened it just before takes the lock
+    only on the unlinked file, sees that the path no longer names it, and opens the path anew.
+    """
     try:
         import fcntl
     except ImportError:  # Windows: no lock
         yield
         return
-    with open(path.with_name(path.name + ".lock"), "a") as handle:
+    lock = path.with_name(path.name + ".lock")
+    while True:
+        handle = open(lock, "a")
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise RuntimeError(f"another sweep is writing {path} (it holds {handle.name}); wait for it or "
-                               "choose another --out") from None
+            handle.close()
+            raise SweepError(f"another sweep is writing {path} (it holds {lock}); wait for it or "
+                             "choose another --out") from None
         try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+            current = os.stat(lock).st_ino
+        except FileNotFoundError:
+            current = None
+        if current == os.fstat(handle.fileno()).st_ino:
+            break
+        handle.close()  # closing releases the lock on the removed file
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+        handle.close()
 
 
 # --------------------------------------------------------------------------- progress
@@ -401,7 +455,7 @@ def _run_dask(todo: list[tuple[str, dict]], evaluate: Evaluator, record: Callabl
                 except KilledWorker as exc:
                     row = {"status": "failed", "error": _describe(exc), "seconds": None}
                 except Exception as exc:
-                    raise RuntimeError(f"point {pid} {point} failed outside the evaluator ({_describe(exc)}); the "
+                    raise SweepError(f"point {pid} {point} failed outside the evaluator ({_describe(exc)}); the "
                                        "finished points are saved and a rerun resumes") from exc
                 record(pid, point, row)
                 future.release()
@@ -409,7 +463,7 @@ def _run_dask(todo: list[tuple[str, dict]], evaluate: Evaluator, record: Callabl
             if threads:
                 seen_workers = time.monotonic()
             elif time.monotonic() - seen_workers > no_worker_timeout:
-                raise RuntimeError(f"the Dask cluster has had no worker for {no_worker_timeout:g} s; the finished "
+                raise SweepError(f"the Dask cluster has had no worker for {no_worker_timeout:g} s; the finished "
                                    "points are saved and a rerun resumes")
             fill(threads)
 
@@ -428,9 +482,13 @@ def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, ou
     retry_failed: also rerun points whose last row is "failed".
     allowed_failures: embedded cluster only: a point whose workers die is run at most allowed_failures + 1
         times, then recorded failed.
-    no_worker_timeout: Dask only: stop (RuntimeError) when the cluster has had no worker for this long (s).
+    no_worker_timeout: Dask only: stop (SweepError) when the cluster has had no worker for this long (s).
     progress: called with one line per finished point (and a start line); None: silent.
     Returns one row per point that has one, in the spec's order (see the module docstring for the columns).
+
+    Raises:
+        ValueError: bad arguments, or a parameter the evaluator does not take (`accepted_parameters`).
+        SweepError: another sweep holds `out`, or the Dask cluster cannot go on.
     """
     if not isinstance(spec, SweepSpec):
         raise ValueError(f"spec must be a SweepSpec, got {type(spec).__name__}")
@@ -443,6 +501,7 @@ def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, ou
     if not (isinstance(no_worker_timeout, (int, float)) and no_worker_timeout > 0):
         raise ValueError(f"no_worker_timeout must be a positive number of seconds, got {no_worker_timeout!r}")
     evaluator = resolve_evaluator(evaluate)
+    check_parameters(spec, accepted_parameters(evaluator))
     path = Path(out)
     points = {point_id(p): p for p in spec.points()}
     report = progress or (lambda line: None)
@@ -464,7 +523,7 @@ def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, ou
 
         def record(pid: str, point: dict, result: Row) -> None:
             row = {"id": pid, "status": result["status"], "error": result["error"], "seconds": result["seconds"],
-                   **point, **{k: v for k, v in result.items() if k not in RESERVED}}
+                   **point, **{metric_column(k, point): v for k, v in result.items() if k not in RESERVED}}
             table.append(row)
             report(counter.update(row))
 

@@ -46,6 +46,9 @@ import numpy as np
 
 #: Columns of the results table that no parameter or metric may be named.
 RESERVED = ("id", "status", "error", "seconds")
+#: Prefix of a metric's column when a parameter has the metric's name (crawler.experiments.sweep);
+#: no parameter name starts with it.
+METRIC_PREFIX = "result."
 RANDOM_METHODS = ("lhs", "uniform")
 Value = str | bool | int | float
 
@@ -56,6 +59,8 @@ def _check_name(name: object, where: str) -> str:
                          f"surrounding spaces, got {name!r}")
     if name in RESERVED:
         raise ValueError(f"{where}: parameter name {name!r} is reserved for the results table ({', '.join(RESERVED)})")
+    if name.startswith(METRIC_PREFIX):
+        raise ValueError(f"{where}: parameter name {name!r} may not start with {METRIC_PREFIX!r} (the metrics' namespace)")
     return name
 
 
@@ -225,11 +230,22 @@ class SweepSpec:
 
 
 def read_json(path: str | Path) -> Any:
-    """The parsed content of a JSON spec file; ValueError if it is not valid JSON."""
+    """The parsed content of a JSON spec file.
+
+    Raises:
+        ValueError: the file does not exist, cannot be read, or is not valid JSON (the message
+            names the file and, for bad JSON, the line and column).
+    """
     try:
-        return json.loads(Path(path).read_text())
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        raise ValueError(f"sweep spec {path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"sweep spec {path}: cannot read it ({exc})") from None
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"sweep spec {path} is not valid JSON: {exc}") from exc
+        raise ValueError(f"sweep spec {path} is not valid JSON: {exc}") from None
 
 
 def _canonical(value: Value) -> Value:
@@ -282,6 +298,9 @@ def parse_assignment(text: str, kind: str) -> tuple[str, Any]:
         return name, tuple(_check_number(parse_value(p), f"--random {text!r}") for p in parts)
     if len(parts) == 1:
         return name, [parse_value(v) for v in rhs.split(",")]
+    if len(parts) == 2:
+        raise ValueError(f"--grid {text!r}: a range needs a count, NAME=LO:HI:N (e.g. {name}={rhs}:3), "
+                         f"or list the values, NAME=V1,V2,...")
     if len(parts) != 3:
         raise ValueError(f"--grid {text!r}: expected {syntax['grid']}")
     lo, hi = (_check_number(parse_value(p), f"--grid {text!r}") for p in parts[:2])
