@@ -21,6 +21,7 @@ from crawler.robot.scene import CrawlerScene
 from envs import lease
 from envs.laws import resolve_law
 from envs.modes import ModeThresholds
+from envs.observations import OBSERVATION_NAMES, POSITION_NAMES, observation_map, observation_names
 from envs.options import EnvOptions, RewardWeights, global_mode_thresholds, is_fitted_law, law_mode_thresholds
 from envs.rendering import OffscreenRenderer, WindowRenderer, display_available, require_display
 from envs.scenes import shared_scene
@@ -32,23 +33,6 @@ OFFSCREEN_GL = "egl"  # MUJOCO_GL default for offscreen rendering (EGL works hea
 DEFAULT_SIZE = 480  # (pixels)
 LATTICE_LINE_RADIUS = 1.0e-3  # radius of the capsules drawing the lattice outline (m)
 LATTICE_RGBA = np.array([0.85, 0.35, 0.2, 1.0])
-OBSERVATION_NAMES = (
-    "x_top",
-    "x_bottom",
-    "v_top",
-    "v_bottom",
-    "gamma",
-    "gamma_rate",
-    "delta_bar",
-    "delta_bar_rate",
-    "eps",
-    "eps_rate",
-    "pad_top_inflation",
-    "pad_bottom_inflation",
-    "pad_top_height",
-    "pad_bottom_height",
-    "bellow_force",
-)
 
 
 class CrawlerEnv(gym.Env, utils.EzPickle):
@@ -65,9 +49,12 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     lattice acts through its reduced force law w(eps, gamma, delta_bar),
     evaluated inside every physics step (crawler.robot.callback).
 
-    Two gait families: `gait="local"` (active nudging: central bellow and pads)
-    and `gait="global"` (the central bellow is absent; a servo changes the
-    compression eps between the unbuckled and the sheared state).
+    Two gait families: `gait="local"` (active nudging: central bellow and pads;
+    registered as `Crawler-v0`) and `gait="global"` (the central bellow is
+    absent; a servo changes the compression eps between the unbuckled and the
+    sheared state; registered as `CrawlerGlobal-v0` with law="baseline" and
+    compression=0.03, envs.GLOBAL_ENV_KWARGS). Full reference:
+    docs/environment.md.
 
     Units: SI (m, s, N, J, W). Reduced coordinates: eps = u_a/H (compression),
     gamma = u_s/H = (x_top - x_bottom)/H (shear), delta_bar = delta/(2r)
@@ -91,7 +78,10 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     `data.ctrl` holds what acts) and `info["action_clipped"]` is True.
 
     ## Observation Space
-    `Box(-inf, inf, (15,), float64)`, affine in the MuJoCo state:
+    `Box(-inf, inf, (15,), float64)`, affine in the MuJoCo state (envs.observations);
+    `env.obs_names` names the entries (`OBSERVATION_UNITS` their units). With
+    `exclude_current_positions_from_observation=True` entries 0 and 1 (the
+    absolute positions) are left out: `(13,)`, the rest in the same order.
 
     | Num | Observation | Unit |
     |-----|-------------|------|
@@ -121,6 +111,14 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     - reward_drive_energy = -w_drive * E_drive / dt, E_drive the positive work (J) of the switching drive (central bellow or compression servo) over the step;
     - reward_pad_energy = -w_pad * E_pads / dt, E_pads the positive work of the two pad bellows.
 
+    Default weights w_forward = 1e3 s/m (1 per mm/s), w_drive = w_pad = 1e2 1/W
+    (0.1 per mW): O(1) per step; standing still (pads held, drive at rest) earns
+    0 (below 1e-6 per step: the pressed pads' contact rings at ~1e-12 J; the
+    global servo first takes up the lattice's load, ~-1 in the first step and
+    below 1e-6 after 0.4 s); the shipped gaits earn on average +0.6 per step
+    (local, robot law: 0.81 mm/s for 1.9 mW) and +0.9 (the report's global
+    gait on CrawlerGlobal-v0, baseline law: 1.5 mm/s for 5.9 mW).
+
     Positive work is what a pump must supply: the ledger sums, per physics
     substep, only the substeps in which the actuator did positive work
     (crawler.robot.ledger; exact per substep for the Euler integrator). Each term is
@@ -128,14 +126,17 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
 
     ## Info
     `x_position` (x_c, m), `x_velocity` (m/s), the three reward terms,
-    `drive_energy` and `pad_energy` (J, this step), `ledger` (a
+    `drive_energy` and `pad_energy` (J, this step), `distance_travelled` (m,
+    x_c - x_c at reset, along forward_direction: the stride so far),
+    `energy_used` (J, positive work of all actuators since reset), `ledger` (a
     `LedgerSnapshot`: the full energy ledger since reset, crawler.robot.ledger.EnergyLedger
     attributes, exact at the current state), `lattice_mode` (`LatticeMode`:
     unbuckled, symmetric, sheared_left, sheared_right; envs.modes),
     `law_outside_domain` (the force law was evaluated outside its validity
     domain during the step; at reset: at the reset state), `action_clipped`,
     `instability` ("" when stable, else the reason). Reset info has the same
-    keys without the reward and energy terms.
+    keys without the reward and per-step energy terms (distance_travelled and
+    energy_used are 0).
 
     ## Starting State
     The scene's `home` keyframe: both pads pressed, central bellow off, the
@@ -162,11 +163,12 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     | `frame_skip` | int | `20` | physics steps per env step |
     | `forward_direction` | int | `1` | +1 rewards motion towards +x, -1 towards -x |
     | `forward_reward_weight` | float | `1e3` | w_forward (s/m) |
-    | `drive_energy_cost_weight` | float | `1e3` | w_drive (1/W) |
-    | `pad_energy_cost_weight` | float | `1e3` | w_pad (1/W) |
+    | `drive_energy_cost_weight` | float | `1e2` | w_drive (1/W) |
+    | `pad_energy_cost_weight` | float | `1e2` | w_pad (1/W) |
     | `reset_noise_scale` | float | `0.0` | reset noise half width (m) |
     | `max_speed` | float | `10.0` | joint speed treated as an instability (m/s) |
     | `mode_thresholds` | ModeThresholds or None | None | lattice mode classification; None: for a fitted law (name, file or LatticeLaw) in the local gait halfway between the law's rest states at `compression` (`ModeThresholds.for_law`, computed once per law and compression: envs.options.law_mode_thresholds; the fixed `ModeThresholds()` with a warning if the law has no switching cycle there); for a fitted law in the global gait the fixed thresholds with the law's unbuckled hole closure (envs.options.global_mode_thresholds); TEST fixtures: `ModeThresholds()` |
+    | `exclude_current_positions_from_observation` | bool | `False` | leave x_top, x_bottom out of the observation (`False` keeps the v0 layout) |
     | `render_mode` | str or None | None | `"rgb_array"`, `"depth_array"` (offscreen; MUJOCO_GL defaults to egl) or `"human"` (window; without a display, i.e. neither DISPLAY nor WAYLAND_DISPLAY set on Linux, it raises `envs.rendering.NoDisplayError` and the instance's `metadata["render_modes"]` leaves it out, so `check_env` passes headless). None never opens a window or a GL context |
     | `width`, `height` | int | `480` | image size (pixels) |
     | `default_camera_config` | dict or None | top view | mjvCamera attributes (lookat, distance, elevation, azimuth) |
@@ -185,6 +187,12 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     ## Version History
     * v0: initial version: local and global gaits, energy-ledger rewards,
       lattice modes, instability termination, lattice sketch rendering.
+    * v0, issue 17 (same id, API compatible): default energy weights 1e3 -> 1e2
+      1/W, so the default reward is positive for the shipped gaits (it was
+      negative: they pay more in energy than they earn in speed at 1e3);
+      `obs_names`, `exclude_current_positions_from_observation`, the info keys
+      `distance_travelled` and `energy_used`, `CrawlerGlobal-v0`; "human"
+      rendering without a display raises NoDisplayError.
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 50}
@@ -200,11 +208,12 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         frame_skip: int = 20,
         forward_direction: int = 1,
         forward_reward_weight: float = 1e3,
-        drive_energy_cost_weight: float = 1e3,
-        pad_energy_cost_weight: float = 1e3,
+        drive_energy_cost_weight: float = 1e2,
+        pad_energy_cost_weight: float = 1e2,
         reset_noise_scale: float = 0.0,
         max_speed: float = 10.0,
         mode_thresholds: ModeThresholds | None = None,
+        exclude_current_positions_from_observation: bool = False,
         render_mode: str | None = None,
         width: int = DEFAULT_SIZE,
         height: int = DEFAULT_SIZE,
@@ -213,12 +222,19 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         utils.EzPickle.__init__(
             self, law, gait, compression, robot, timestep, integrator, frame_skip, forward_direction,
             forward_reward_weight, drive_energy_cost_weight, pad_energy_cost_weight, reset_noise_scale,
-            max_speed, mode_thresholds, render_mode, width, height, default_camera_config,
+            max_speed, mode_thresholds, exclude_current_positions_from_observation, render_mode, width, height,
+            default_camera_config,
         )  # fmt: skip
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if render_mode == "human":
             require_display()  # a clear error before any window system is touched
+        if not isinstance(exclude_current_positions_from_observation, bool):
+            raise ValueError("exclude_current_positions_from_observation must be a bool, got "
+                             f"{exclude_current_positions_from_observation!r}")
+        self.obs_names = observation_names(exclude_current_positions_from_observation)
+        self._obs_keep = (None if not exclude_current_positions_from_observation else
+                          np.array([k for k, n in enumerate(OBSERVATION_NAMES) if n not in POSITION_NAMES]))
         robot = robot if robot is not None else RobotParams()
         robot = dataclasses.replace(robot, lattice=dataclasses.replace(robot.lattice, compression=compression))
         self.options = EnvOptions(
@@ -268,7 +284,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
         self._userdata, self._qfrc_passive = data.userdata, data.qfrc_passive
         self._warnings = data.warning.number
-        matrix, offset = self._observation_map()
+        matrix, offset = observation_map(scene)
         self._obs_matrix = np.concatenate((matrix, offset[:, None]), axis=1)  # acts on [state, 1]
         self._state = np.ones(self._obs_matrix.shape[1])
         self._state_head = self._state[:-1]
@@ -289,29 +305,6 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self._w_forward = weights.forward * direction / self._dt
         self._w_drive, self._w_pads = weights.drive_energy / self._dt, weights.pad_energy / self._dt
 
-    def _observation_map(self) -> tuple[np.ndarray, np.ndarray]:
-        """(M, b) with observation = M @ [qpos, qvel, act, actuator_force] + b (see the class docstring)."""
-        scene, model = self.scene, self.model
-        nq, nv, na = model.nq, model.nv, model.na
-        M = np.zeros((len(OBSERVATION_NAMES), nq + nv + na + model.nu))
-        b = np.zeros(len(OBSERVATION_NAMES))
-        row = {name: k for k, name in enumerate(OBSERVATION_NAMES)}
-        for k, joint in ((0, "glide_top"), (1, "glide_bottom")):
-            M[k, scene.joints[joint].qpos] = 1.0
-            M[k + 2, nq + scene.joints[joint].dof] = 1.0
-        A, r0 = scene.coupling.jacobian, scene.coupling.offset  # nq == nv: slide joints only
-        for reduced, name in ((1, "gamma"), (2, "delta_bar"), (0, "eps")):
-            M[row[name], :nq] = A[reduced]
-            M[row[name] + 1, nq : nq + nv] = A[reduced]
-            b[row[name]] = r0[reduced]
-        for side in ("top", "bottom"):
-            actuator = scene.actuators[f"pad_{side}"]
-            M[row[f"pad_{side}_inflation"], nq + nv + model.actuator_actadr[actuator]] = 1.0
-            M[row[f"pad_{side}_height"], scene.joints[f"pad_{side}"].qpos] = 1.0
-        if "bellow" in scene.actuators:
-            M[row["bellow_force"], nq + nv + na + scene.actuators["bellow"]] = 1.0
-        return M, b
-
     def _setup_spaces(self) -> None:
         scene, robot = self.options.scene, self.options.scene.robot
         if scene.gait == "local":
@@ -325,7 +318,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         )
         self._action_low = self.action_space.low.tolist()  # clip to the float32 bounds the space samples in
         self._action_high = self.action_space.high.tolist()
-        self.observation_space = spaces.Box(-np.inf, np.inf, (len(OBSERVATION_NAMES),), dtype=np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (len(self.obs_names),), dtype=np.float64)
 
     def _setup_renderer(self, width: int, height: int, camera: dict[str, Any] | None) -> None:
         self._renderer = None
@@ -356,8 +349,12 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         observation, obs, ud, finite = self._read()
         self._last_observation, self._last_ledger = observation, ud
         self._drive_work, self._pad_work, self._outside = self._works(ud)
+        self._x_start = 0.5 * (obs[0] + obs[1])
+        self._work_start = self._drive_work + self._pad_work
         info = {
-            "x_position": 0.5 * (obs[0] + obs[1]),
+            "x_position": self._x_start,
+            "distance_travelled": 0.0,
+            "energy_used": 0.0,
             "ledger": LedgerSnapshot(ud, self.scene.actuator_names),
             "lattice_mode": self.options.modes.classify(obs[4], obs[6], obs[8]),
             "law_outside_domain": bool(ud[self._u_outside_now]),
@@ -365,7 +362,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         }
         if self.render_mode == "human":
             self.render()
-        return observation, info
+        return self._public(observation), info
 
     def step(self, action):
         clipped = self._apply(action)
@@ -402,6 +399,8 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             "reward_pad_energy": reward_pads,
             "drive_energy": drive_energy,
             "pad_energy": pad_energy,
+            "distance_travelled": self.options.forward_direction * (x_after - self._x_start),
+            "energy_used": self._drive_work + self._pad_work - self._work_start,
             "ledger": LedgerSnapshot(ud, self.scene.actuator_names),
             "lattice_mode": self.options.modes.classify(obs[4], obs[6], obs[8]),
             "law_outside_domain": law_outside,
@@ -411,7 +410,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         if self.render_mode == "human":
             self.render()
         # truncation is left to the TimeLimit wrapper of gymnasium.make
-        return observation, reward, bool(instability), False, info
+        return self._public(observation), reward, bool(instability), False, info
 
     def render(self):
         """The current frame: an image for "rgb_array"/"depth_array", a window update for "human"."""
@@ -433,6 +432,10 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             self._renderer = None
 
     # -- helpers -----------------------------------------------------------------------
+    def _public(self, observation: np.ndarray) -> np.ndarray:
+        """The observation as returned: the full vector, or without the absolute positions."""
+        return observation if self._obs_keep is None else observation[self._obs_keep]
+
     def _apply(self, action) -> bool:
         """Validate `action`, clip it to the action space, write the actuator controls
         (see "Action Space"); True if it was clipped."""

@@ -32,13 +32,15 @@ class RewardWeights:
         forward: per m/s of forward speed of the fixtures' mean x (s/m). Default
             1e3: 1 per mm/s.
         drive_energy: per W of positive power of the switching drive (central
-            bellow or compression servo) (1/W). Default 1e3: 1 per mW.
-        pad_energy: per W of positive power of the two pad bellows (1/W).
+            bellow or compression servo) (1/W). Default 1e2: 0.1 per mW, so the
+            shipped gaits earn more by crawling than they pay in energy (local
+            0.81 mm/s at 1.9 mW, global 1.5 mm/s at 5.9 mW: docs/environment.md).
+        pad_energy: per W of positive power of the two pad bellows (1/W), default 1e2.
     """
 
     forward: float = 1e3
-    drive_energy: float = 1e3
-    pad_energy: float = 1e3
+    drive_energy: float = 1e2
+    pad_energy: float = 1e2
 
     def __post_init__(self) -> None:
         for name in ("forward", "drive_energy", "pad_energy"):
