@@ -169,6 +169,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     | `max_speed` | float | `10.0` | joint speed treated as an instability (m/s) |
     | `mode_thresholds` | ModeThresholds or None | None | lattice mode classification; None: for a fitted law (name, file or LatticeLaw) in the local gait halfway between the law's rest states at `compression` (`ModeThresholds.for_law`, computed once per law and compression: envs.options.law_mode_thresholds; the fixed `ModeThresholds()` with a warning if the law has no switching cycle there); for a fitted law in the global gait the fixed thresholds with the law's unbuckled hole closure (envs.options.global_mode_thresholds); TEST fixtures: `ModeThresholds()` |
     | `exclude_current_positions_from_observation` | bool | `False` | leave x_top, x_bottom out of the observation (`False` keeps the v0 layout) |
+    | `xml_file` | str, Path or None | None | MJCF file compiled instead of the generated scene, e.g. an edited copy of `env.unwrapped.scene.xml` (worktop, colours, friction, obstacles); it must keep the generated joints, actuators, `home` keyframe and userdata size (its `<include>` of the robot resolves to the generated robot) |
     | `render_mode` | str or None | None | `"rgb_array"`, `"depth_array"` (offscreen; MUJOCO_GL defaults to egl) or `"human"` (window; without a display, i.e. neither DISPLAY nor WAYLAND_DISPLAY set on Linux, it raises `envs.rendering.NoDisplayError` and the instance's `metadata["render_modes"]` leaves it out, so `check_env` passes headless). None never opens a window or a GL context |
     | `width`, `height` | int | `480` | image size (pixels) |
     | `default_camera_config` | dict or None | top view | mjvCamera attributes (lookat, distance, elevation, azimuth) |
@@ -191,7 +192,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
       1/W, so the default reward is positive for the shipped gaits (it was
       negative: they pay more in energy than they earn in speed at 1e3);
       `obs_names`, `exclude_current_positions_from_observation`, the info keys
-      `distance_travelled` and `energy_used`, `CrawlerGlobal-v0`; "human"
+      `distance_travelled` and `energy_used`, `CrawlerGlobal-v0`, `xml_file`; "human"
       rendering without a display raises NoDisplayError.
     """
 
@@ -214,6 +215,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         max_speed: float = 10.0,
         mode_thresholds: ModeThresholds | None = None,
         exclude_current_positions_from_observation: bool = False,
+        xml_file: str | os.PathLike | None = None,
         render_mode: str | None = None,
         width: int = DEFAULT_SIZE,
         height: int = DEFAULT_SIZE,
@@ -222,8 +224,8 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         utils.EzPickle.__init__(
             self, law, gait, compression, robot, timestep, integrator, frame_skip, forward_direction,
             forward_reward_weight, drive_energy_cost_weight, pad_energy_cost_weight, reset_noise_scale,
-            max_speed, mode_thresholds, exclude_current_positions_from_observation, render_mode, width, height,
-            default_camera_config,
+            max_speed, mode_thresholds, exclude_current_positions_from_observation, xml_file, render_mode, width,
+            height, default_camera_config,
         )  # fmt: skip
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
@@ -250,7 +252,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         if mode_thresholds is None and is_fitted_law(law):
             modes = law_mode_thresholds(resolved, robot) if gait == "local" else global_mode_thresholds(resolved)
             self.options = dataclasses.replace(self.options, modes=modes)
-        self.scene: CrawlerScene = shared_scene(self.options.scene, resolved)
+        self.scene: CrawlerScene = shared_scene(self.options.scene, resolved, _read_xml(xml_file))
         self.model = self.scene.model
         self.data = self.scene.make_data()
         self.frame_skip = frame_skip
@@ -516,3 +518,13 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         origin = np.array([bottom[0] - 0.5 * lattice.length, bottom[1] + 0.5 * self.options.scene.robot.fixture_width])
         top_face = bottom[2] + 0.5 * lattice.depth + LATTICE_LINE_RADIUS
         return capsule_frames(segments + origin, top_face)
+
+
+def _read_xml(xml_file: str | os.PathLike | None) -> str | None:
+    """The MJCF text of `xml_file` (None: None); ValueError naming the file if it cannot be read."""
+    if xml_file is None:
+        return None
+    try:
+        return open(xml_file, encoding="utf-8").read()
+    except (OSError, UnicodeDecodeError, TypeError) as exc:
+        raise ValueError(f"xml_file {xml_file!r}: cannot read it ({exc})") from exc

@@ -21,15 +21,16 @@ from envs import lease
 _SCENES: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 
 
-def shared_scene(params: SceneParams, law: LatticeLaw) -> CrawlerScene:
-    """The scene of `params` driven by `law`, built on first use.
+def shared_scene(params: SceneParams, law: LatticeLaw, xml: str | None = None) -> CrawlerScene:
+    """The scene of `params` driven by `law` (compiled from `xml` instead of the generated MJCF
+    if given: CrawlerEnv's `xml_file`), built on first use.
 
     Do not modify the returned scene's model: other envs may share it.
     """
-    key = (params, law.kernel)  # one kernel, one law: e.g. repeated AnalyticTestLaw().lattice_law()
+    key = (params, law.kernel, xml)  # one kernel, one law: e.g. repeated AnalyticTestLaw().lattice_law()
     scene = _SCENES.get(key)
     if scene is None:
         with lease.suspended():  # scenes are built with no passive callback installed
-            scene = CrawlerScene(params, law)
+            scene = CrawlerScene(params, law, xml)
         _SCENES[key] = scene
     return scene

@@ -105,3 +105,27 @@ def test_shipped_global_gait_earns_a_positive_reward_of_order_one():
     assert envs.GLOBAL_ENV_KWARGS["compression"] == gait.compression_low
     mean, largest = _mean_reward(gait, envs.GLOBAL_ENV_ID)
     assert 0.1 < mean < 3.0 and largest < 100.0
+
+
+def test_xml_file_replaces_the_generated_scene(tmp_path):
+    """An edited copy of the generated MJCF (an extra, non-colliding marker geom) is what the env compiles."""
+    base = CrawlerEnv(law=LAW)
+    xml = base.scene.xml
+    assert 'name="home"' in xml
+    edited = tmp_path / "scene.xml"
+    edited.write_text(xml.replace("<worldbody>", '<worldbody><geom name="marker" type="sphere" size="0.01" '
+                                                  'pos="0 0 1" contype="0" conaffinity="0"/>', 1))
+    env = CrawlerEnv(law=LAW, xml_file=edited)
+    try:
+        assert env.model.geom("marker").size[0] == pytest.approx(0.01)
+        assert env.model.ngeom == base.model.ngeom + 1
+        a, _ = base.reset(seed=0)
+        b, _ = env.reset(seed=0)
+        for _ in range(20):
+            a, *_ = base.step(np.array([5.0, 1.0, 0.0], np.float32))
+            b, *_ = env.step(np.array([5.0, 1.0, 0.0], np.float32))
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)  # same physics
+    finally:
+        env.close(), base.close()
+    with pytest.raises(ValueError, match="xml_file .*cannot read it"):
+        CrawlerEnv(law=LAW, xml_file=tmp_path / "missing.xml")

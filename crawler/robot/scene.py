@@ -113,6 +113,9 @@ class CrawlerScene:
         law: the force law; fitted laws via `LatticeLaw.load`, or
             `crawler.robot.testing.AnalyticTestLaw().lattice_law()` in tests. Global-gait
             scenes apply it with the robot's shear bias (`shear_biased`).
+        xml: MJCF to compile instead of the generated one (None: generated), e.g. an edited
+            copy of a scene's `xml`; it must keep the generated joints, actuators, the `home`
+            keyframe and the userdata size.
     Attributes:
         model: the MjModel.
         xml, assets: the MJCF it was compiled from (`MjModel.from_xml_string(xml, assets)`).
@@ -121,7 +124,7 @@ class CrawlerScene:
         joints: JointIndex by joint name; actuators: index by actuator name.
     """
 
-    def __init__(self, params: SceneParams, law: LatticeLaw) -> None:
+    def __init__(self, params: SceneParams, law: LatticeLaw, xml: str | None = None) -> None:
         self.params = params
         if params.gait == "global":
             lattice = params.robot.lattice
@@ -133,6 +136,8 @@ class CrawlerScene:
         top, bottom = _pressed_pad_heights(params, guess)
         self.home = HomePose(gamma=gamma, delta_bar=dbar, pad_top=top, pad_bottom=bottom)
         self.xml, self.assets = scene_mjcf(params, self.home, USERDATA_SIZE)
+        if xml is not None:  # a user's edit of a generated scene (its includes resolve to the generated files)
+            self.xml = xml
         self.model = mujoco.MjModel.from_xml_string(self.xml, self.assets)
         self.coupling = LatticeCoupling.from_model(self.model, params.robot.lattice)
         self.joints = {
