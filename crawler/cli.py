@@ -214,8 +214,8 @@ def _parser() -> argparse.ArgumentParser:
                     "--grid NAME=V1,V2,... (listed values) or NAME=LO:HI:N (N values from LO to HI inclusive); "
                     "--random NAME=LO:HI (with --samples N, --seed S); --fixed NAME=VALUE. Values are read as "
                     "int, float, true/false, else string. A rerun with the same --out skips finished points. "
-                    "Exit status 1 if a point failed. Give SPEC.json before the flags.")
-    sweep.add_argument("spec", nargs="?", metavar="SPEC.json", help="sweep spec file (see crawler.experiments.sweep_spec)")
+                    "Exit status 1 if a point failed. Give spec.json before the flags.")
+    sweep.add_argument("spec", nargs="?", metavar="spec.json", help="sweep spec file (see crawler.experiments.sweep_spec)")
     sweep.add_argument("--grid", nargs="+", action="extend", default=[], metavar="NAME=VALUES",
                        help="grid parameter: NAME=V1,V2,... or NAME=LO:HI:N")
     sweep.add_argument("--random", nargs="+", action="extend", default=[], metavar="NAME=LO:HI",
