@@ -3,10 +3,12 @@ analytic TEST law, a missing asset reported instead of crashing, and provenance 
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from crawler.robot.params import LatticeParams
@@ -362,3 +364,92 @@ def test_global_switching_at_other_compressions_is_not_compared(tmp_path):
     assert sec.numbers["matches_global_gait"][0] is False and any("not the global gait's" in n for n in sec.notes)
     ref = fe_reference({"fe_global": sec}, lattice)
     assert "global" not in ref["stride_mm"] and any("n/a" in n and "0.02" in n for n in ref["notes"])
+
+
+# -- the page in a browser ------------------------------------------------------------------------
+
+CHROMIUM = ("chromium-headless-shell", "chromium", "chromium-browser")
+
+
+def _chromium() -> str | None:
+    import shutil
+
+    return next((found for name in CHROMIUM if (found := shutil.which(name))), None)
+
+
+def test_headline_states_the_energy_comparison_first(built):
+    out, report = built
+    page = (out / "index.html").read_text()
+    ratio = report["energy_ratio_local_to_global"]
+    assert page.index('id="headline"') < page.index("<ul>") < page.index('<h2 id=')  # before the contents
+    assert f"the local gait uses {ratio:.2f}x the global gait&#x27;s energy" in page
+    assert 'src="sim_energy.png"' in page.split('id="headline"')[1].split("</section>")[0]
+    assert page.count("vs FE") >= 2  # the accuracy table beside the figure
+
+
+def test_report_page_in_a_headless_browser(built):
+    """No broken image, no console error, the headline within the first 1280 x 800 viewport; the
+    screenshot of that first screen is kept (report folder and out/ci/ for CI)."""
+    executable = _chromium()
+    if executable is None:
+        if os.environ.get("CI"):
+            pytest.fail("no Chromium on the CI machine (.ci/run installs chromium-headless-shell)")
+        pytest.skip("no Chromium binary (apt-get install chromium-headless-shell)")
+    playwright = pytest.importorskip("playwright.sync_api")  # the `report` extra; CI installs it
+    out, report = built
+    errors = []
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=executable, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        page.goto((out / "index.html").as_uri())
+        page.wait_for_load_state("load")
+        images = page.evaluate("Array.from(document.images).map(i => [i.getAttribute('src'), i.complete, i.naturalWidth])")
+        box = page.locator("#headline .result").bounding_box()
+        figure = page.locator("#headline img").bounding_box()
+        shot = out / "report_first_screen.png"
+        page.screenshot(path=str(shot))
+        browser.close()
+    artefacts = Path(__file__).resolve().parents[1] / "out" / "ci"
+    artefacts.mkdir(parents=True, exist_ok=True)
+    (artefacts / shot.name).write_bytes(shot.read_bytes())
+    assert errors == []
+    assert len(images) == 1 + sum(len(s["figures"]) for s in report["sections"].values())  # + the headline's
+    assert all(complete and width > 0 for _, complete, width in images), images
+    assert box is not None and box["y"] + box["height"] <= 800
+    assert figure is not None and figure["y"] < 800  # the figure starts on the first screen
+
+
+def test_headline_without_a_comparison_says_why():
+    from crawler.report.section import energy_headline
+
+    headline = energy_headline({"gaits": {}, "energy_ratio_local_to_global": None, "missing": ["missing asset: X"]})
+    assert headline.sentence == "No energy comparison in this run: missing asset: X." and headline.figure is None
+
+
+def test_sweep_map_colour_bars_sit_beside_their_maps_without_offset_text(tmp_path, monkeypatch):
+    """Each colour bar spans its map's height (tight_layout had offset it) and shows plain numbers even
+    when the values differ only at round-off (an offset text overlapped the bar's top)."""
+    import matplotlib.pyplot as plt
+
+    from crawler.report import figures
+
+    kept = []
+    monkeypatch.setattr(plt, "close", kept.append)
+    x, y = np.array([0.05, 0.06, 0.07]), np.array([0.75, 1.25])
+    flat = np.array([[0.8066011, np.nan, 0.8066012], [0.8066013, 0.8066011, np.nan]])
+    figures.sweep_maps(tmp_path / "map.png", x, y, [("speed", flat), ("energy", 2 * flat)], (0.06, 1.25), "x", "y", "t")
+    fig = kept[-1]
+    fig.canvas.draw()
+    maps, bars = fig.axes[:2], fig.axes[2:]
+    for ax, bar in zip(maps, bars):
+        a, b = ax.get_position(), bar.get_position()
+        assert abs(a.y0 - b.y0) < 0.02 and abs(a.y1 - b.y1) < 0.02 and b.x0 > a.x1
+        assert bar.yaxis.get_offset_text().get_text() == ""
+        low, high = bar.get_ylim()
+        assert high - low >= 0.019 * 0.8066  # widened to 2 % of the value
+    labels = [t for ax in fig.axes for t in ax.get_xticklabels() + ax.get_yticklabels() if t.get_text()]
+    boxes = [t.get_window_extent() for t in labels]
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+    plt.close(fig)

@@ -46,7 +46,7 @@ from crawler.report import figures as figs
 from crawler.robot.params import LatticeParams
 from crawler.report.fe import (ASSETS, GLOBAL_COMPRESSION_HIGH, GLOBAL_COMPRESSION_LOW, Provenance, fe_costs,
                                fe_reference, fe_sections)
-from crawler.report.section import Log, Section, missing_section, plain, rel_err, rel_ratio, write_html
+from crawler.report.section import Log, Section, energy_headline, missing_section, plain, rel_err, rel_ratio, write_html
 
 
 REPORT_COMMAND = "python -m crawler report --out {out}"
@@ -696,6 +696,6 @@ def build_report(out: str | Path, *, law: Any = "robot", assets: str | Path = AS
     report["wall_time_s"] = time.perf_counter() - started
     report = plain(report)
     (out / "report.json").write_text(json.dumps(report, indent=1, allow_nan=False) + "\n")
-    write_html(out / "index.html", report, sections)
+    write_html(out / "index.html", report, sections, headline=energy_headline(report))
     log(f"report: {out / 'index.html'} ({report['wall_time_s']:.1f} s)")
     return report

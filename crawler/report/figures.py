@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -170,25 +171,51 @@ def fixture_traces(path: Path, runs: Mapping[str, Mapping[str, np.ndarray]], tit
     return _save(fig, path)
 
 
+def _colour_limits(z: np.ndarray) -> tuple[float | None, float | None]:
+    """Colour range of a map: its finite values' range, widened to at least 2 % of their magnitude
+    so that values equal to round-off do not show as a full colour ramp."""
+    finite = z[np.isfinite(z)]
+    if not finite.size:
+        return None, None
+    lo, hi, half = finite.min(), finite.max(), 0.01 * np.abs(finite).max()
+    if hi - lo < 2.0 * half:
+        return 0.5 * (lo + hi) - half, 0.5 * (lo + hi) + half
+    return lo, hi
+
+
 def sweep_maps(path: Path, x: np.ndarray, y: np.ndarray, maps: Sequence[tuple[str, np.ndarray]],
                best: tuple[float, float] | None, xlabel: str, ylabel: str, title: str) -> Path:
-    """Colour maps of values Z[i_y, i_x] on the grid (x, y), the best point starred, failed points crossed."""
-    fig, axes = plt.subplots(1, len(maps), figsize=(5.2 * len(maps), 4.0), squeeze=False)
+    """Colour maps of values Z[i_y, i_x] on the grid (x, y), the best point starred, failed points crossed.
+
+    Constrained layout gives each colour bar the height of its map (tight_layout offset it); the
+    colour bars show plain numbers (no offset text above them); the ticks are the grid values
+    (at most 8 per axis); one legend below the maps instead of one over each."""
+    fig, axes = plt.subplots(1, len(maps), figsize=(5.2 * len(maps), 4.2), squeeze=False, layout="constrained")
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     for ax, (label, z) in zip(axes[0], maps, strict=True):
         z = np.asarray(z, dtype=float)
-        mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(z), shading="nearest", cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label=label)
+        vmin, vmax = _colour_limits(z)
+        mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(z), shading="nearest", cmap="viridis", vmin=vmin, vmax=vmax)
+        bar = fig.colorbar(mesh, ax=ax, label=label)
+        bar.formatter = matplotlib.ticker.ScalarFormatter(useOffset=False)
+        bar.update_ticks()
         bad = ~np.isfinite(z)
         if bad.any():
             yy, xx = np.meshgrid(y, x, indexing="ij")
             ax.plot(xx[bad], yy[bad], "x", color="crimson", ms=8, label="failed / no switch")
         if best is not None:
             ax.plot(*best, "*", color="white", mec="k", ms=16, label="best (lowest cost of transport)")
+        ax.set_xticks(x[:: max(1, -(-len(x) // 8))])
+        ax.set_yticks(y[:: max(1, -(-len(y) // 8))])
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
-        ax.legend(fontsize=7, loc="best")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncols=len(handles), fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return Path(path)
 
 
 def convergence_panels(path: Path, panels: Sequence[tuple[str, str, Mapping[str, tuple[Sequence[float], Sequence[float]]],

@@ -1,5 +1,6 @@
 """The report's building block, `Section` (numbers with units, their sources, figures and notes),
-the relative errors and ratios it shows, and the HTML page of a list of sections (`write_html`)."""
+the relative errors and ratios it shows, the headline its first screen states (`Headline`,
+`energy_headline`), and the HTML page of a list of sections (`write_html`)."""
 
 from __future__ import annotations
 
@@ -104,15 +105,82 @@ def _table_html(table: Mapping[str, Any]) -> str:
 STYLE = ("body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}img{max-width:100%;display:block;"
          "margin:.5em 0}table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:2px 8px;"
          "font-size:90%}.missing{color:#b00;font-weight:bold}.source{color:#555;font-family:monospace}"
-         ".note{color:#444;font-style:italic}")
+         ".note{color:#444;font-style:italic}#headline{border:2px solid #1f5fbf;border-radius:6px;padding:.6em 1em;"
+         "margin:.5em 0 1em}#headline .result{font-size:125%;margin:.2em 0 .5em}#headline .body{display:flex;"
+         "gap:1.5em;align-items:flex-start;flex-wrap:wrap}#headline img{max-width:620px;flex:1 1 420px;margin:0}"
+         "#headline .accuracy{flex:0 1 400px}#headline .accuracy p{margin:.2em 0;font-size:90%}"
+         "#headline td,#headline th{white-space:nowrap}")
 
 
-def write_html(path: Path, report: Mapping[str, Any], sections: list[Section]) -> Path:
+@dataclass(frozen=True)
+class Headline:
+    """What the report's first screen states: the result in one sentence, one figure (a file name
+    in the report's folder, or None) and, beside it, its accuracy against FE (a table and notes)."""
+
+    sentence: str
+    figure: str | None = None
+    accuracy: Mapping[str, Any] | None = None  # {"columns": [...], "rows": [[...], ...]}
+    notes: tuple[str, ...] = ()
+
+
+def _mm(value: Any) -> str:
+    return "n/a" if value is None else f"{value:.1f} mm"
+
+
+def _mj(value: Any) -> str:
+    return "n/a" if value is None else f"{1e3 * value:.0f} mJ"
+
+
+def _percent(value: Any) -> str:
+    return "n/a" if value is None else f"{100 * value:+.1f} %"
+
+
+def energy_headline(report: Mapping[str, Any], figure: str | None = "sim_energy.png") -> Headline:
+    """The headline of an energy comparison report (the report.json record of crawler.report.build):
+    the local against the global gait's energy per cycle and stride in one sentence, the energy
+    figure, and each gait's stride and energy error against FE."""
+    gaits = report.get("gaits") or {}
+    local, global_ = gaits.get("local") or {}, gaits.get("global") or {}
+    ratio = report.get("energy_ratio_local_to_global")
+    if ratio is None or not local or not global_:
+        missing = "; ".join(report.get("missing") or []) or "a simulated gait failed (see its section)"
+        return Headline(f"No energy comparison in this run: {missing}.")
+    sentence = (f"Local switching costs {_mj(local.get('energy_per_cycle_J'))} per gait cycle, global switching "
+                f"{_mj(global_.get('energy_per_cycle_J'))}: the local gait uses {ratio:.2f}x the global gait's "
+                f"energy, for strides of {_mm(local.get('stride_mm'))} and {_mm(global_.get('stride_mm'))} per cycle.")
+    rows = [[name, _mm(g.get("stride_mm")), _percent(g.get("stride_rel_err_vs_fe")),
+             _mj(g.get("energy_per_cycle_J")), _percent(g.get("energy_rel_err_vs_fe"))]
+            for name, g in (("local", local), ("global", global_))]
+    accuracy = {"columns": ["gait", "stride", "vs FE", "energy per cycle", "vs FE"], "rows": rows}
+    notes = ("Accuracy against finite elements: stride against the FE rest states; energy against the FE "
+             "quasi-static switch work (displacement-controlled for the local gait, whose bellow is "
+             "force-controlled and pays for the snap: see the section 'Simulated against FE').",
+             f"Force law {report.get('law')}; positive actuator work per cycle, all actuators.")
+    return Headline(sentence, figure, accuracy, notes)
+
+
+def _headline_html(headline: Headline) -> str:
+    parts = [f'<p class="result">{html.escape(headline.sentence)}</p>', '<div class="body">']
+    if headline.figure:
+        parts.append(f'<img src="{html.escape(headline.figure)}" alt="energy per cycle of both gaits">')
+    if headline.accuracy or headline.notes:
+        parts.append('<div class="accuracy">')
+        if headline.accuracy:
+            parts.append(_table_html(headline.accuracy))
+        parts += [f"<p>{html.escape(n)}</p>" for n in headline.notes]
+        parts.append("</div>")
+    parts.append("</div>")
+    return f'<section id="headline">{"".join(parts)}</section>'
+
+
+def write_html(path: Path, report: Mapping[str, Any], sections: list[Section], headline: Headline | None = None) -> Path:
+    """The report page: the title, the headline (the result first), the command, the contents, the sections."""
     toc = "".join(f'<li><a href="#{s.key}">{html.escape(s.title)}</a></li>' for s in sections)
     head = (f"<p>Command: <code>{html.escape(report['command'])}</code>; force law: "
             f"{html.escape(str(report['law']))}; wall time {report['wall_time_s']:.1f} s.</p>")
+    top = _headline_html(headline) if headline is not None else ""
     body = "\n".join(_section_html(s) for s in sections)
     path.write_text(f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>Crawler report</title>"
                     f"<style>{STYLE}</style></head><body><h1>Crawler: local against global switching</h1>"
-                    f"{head}<ul>{toc}</ul>\n{body}\n</body></html>\n")
+                    f"{top}{head}<ul>{toc}</ul>\n{body}\n</body></html>\n")
     return path
