@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -79,12 +80,29 @@ def _check_writable(path: str | Path, flag: str, folder: bool = False) -> Path:
         else:
             if path.is_dir():
                 raise IsADirectoryError(f"{path} is a folder; give a file name, e.g. {path / 'sweep.csv'}")
+            if path.exists() and not path.is_file():
+                raise ValueError(f"{flag} {path}: not a regular file (a device or pipe); give a file name")
             with open(path, "a"):
                 pass
     except OSError as exc:
         reason = exc.strerror or str(exc)
         raise ValueError(f"{flag} {path}: cannot write there ({reason})") from exc
     return path
+
+
+def _positive(kind: type):
+    """argparse type: a finite number of `kind` > 0 (a zero step count or time step is a user error)."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a {kind.__name__}, got {text!r}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        return value
+
+    parse.__name__ = f"positive {kind.__name__}"
+    return parse
 
 
 def _first_line(exc: BaseException) -> str:
@@ -186,10 +204,10 @@ def _parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="time bare mj_step, the compiled lattice and the Python reference path")
     bench.add_argument("--json", metavar="FILE", help="also save the numbers as JSON")
     bench.add_argument("--law", default="robot", help=_LAW_HELP)
-    bench.add_argument("--steps", type=int, default=20_000, help="physics steps per timed run (default 20000)")
-    bench.add_argument("--frame-skip", type=int, default=10, help="physics steps per mj_step call (default 10)")
-    bench.add_argument("--repeats", type=int, default=3, help="timed runs, best kept (default 3)")
-    bench.add_argument("--timestep", type=float, default=1e-3, help="physics time step in s (default 1e-3)")
+    bench.add_argument("--steps", type=_positive(int), default=20_000, help="physics steps per timed run (default 20000)")
+    bench.add_argument("--frame-skip", type=_positive(int), default=10, help="physics steps per mj_step call (default 10)")
+    bench.add_argument("--repeats", type=_positive(int), default=3, help="timed runs, best kept (default 3)")
+    bench.add_argument("--timestep", type=_positive(float), default=1e-3, help="physics time step in s (default 1e-3)")
     bench.set_defaults(handler=_bench)
     stability = commands.add_parser("stability", help="largest stable time step per integrator, by bisection")
     stability.add_argument("--json", metavar="FILE", help="also save the rows as JSON")
@@ -197,13 +215,13 @@ def _parser() -> argparse.ArgumentParser:
     stability.add_argument("--gait", choices=("local", "global"), default="local", help="scene gait (default local)")
     stability.add_argument("--integrators", nargs="+", default=["Euler", "RK4", "implicit", "implicitfast"],
                            choices=["Euler", "RK4", "implicit", "implicitfast"], help="integrators to map (default all)")
-    stability.add_argument("--duration", type=float, default=2.0, help="simulated seconds per trial (default 2)")
-    stability.add_argument("--rtol", type=float, default=0.02, help="relative bracket width (default 0.02)")
+    stability.add_argument("--duration", type=_positive(float), default=2.0, help="simulated seconds per trial (default 2)")
+    stability.add_argument("--rtol", type=_positive(float), default=0.02, help="relative bracket width (default 0.02)")
     stability.set_defaults(handler=_stability)
     accuracy = commands.add_parser("accuracy", help="time step and integrator against error of one gait cycle")
     accuracy.add_argument("--json", metavar="FILE", help="also save the result as JSON")
     accuracy.add_argument("--law", default="robot", help=_LAW_HELP)
-    accuracy.add_argument("--timesteps", nargs="+", type=float, default=[2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3],
+    accuracy.add_argument("--timesteps", nargs="+", type=_positive(float), default=[2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3],
                           help="physics time steps in s (default 2.5e-4 5e-4 1e-3 2e-3 4e-3)")
     accuracy.add_argument("--integrators", nargs="+", default=["Euler", "implicitfast", "RK4"],
                           choices=["Euler", "RK4", "implicit", "implicitfast"], help="integrators (default Euler implicitfast RK4)")
@@ -222,14 +240,14 @@ def _parser() -> argparse.ArgumentParser:
                        help="range of a random-design parameter")
     sweep.add_argument("--fixed", nargs="+", action="extend", default=[], metavar="NAME=VALUE",
                        help="parameter with one value for every point")
-    sweep.add_argument("--samples", type=int, help="number of random-design samples")
+    sweep.add_argument("--samples", type=_positive(int), help="number of random-design samples")
     sweep.add_argument("--seed", type=int, help="seed of the random design (default 0)")
     sweep.add_argument("--method", choices=("lhs", "uniform"), help="random design: Latin hypercube (default) or uniform")
     sweep.add_argument("--out", default="sweep.csv", help="results table, created or resumed (default sweep.csv)")
     sweep.add_argument("--evaluator", default=DEFAULT_EVALUATOR,
                        help=f"module:function taking a point dict, returning a dict of metrics (default {DEFAULT_EVALUATOR})")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler, e.g. tcp://host:8786")
-    sweep.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core; 1: serial)")
+    sweep.add_argument("--workers", type=_positive(int), help="LocalCluster worker processes (default: one per core; 1: serial)")
     sweep.add_argument("--serial", action="store_true", help="run in this process without Dask (for debugging)")
     sweep.add_argument("--retry-failed", action="store_true", help="rerun points recorded as failed")
     sweep.add_argument("--allowed-failures", type=int, default=2,
@@ -237,14 +255,14 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--no-worker-timeout", type=float, default=120.0,
                        help="stop when the Dask cluster has had no worker for this long, in s (default 120)")
     sweep.add_argument("--best", metavar="METRIC[:max|:min]", help="print the best rows by this metric (default max)")
-    sweep.add_argument("--top", type=int, default=5, help="rows shown by --best (default 5)")
+    sweep.add_argument("--top", type=_positive(int), default=5, help="rows shown by --best (default 5)")
     sweep.add_argument("--quiet", action="store_true", help="no progress line per point")
     sweep.set_defaults(handler=_sweep)
     report = commands.add_parser("report", help="FE figures from the shipped assets and simulated gaits, as HTML + JSON")
     report.add_argument("--out", required=True, metavar="DIR", help="folder for index.html, report.json and the PNGs")
     report.add_argument("--law", default="robot", help=_LAW_HELP)
-    report.add_argument("--cycles", type=int, default=3, help="gait cycles per simulated run (default 3)")
-    report.add_argument("--workers", type=int, default=None, help="sweep worker processes (default: one per core)")
+    report.add_argument("--cycles", type=_positive(int), default=3, help="gait cycles per simulated run (default 3)")
+    report.add_argument("--workers", type=_positive(int), default=None, help="sweep worker processes (default: one per core)")
     report.add_argument("--no-render", action="store_true", help="skip the offscreen picture of the scene")
     report.set_defaults(handler=_report)
     for command in commands.choices.values():  # --debug also after the command's name

@@ -82,8 +82,11 @@ def run_bench(scene: CrawlerScene, nstep: int = 20_000, frame_skip: int = 10, re
         # env; a global scene's law already holds the shear bias, which the env's global scene
         # would tilt a second time (shear_biased tilts add).
         raise ValueError(f"run_bench needs a local-gait scene, got gait={scene.params.gait!r}")
+    for name, value in (("nstep", nstep), ("frame_skip", frame_skip), ("repeats", repeats)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     if nstep % frame_skip:
-        raise ValueError("nstep must be a multiple of frame_skip")
+        raise ValueError(f"nstep ({nstep}) must be a multiple of frame_skip ({frame_skip})")
     model = scene.model
     data = scene.make_data()
     cycle = control_table(scene.actuator_names, data.ctrl.copy(), switch_cycle(6.0, 6.0), model.opt.timestep)

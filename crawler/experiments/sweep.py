@@ -468,6 +468,22 @@ def _run_dask(todo: list[tuple[str, dict]], evaluate: Evaluator, record: Callabl
             fill(threads)
 
 
+def results_path(out: str | Path) -> Path:
+    """The results table's real path: symlinks resolved (so the lock and the rewrites go to the file
+    itself, and two sweeps through different links to one table exclude each other), and a regular
+    file or a new name (a folder, device or pipe is refused: a sweep reads its table whole on resume).
+
+    Raises:
+        ValueError: an empty name, or an existing path that is not a regular file.
+    """
+    if not str(out).strip():
+        raise ValueError("out must name a results file, got an empty string")
+    path = Path(os.path.realpath(out))
+    if path.exists() and not path.is_file():
+        raise ValueError(f"out {out}: not a regular file (a folder, device or pipe); give a .csv file name")
+    return path
+
+
 def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, out: str | Path = "sweep.csv",
               scheduler: str | None = None, workers: int | None = None, retry_failed: bool = False,
               allowed_failures: int = 2, no_worker_timeout: float = 120.0,
@@ -502,7 +518,7 @@ def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, ou
         raise ValueError(f"no_worker_timeout must be a positive number of seconds, got {no_worker_timeout!r}")
     evaluator = resolve_evaluator(evaluate)
     check_parameters(spec, accepted_parameters(evaluator))
-    path = Path(out)
+    path = results_path(out)
     points = {point_id(p): p for p in spec.points()}
     report = progress or (lambda line: None)
     with _locked(path):

@@ -1,0 +1,74 @@
+"""Fault suite (issue: reliability under faults): outputs that are devices, symlinked tables and zero
+counts give clear errors or the right file, never a runaway read, a replaced symlink or a crash."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from crawler.cli import main
+from crawler.experiments.sweep import SweepError, _locked, results_path, run_sweep
+from crawler.experiments.sweep_spec import SweepSpec
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.faults
+
+
+def square(point):
+    return {"y": point["x"] ** 2}
+
+
+def test_results_path_refuses_devices_folders_and_empty_names(tmp_path):
+    for bad, needle in (("/dev/full", "not a regular file"), ("/dev/null", "not a regular file"),
+                        (str(tmp_path), "not a regular file"), ("", "empty")):
+        with pytest.raises(ValueError, match=needle):
+            results_path(bad)
+    assert results_path(tmp_path / "new.csv") == (tmp_path / "new.csv").resolve()
+
+
+def test_sweep_into_an_endless_device_is_refused_before_reading_it():
+    """/dev/full reads as endless zeros: the table must never be read from it (and no lock left in /dev)."""
+    lock = Path("/dev/full.lock")
+    lock.unlink(missing_ok=True)
+    with pytest.raises(ValueError, match="not a regular file"):
+        run_sweep(SweepSpec(grid={"x": [1.0]}), square, "/dev/full", workers=1, progress=None)
+    assert not lock.exists()
+
+
+def test_cli_sweep_into_a_device_is_one_line_exit_2():
+    proc = subprocess.run([sys.executable, "-m", "crawler", "sweep", "--grid", "compression=0.06", "--out",
+                           "/dev/full", "--serial"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "not a regular file" in proc.stderr
+    assert not Path("/dev/full.lock").exists()
+
+
+def test_a_symlinked_table_stays_a_symlink_and_shares_its_lock(tmp_path):
+    table, link = tmp_path / "table.csv", tmp_path / "link.csv"
+    run_sweep(SweepSpec(grid={"x": [1.0]}), square, table, workers=1, progress=None)
+    link.symlink_to(table)
+    rows = run_sweep(SweepSpec(grid={"x": [1.0, 2.0]}), square, link, workers=1, progress=None)
+    assert [r["y"] for r in rows] == [1.0, 4.0]
+    assert link.is_symlink() and link.resolve() == table.resolve()
+    assert "4.0" in table.read_text()
+    with _locked(results_path(table)):  # a sweep through the link must see the table's lock
+        with pytest.raises(SweepError, match="another sweep"):
+            run_sweep(SweepSpec(grid={"x": [3.0]}), square, link, workers=1, progress=None)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["bench", "--steps", "0"], "--steps"),
+    (["bench", "--frame-skip", "0"], "--frame-skip"),
+    (["bench", "--repeats", "-1"], "--repeats"),
+    (["bench", "--timestep", "nan"], "--timestep"),
+    (["stability", "--duration", "0"], "--duration"),
+    (["accuracy", "--timesteps", "1e-3", "0"], "--timesteps"),
+    (["report", "--cycles", "0", "--out", "x"], "--cycles"),
+])
+def test_zero_counts_and_steps_are_user_errors(argv, needle, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and needle in err and len(err.strip().splitlines()) == 1
