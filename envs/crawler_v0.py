@@ -35,6 +35,12 @@ LATTICE_LINE_RADIUS = 1.0e-3  # radius of the capsules drawing the lattice outli
 LATTICE_RGBA = np.array([0.85, 0.35, 0.2, 1.0])
 
 
+def _physics_options(model: mujoco.MjModel) -> dict:
+    """The MjOption fields the scene, the energy ledger and the reward depend on."""
+    opt = model.opt
+    return {"timestep": float(opt.timestep), "integrator": int(opt.integrator), "gravity": tuple(opt.gravity.tolist())}
+
+
 class CrawlerEnv(gym.Env, utils.EzPickle):
     r"""
     ## Description
@@ -183,7 +189,10 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     (envs.lease): any number of envs of one law share one compiled callback,
     envs of different laws in one process (e.g. a SyncVectorEnv) work
     sequentially, and `close()` releases it. Envs of equal options and law
-    share one compiled MjModel (envs.scenes), each with its own MjData.
+    share one compiled MjModel (envs.scenes), each with its own MjData. Its
+    physics options belong to the env: a direct change of `model.opt`
+    (timestep, integrator, gravity) makes the next `step`/`reset` of every env
+    on that model raise; make the env with `timestep=`/`integrator=` instead.
 
     ## Version History
     * v0: initial version: local and global gaits, energy-ledger rewards,
@@ -262,6 +271,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self._pointer = self._callback.pointer
         lease.acquire(self._callback)
         self._release = weakref.finalize(self, lease.release, self._callback)
+        self._closed = False
         self._setup_indices()
         self._setup_spaces()
         self.render_mode = render_mode
@@ -303,6 +313,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self._saved_passive = np.empty(model.nv)
         self._model_address, self._data_address = model._address, data._address
         self._dt = self.dt
+        self._physics = _physics_options(self.model)  # what the scene, ledger and reward were built for
         weights, direction = self.options.reward, self.options.forward_direction
         self._w_forward = weights.forward * direction / self._dt
         self._w_drive, self._w_pads = weights.drive_energy / self._dt, weights.pad_energy / self._dt
@@ -341,6 +352,10 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         return self.model.opt.timestep * self.frame_skip
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._check_usable()
+        if options:  # no reset option is defined: a misspelt or foreign one must not pass silently
+            raise ValueError(f"Crawler-v0 takes no reset options, got {sorted(options)}; pass settings to "
+                             "gymnasium.make (docs/environment.md)")
         super().reset(seed=seed)
         self.scene.reset(self.data)
         scale = self.options.reset_noise_scale
@@ -367,6 +382,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         return self._public(observation), info
 
     def step(self, action):
+        self._check_usable()
         clipped = self._apply(action)
         x_before = 0.5 * (self._qpos.item(self._i_top) + self._qpos.item(self._i_bottom))
         displaced = lease.claim(self._callback)
@@ -427,13 +443,27 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         return self._renderer.render(self.render_mode, self._lattice_capsules(), LATTICE_LINE_RADIUS, LATTICE_RGBA)
 
     def close(self) -> None:
-        """Release the passive callback lease and the rendering contexts (idempotent)."""
+        """Release the passive callback lease and the rendering contexts (idempotent); `step` and
+        `reset` raise afterwards."""
+        self._closed = True
         self._release()
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
 
     # -- helpers -----------------------------------------------------------------------
+    def _check_usable(self) -> None:
+        """RuntimeError after `close()`, or when the model's physics options were changed behind the env."""
+        if self._closed:
+            raise RuntimeError("this Crawler env is closed (its passive-callback lease is released); make a new one")
+        now = _physics_options(self.model)
+        if now != self._physics:
+            changed = ", ".join(f"{k} {self._physics[k]!r} -> {now[k]!r}" for k in now if now[k] != self._physics[k])
+            raise RuntimeError(f"model.opt was changed outside the env ({changed}): the scene's contact settings, "
+                               "the energy ledger and the reward were built for the old values (and every env "
+                               "sharing this model sees the change); make the env with gymnasium.make(..., "
+                               "timestep=..., integrator=...) instead")
+
     def _public(self, observation: np.ndarray) -> np.ndarray:
         """The observation as returned: the full vector, or without the absolute positions."""
         return observation if self._obs_keep is None else observation[self._obs_keep]
