@@ -45,7 +45,7 @@ import numpy as np
 
 from crawler.robot.law import LatticeLaw
 from crawler.robot.states import StateSearch, local_switching
-from crawler.robot.params import LatticeParams
+from crawler.robot.params import BELLOW_CONTROLS, LatticeParams
 
 ACTION_NAMES = ("drive", "pad_top", "pad_bottom")  # CrawlerEnv action order
 GAIT_FORMAT = "crawler-gait"
@@ -131,6 +131,11 @@ def _check_amounts(owner: str, obj, names: tuple[str, ...], unit: str, positive:
         number = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
         if not number or value < 0.0 or (name in positive and value == 0.0):
             raise ValueError(f"{owner}.{name} must be a finite number {bound} {unit}, got {value!r}")
+
+
+def _check_made_for(owner: str, made_for) -> None:
+    if not isinstance(made_for, str):
+        raise ValueError(f"{owner}.made_for must be a force law name (str, '' for any law), got {made_for!r}")
 
 
 class _GaitData:
@@ -252,15 +257,23 @@ class _GaitData:
 class LocalGait(_GaitData):
     """The active-nudging gait (SPEC section 2) on a CrawlerEnv with gait="local".
 
-    Stroke 1: the free pad released, the bellow force ramps to +push_force in
-    bellow_ramp, holds bellow_hold, ramps back to 0 in bellow_ramp and rests
-    bellow_hold (the lattice snaps symmetric -> sheared); the free pad pressed.
-    Stroke 2: the other pad released, the same with -pull_force (the closing pull
-    returns the lattice to the symmetric state). Period =
-    4 (bellow_ramp + bellow_hold + pad_time).
+    Force control (`bellow_control` "force", a pressure-driven bellow; the env's
+    RobotParams.bellow.control must match): stroke 1: the free pad released, the
+    bellow force ramps to +push_force in bellow_ramp, holds bellow_hold, ramps back
+    to 0 in bellow_ramp and rests bellow_hold (the lattice snaps symmetric ->
+    sheared); the free pad pressed. Stroke 2: the other pad released, the same with
+    -pull_force (the closing pull returns the lattice to the symmetric state).
+    Period = 4 (bellow_ramp + bellow_hold + pad_time).
+
+    Displacement control ("displacement", a prescribed plate stroke): the drive
+    command is the hole opening delta (m). Stroke 1 ramps it from stroke_closed to
+    stroke_open in bellow_ramp and holds bellow_hold (the lattice follows its
+    equilibrium path from the symmetric to the sheared state, nothing snaps);
+    stroke 2 ramps it back to stroke_closed and holds. Period =
+    2 (bellow_ramp + bellow_hold) + 4 pad_time.
 
     Attributes:
-        push_force: opening force demand of stroke 1 (N, > 0).
+        push_force: opening force demand of stroke 1 (N, > 0; force control).
         pull_force: closing force magnitude of stroke 2 (N, >= 0; applied as -pull_force).
             The 6 N defaults suit the analytic TEST law (switching forces +-2.7 N at
             eps = 0.06); `for_law` derives both from a law's switching forces.
@@ -271,11 +284,18 @@ class LocalGait(_GaitData):
             pneumatic time constant is 0.05 s by default.
         direction: direction of travel along x, +1 or -1 (reversal = swapped pad order).
         shear_sign: sign of gamma in the sheared state the lattice switches to, +1 or -1.
+        bellow_control: "force" or "displacement" (BELLOW_CONTROLS).
+        stroke_open, stroke_closed: displacement control only: the hole opening delta (m)
+            of the sheared and of the symmetric rest state the strokes move between
+            (stroke_open > stroke_closed); None in force control.
+        made_for: the name (LatticeLaw.name) of the force law the gait was derived for
+            (`for_law` writes it); run_gait refuses to run it on another law. "" (default):
+            not derived from a law; then run_gait refuses the class-default bellow forces
+            (made for the analytic TEST law) on a fitted law (DEFAULTS_MADE_FOR).
     """
 
     kind: ClassVar[str] = "local"
     _durations: ClassVar[tuple[str, ...]] = ("bellow_ramp", "bellow_hold", "pad_time")
-    _drive_rest: ClassVar[float] = 0.0
 
     push_force: float = 6.0
     pull_force: float = 6.0
@@ -284,19 +304,38 @@ class LocalGait(_GaitData):
     pad_time: float = 0.2
     direction: int = 1
     shear_sign: int = 1
+    bellow_control: str = "force"
+    stroke_open: float | None = None
+    stroke_closed: float | None = None
+    made_for: str = ""
 
     def __post_init__(self) -> None:
         _check_amounts("LocalGait", self, ("push_force", "pull_force"), "N", positive=("push_force",))
         self._check_timing_and_signs()
         if self.bellow_ramp + self.bellow_hold <= 0.0:
             raise ValueError("LocalGait needs bellow_ramp + bellow_hold > 0 s")
+        if self.bellow_control not in BELLOW_CONTROLS:
+            raise ValueError(f"LocalGait.bellow_control must be one of {BELLOW_CONTROLS}, got {self.bellow_control!r}")
+        strokes = (self.stroke_open, self.stroke_closed)
+        if self.bellow_control == "force" and strokes != (None, None):
+            raise ValueError("LocalGait.stroke_open and stroke_closed are for bellow_control='displacement'; leave them None")
+        if self.bellow_control == "displacement":
+            finite = all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in strokes)
+            if not finite or not self.stroke_open > self.stroke_closed:
+                raise ValueError(f"LocalGait in displacement control needs finite stroke_open > stroke_closed (m), "
+                                 f"got {strokes!r}")
+        _check_made_for("LocalGait", self.made_for)
+
+    @property
+    def _drive_rest(self) -> float:
+        return 0.0 if self.bellow_control == "force" else float(self.stroke_closed)
 
     @classmethod
     def for_law(
         cls,
         law: LatticeLaw,
         lattice: LatticeParams = LatticeParams(),
-        push_margin: float = 1.5,
+        push_margin: float = 1.3,
         pull_margin: float = 2.0,
         symmetric_start: tuple[float, float] | None = None,
         search: StateSearch = StateSearch(),
@@ -315,7 +354,9 @@ class LocalGait(_GaitData):
         Args:
             law: the robot's force law (a `crawler.robot.law.LatticeLaw`).
             lattice: the robot's lattice: its compression (eps) and the scale of the forces.
-            push_margin, pull_margin: factors (> 1) over the switching forces.
+            push_margin, pull_margin: factors (> 1) over the switching forces; the default push
+                margin 1.3 keeps the shipped robot law's hole opening inside its fitted box after the
+                forward snap's overshoot (1.5 carries it to delta_bar 0.307 against the box edge 0.3).
             symmetric_start: guess of the symmetric rest state for a law whose natural
                 rest path does not reach it (see `crawler.robot.states.local_switching`).
             search: numerical settings of the law's state computations.
@@ -326,7 +367,7 @@ class LocalGait(_GaitData):
                 derived from the law, or the law has no switching cycle at the
                 compression (the message of `local_switching`).
         """
-        derived = sorted({"push_force", "pull_force", "shear_sign"} & set(fields))
+        derived = sorted({"push_force", "pull_force", "shear_sign", "stroke_open", "stroke_closed", "made_for"} & set(fields))
         if derived:
             raise ValueError(f"LocalGait.for_law derives {derived} from the law; pass the other fields only")
         for name, margin in (("push_margin", push_margin), ("pull_margin", pull_margin)):
@@ -336,15 +377,23 @@ class LocalGait(_GaitData):
             raise ValueError(f"LocalGait.for_law lattice must be a LatticeParams, got {type(lattice).__name__}")
         switching = local_switching(law, lattice.compression, symmetric_start, options=search)
         newtons = lattice.hole_force_scale  # N per unit hole force f
+        if fields.get("bellow_control") == "displacement":
+            two_r = 2.0 * lattice.hole_radius
+            fields = {"stroke_open": switching.sheared[1] * two_r, "stroke_closed": switching.symmetric[1] * two_r,
+                      **fields}
         return cls(
             push_force=push_margin * switching.forward.force * newtons,
             pull_force=pull_margin * abs(switching.back.force) * newtons,
             shear_sign=switching.shear_sign,
+            made_for=law.name,
             **fields,
         )
 
     def strokes(self) -> tuple[Stroke, Stroke]:
         ramp, duration = self.bellow_ramp, self.bellow_ramp + self.bellow_hold
+        if self.bellow_control == "displacement":
+            return self._strokes((Phase(duration, (("drive", self.stroke_open),), ramp),),
+                                 (Phase(duration, (("drive", self.stroke_closed),), ramp),), "symmetric")
 
         def bellow(force: float) -> tuple[Phase, Phase]:
             return Phase(duration, (("drive", force),), ramp), Phase(duration, (("drive", 0.0),), ramp)
@@ -371,6 +420,10 @@ class GlobalGait(_GaitData):
         pad_time: duration of each pad release and press phase (s, > 0).
         direction: direction of travel along x, +1 or -1.
         shear_sign: sign of gamma in the sheared state, +1 or -1.
+        made_for: the name (LatticeLaw.name) of the force law the gait was derived for
+            (crawler.gaits.run.global_gait_for writes it); run_gait refuses to run it on
+            another law. "" (default): not derived from a law; then run_gait refuses the
+            class-default compressions (made for the pitchfork TEST law) on a fitted law.
     """
 
     kind: ClassVar[str] = "global"
@@ -384,8 +437,10 @@ class GlobalGait(_GaitData):
     pad_time: float = 0.2
     direction: int = 1
     shear_sign: int = 1
+    made_for: str = ""
 
     def __post_init__(self) -> None:
+        _check_made_for("GlobalGait", self.made_for)
         low, high = self.compression_low, self.compression_high
         _check_amounts("GlobalGait", self, ("compression_low", "compression_high"), "(compression eps)")
         if not 0.0 < low < high < 0.5:
@@ -405,6 +460,12 @@ class GlobalGait(_GaitData):
 
 
 GAITS: dict[str, type[_GaitData]] = {"local": LocalGait, "global": GlobalGait}
+#: The TEST law each gait's class defaults of its law-derived fields were tuned to, and those fields.
+DEFAULTS_MADE_FOR = {
+    "local": ("the analytic TEST law (crawler.robot.testing.AnalyticTestLaw)", ("push_force", "pull_force", "shear_sign")),
+    "global": ("the pitchfork TEST law (crawler.robot.testing.PitchforkTestLaw)",
+               ("compression_low", "compression_high", "shear_sign")),
+}
 Gait = LocalGait | GlobalGait
 
 

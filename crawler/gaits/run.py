@@ -39,13 +39,18 @@ from typing import Any
 
 import numpy as np
 
-from crawler.gaits.definitions import ACTION_NAMES, Gait, GlobalGait, LocalGait, gait_from_dict
+from crawler.gaits.accounting import RULES, energy_rules
+from crawler.gaits.definitions import ACTION_NAMES, DEFAULTS_MADE_FOR, Gait, GlobalGait, LocalGait, gait_from_dict
 from crawler.robot.params import GAITS, STANDARD_GRAVITY, LatticeParams, RobotParams
+from crawler.robot.scene import base_law
+from crawler.robot.states import global_switching
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
 from envs.laws import resolve_law
 from envs.options import is_fitted_law
 
 SERIES = ("t", "x_top", "x_bottom", "gamma", "delta_bar", "eps")  # t (s), x (m), reduced coordinates (1)
+# cumulative drive works since reset (J) at every row of the series, beside SERIES
+DRIVE_SERIES = ("drive_work_positive", "drive_work_net")
 _OBS = {name: OBSERVATION_NAMES.index(name) for name in SERIES[1:]}
 
 
@@ -78,9 +83,11 @@ def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields)
 
     A fitted law (`envs.options.is_fitted_law`: a shipped name, a force-law file or a
     LatticeLaw): `FITTED_LAW_TIMING` and `LocalGait.for_law(law, lattice)`, i.e. push and pull
-    1.5 and 2 times the law's forward and return switching forces at lattice.compression (N)
+    1.3 and 2 times the law's forward and return switching forces at lattice.compression (N)
     and the law's shear sign; any of these given in `fields` wins (given all of push_force,
-    pull_force and shear_sign, the law's switching cycle is not computed). A TEST fixture
+    pull_force and shear_sign, the law's switching cycle is not computed); made_for the law.
+    bellow_control="displacement" in `fields` gives the displacement-controlled gait, whose strokes
+    move the hole opening between the law's symmetric and sheared rest states. A TEST fixture
     (crawler.robot.testing, e.g. AnalyticTestLaw()): `LocalGait(**fields)`, whose 6 N defaults and
     timing are tuned to the analytic TEST law.
 
@@ -92,9 +99,49 @@ def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields)
         return LocalGait(**fields)
     fields = {**FITTED_LAW_TIMING, **fields}
     given = {name: fields.pop(name) for name in _LAW_DERIVED if name in fields}
-    if len(given) == len(_LAW_DERIVED):
-        return LocalGait(**fields, **given)
+    if len(given) == len(_LAW_DERIVED) and fields.get("bellow_control", "force") == "force":
+        return LocalGait(**fields, **given, made_for=resolve_law(law).name)
     return dataclasses.replace(LocalGait.for_law(resolve_law(law), lattice, **fields), **given)
+
+
+#: GlobalGait compressions and timing of fitted laws (global_gait_for): the shipped FE global switching's
+#: compressions (crawler.report.fe: the baseline lattice from below its B1, eps = 0.039, to the FE energy
+#: comparison's eps* = 0.0845) and ramps and holds that make the gait quasi-static: with a 1 s ramp and hold
+#: the lattice still rings after buckling at the end of the hold (stride 4 % short of the law's, servo positive
+#: work 18 % above its quasi-static loading work); with 4 s holds the stride is within 0.5 % of the law's.
+FITTED_GLOBAL = {"compression_low": 0.03, "compression_high": 0.0845, "ramp_up": 4.0, "ramp_down": 4.0, "hold": 4.0}
+
+
+def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_sign: int = 1, **fields) -> GlobalGait:
+    """The global gait a force law runs by default.
+
+    A fitted law (`envs.options.is_fitted_law`): `FITTED_GLOBAL` (any of them given in `fields` wins),
+    made_for the law, after checking that the law switches between the two compressions
+    (crawler.robot.states.global_switching: its natural path loses stability (B1) between them, or
+    shears smoothly to the side shear_sign) and that compression_low is below its B1. shear_sign: the
+    side the robot's shear bias (CompressionParams.shear_bias_force, > 0 by default) buckles it to. A
+    TEST fixture: `GlobalGait(**fields)` (defaults tuned to the pitchfork TEST law). `lattice` is
+    accepted for symmetry with local_gait_for (the global switch does not depend on its compression).
+
+    Raises:
+        ValueError: the law does not switch between the compressions (naming the law and why),
+            or invalid `fields`.
+    """
+    del lattice  # the global gait starts from the env's compression = compression_low
+    if not is_fitted_law(law):
+        return GlobalGait(shear_sign=shear_sign, **fields)
+    fields = {**FITTED_GLOBAL, **fields}
+    resolved = resolve_law(law)
+    low, high = fields["compression_low"], fields["compression_high"]
+    try:
+        switch = global_switching(resolved, low, high, shear_sign)
+    except ValueError as error:
+        raise ValueError(f"force law {resolved.name!r} has no global switching between compressions {low} and "
+                         f"{high} (a GlobalGait cannot crawl on it): {error}") from error
+    if switch.eps_critical is not None and not low < switch.eps_critical < high:
+        raise ValueError(f"force law {resolved.name!r}: B1 at eps = {switch.eps_critical:.5g} is not between "
+                         f"compression_low {low} and compression_high {high}")
+    return GlobalGait(shear_sign=shear_sign, made_for=resolved.name, **fields)
 
 
 def _mean_std(values: np.ndarray) -> tuple[float, float]:
@@ -123,6 +170,9 @@ class GaitResult:
         switched: (n,) whether both intended mode switches happened.
         slip: (n, 2) m, slip of the held fixture in stroke 1 and stroke 2.
         law_outside_domain: (n,) the law was evaluated outside its domain in the cycle.
+        steps_outside_domain: (n,) env steps of the cycle in which it was.
+        drive_energy: (n, 3) J, the drive's work per cycle by the accounting `RULES`.
+        failures: per failed stroke or cycle, why (the first one is summary()["failure_reason"]).
         instability: "" or why the run stopped early.
         wall_time: wall-clock time of the stepping (s).
     """
@@ -139,6 +189,9 @@ class GaitResult:
     switched: np.ndarray
     slip: np.ndarray
     law_outside_domain: np.ndarray
+    steps_outside_domain: np.ndarray
+    drive_energy: np.ndarray
+    failures: tuple[str, ...]
     instability: str
     wall_time: float
 
@@ -165,6 +218,19 @@ class GaitResult:
         return np.where(advanced, work / (self.robot_mass * STANDARD_GRAVITY * np.where(advanced, self.stride, 1.0)), math.inf)
 
     @property
+    def failure_reason(self) -> str:
+        """"" when the run crawled (every measured cycle switched and advanced), else the first reason."""
+        k = self.warmup_cycles
+        if self.instability:
+            return f"the run stopped: {self.instability}"
+        if self.failures:
+            return self.failures[0]
+        if len(self.stride) <= k:
+            return "no measured cycle completed"
+        mean = float(np.mean(self.stride[k:]))
+        return "" if mean > 0.0 else f"the robot did not advance: mean stride {1e3 * mean:.4g} mm along direction {self.gait.direction}"
+
+    @property
     def wall_ms_per_cycle(self) -> float:
         """Wall-clock time per simulated cycle (ms); nan if no cycle completed."""
         return 1e3 * self.wall_time / self.n_cycles if self.n_cycles else math.nan
@@ -178,7 +244,10 @@ class GaitResult:
         and energy_net_J_<a> for a in ACTION_NAMES, cost_of_transport (mean positive
         work / (m_total g mean stride); inf if the mean stride <= 0), switches_ok (every
         measured cycle switched), switch_fraction, slip_max_m, slip_mean_m,
-        law_outside_domain (in any cycle, warm-up included), unstable, robot_mass_kg,
+        law_outside_domain (in any cycle, warm-up included), steps_outside_domain (env steps,
+        warm-up included), drive_energy_<rule>_J for rule in RULES (the drive's work per
+        cycle, crawler.gaits.accounting), unstable, failure_reason ("" or why the gait did
+        not crawl: the instability, the first failed switch or a stride <= 0), robot_mass_kg,
         wall_ms_per_cycle. Means are nan when no measured cycle completed
         (cycles_measured == 0, which `unstable` explains).
         """
@@ -204,7 +273,11 @@ class GaitResult:
         out["slip_max_m"] = float(slip.max()) if slip.size else math.nan
         out["slip_mean_m"] = _mean_std(slip.ravel())[0]
         out["law_outside_domain"] = bool(np.any(self.law_outside_domain))
+        out["steps_outside_domain"] = int(np.sum(self.steps_outside_domain))
+        for j, rule in enumerate(RULES):
+            out[f"drive_energy_{rule}_J"] = _mean_std(self.drive_energy[k:, j])[0]
         out["unstable"] = bool(self.instability)
+        out["failure_reason"] = self.failure_reason
         out["robot_mass_kg"] = self.robot_mass
         out["wall_ms_per_cycle"] = self.wall_ms_per_cycle
         return out
@@ -223,8 +296,10 @@ class GaitResult:
             "actuators": list(ACTION_NAMES),
             "cycles": {
                 name: getattr(self, name).tolist()
-                for name in ("stride", "energy_positive", "energy_net", "switched", "slip", "law_outside_domain")
+                for name in ("stride", "energy_positive", "energy_net", "switched", "slip", "law_outside_domain",
+                             "steps_outside_domain", "drive_energy")
             },
+            "failures": list(self.failures),
         }
         if series:
             record["series"] = {name: values.tolist() for name, values in self.series.items()}
@@ -252,6 +327,9 @@ class GaitResult:
             switched=np.asarray(cycles["switched"], dtype=bool),
             slip=np.asarray(cycles["slip"], dtype=float).reshape(-1, 2),
             law_outside_domain=np.asarray(cycles["law_outside_domain"], dtype=bool),
+            steps_outside_domain=np.asarray(cycles["steps_outside_domain"], dtype=int),
+            drive_energy=np.asarray(cycles["drive_energy"], dtype=float).reshape(-1, len(RULES)),
+            failures=tuple(record["failures"]),
             instability=record["instability"],
             wall_time=record["wall_time"],
         )
@@ -266,14 +344,36 @@ def _make_env(gait: Gait, env: CrawlerEnv | dict | None) -> tuple[CrawlerEnv, bo
         raise ValueError(f"a {gait.kind} gait runs on gait={gait.env_gait!r} envs, env kwargs say gait={kwargs['gait']!r}")
     if isinstance(gait, GlobalGait):
         kwargs.setdefault("compression", gait.compression_low)
+    else:  # the bellow in the gait's control mode
+        robot = kwargs.get("robot", RobotParams())
+        kwargs["robot"] = dataclasses.replace(robot, bellow=dataclasses.replace(robot.bellow, control=gait.bellow_control))
     kwargs.setdefault("forward_direction", gait.direction)
+    _check_law(gait, kwargs.get("law", "robot"))
     return CrawlerEnv(**kwargs), True
 
 
+def _check_law(gait: Gait, law: Any) -> None:
+    """ValueError for the class-default law-derived fields of a gait not made for a law on a fitted law."""
+    made_for, fields = DEFAULTS_MADE_FOR[gait.kind]
+    default = type(gait)()
+    if not gait.made_for and is_fitted_law(law) and all(getattr(gait, f) == getattr(default, f) for f in fields):
+        raise ValueError(f"{type(gait).__name__}'s default {', '.join(fields)} were made for {made_for}, not for the "
+                         f"fitted force law {resolve_law(law).name!r}: use crawler.gaits.run.{gait.kind}_gait_for(law) (or set them)")
+
+
 def _check_env(gait: Gait, env: CrawlerEnv, table: np.ndarray) -> None:
-    """ValueError unless `env` runs `gait` as scheduled: its gait kind, start compression, action bounds."""
+    """ValueError unless `env` runs `gait` as scheduled: its gait kind, its law, the bellow's control mode,
+    the start compression, action bounds."""
     if env.options.scene.gait != gait.env_gait:
         raise ValueError(f"a {gait.kind} gait needs an env with gait={gait.env_gait!r}, got {env.options.scene.gait!r}")
+    name = base_law(env.scene.law).name
+    if gait.made_for and gait.made_for != name:
+        raise ValueError(f"this {type(gait).__name__} was made for force law {gait.made_for!r}, the env runs {name!r}: "
+                         f"derive one for it with crawler.gaits.run.{gait.kind}_gait_for(law)")
+    control = env.options.scene.robot.bellow.control
+    if isinstance(gait, LocalGait) and control != gait.bellow_control:
+        raise ValueError(f"the gait's bellow_control is {gait.bellow_control!r}, the env's bellow is {control!r} "
+                         "(RobotParams.bellow.control)")
     if isinstance(gait, GlobalGait):
         eps = env.options.scene.robot.lattice.compression
         if not math.isclose(eps, gait.compression_low, rel_tol=1e-9):
@@ -345,23 +445,26 @@ def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int
     columns = [names.index(n) for n in (*drive, "pad_top", "pad_bottom")]
     if len(columns) != len(ACTION_NAMES):
         raise RuntimeError(f"expected one drive actuator and two pads, the scene has {names}")
+    d = columns[0]
     rows, modes = [obs], [str(info["lattice_mode"])]
+    drive_work = [(info["ledger"].actuator_work_positive[d], info["ledger"].actuator_work_net[d])]
     positive, net = [info["ledger"].actuator_work_positive[columns]], [info["ledger"].actuator_work_net[columns]]
     outside, instability = [], ""
     start = time.perf_counter()
     for _ in range(total):
-        outside_now = False
+        outside_now = 0
         for action in table:
             obs, _, terminated, _, info = env.step(action)
             rows.append(obs)
             modes.append(str(info["lattice_mode"]))
-            outside_now = outside_now or info["law_outside_domain"]
+            ledger = info["ledger"]
+            drive_work.append((ledger.actuator_work_positive[d], ledger.actuator_work_net[d]))
+            outside_now += bool(info["law_outside_domain"])
             if terminated:
                 instability = info["instability"]
                 break
         if instability:
             break
-        ledger = info["ledger"]
         positive.append(ledger.actuator_work_positive[columns])
         net.append(ledger.actuator_work_net[columns])
         outside.append(outside_now)
@@ -371,19 +474,26 @@ def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int
     series = {"t": env.dt * np.arange(len(rows))}
     series.update({name: observations[:, k] for name, k in _OBS.items()})
     series["mode"] = np.array(modes)
+    series.update(zip(DRIVE_SERIES, np.array(drive_work).T, strict=True))
     n, done = len(table), len(outside)
     x_c = 0.5 * (series["x_top"] + series["x_bottom"])
     boundaries = n * np.arange(done + 1)
     stride = gait.direction * np.diff(x_c[boundaries])
+    phase_ends = np.concatenate(([0], np.cumsum(gait.phase_steps(env.dt))))
+    rules = [energy_rules(series["drive_work_positive"], series["drive_work_net"], c * n + phase_ends) for c in range(done)]
     switched = np.ones(done, dtype=bool)
     slip = np.zeros((done, 2))
+    failures = []
     for s, (held, first, check, last, mode_after) in enumerate(_stroke_windows(gait, env.dt)):
         x = series[f"x_{held}"]
         for c in range(done):
             base = c * n
             window = x[base + first : base + last + 1]
             slip[c, s] = float(np.max(np.abs(window - window[0])))
-            switched[c] &= series["mode"][base + check] == mode_after
+            ok = series["mode"][base + check] == mode_after
+            switched[c] &= ok
+            if not ok and c >= warmup:
+                failures.append((c, s, _switch_failure(gait, series, c, s, base + first, base + check, mode_after)))
     return GaitResult(
         gait=gait,
         dt=env.dt,
@@ -396,10 +506,43 @@ def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int
         energy_net=np.diff(np.array(net), axis=0),
         switched=switched,
         slip=slip,
-        law_outside_domain=np.array(outside, dtype=bool),
+        law_outside_domain=np.array(outside, dtype=int) > 0,
+        steps_outside_domain=np.array(outside, dtype=int),
+        drive_energy=np.array([[r[rule] for rule in RULES] for r in rules]).reshape(-1, len(RULES)),
+        failures=tuple(message for _, _, message in sorted(failures)),
         instability=instability,
         wall_time=wall_time,
     )
+
+
+def _switch_failure(gait: Gait, series: dict[str, np.ndarray], cycle: int, stroke: int, first: int, check: int,
+                    expected: str) -> str:
+    """Why stroke `stroke` of cycle `cycle` did not end in the `expected` mode: where the lattice went and when."""
+    modes, t = series["mode"], series["t"]
+    got = str(modes[check])
+    changed = [k for k in range(first + 1, check + 1) if modes[k] != modes[k - 1]]
+    when = t[changed[-1]] if changed else t[first]
+    what = "did not switch (no mode change in the stroke)" if not changed else f"ended {got!r}"
+    if got.startswith("sheared") and expected.startswith("sheared"):
+        what = "snapped to the wrong side"
+    drive = _stroke_drive(gait, stroke)
+    return (f"switch {2 * cycle + stroke + 1} (cycle {cycle + 1}, stroke {stroke + 1}): lattice {what} at "
+            f"t={when:.4g} s, {got!r} instead of {expected!r}; {drive}")
+
+
+def _stroke_drive(gait: Gait, stroke: int) -> str:
+    """What drove the stroke, in words, with the likely cause of a failed switch."""
+    if isinstance(gait, GlobalGait):
+        level = (gait.compression_high, gait.compression_low)[stroke]
+        return (f"compression to {level:.4g}: the lattice's B1 must lie between compression_low and compression_high "
+                "(global_gait_for derives them from the law)")
+    if gait.bellow_control == "displacement":
+        target = (gait.stroke_open, gait.stroke_closed)[stroke]
+        return f"hole opening to {1e3 * target:.4g} mm: the stroke must reach the other rest state (local_gait_for)"
+    force = (gait.push_force, -gait.pull_force)[stroke]
+    return (f"bellow {'push' if stroke == 0 else 'pull'} {force:.4g} N: too weak to reach the switching point, or so "
+            "strong it carries the lattice past the opposite state's barrier (local_gait_for derives the forces "
+            "from the law's switching forces)")
 
 
 # -- sweeps ------------------------------------------------------------------------------

@@ -33,7 +33,8 @@ class HomePose:
         delta_bar: hole opening delta/(2r) of the rest state (dimensionless).
         pad_top, pad_bottom: slide positions of the pressed pads (m, negative:
             the contact's static penetration; found by settling, crawler.robot.scene).
-    At home both pads are pressed, the central bellow is off and everything is at rest.
+    At home both pads are pressed, the central bellow is off (a displacement-controlled one
+    holds the rest opening) and everything is at rest.
     """
 
     gamma: float
@@ -81,8 +82,14 @@ def robot_mjcf(robot: RobotParams, gait: str) -> str:
     pad_bellow.set("forcerange", _fmt(-pad.press_force, pad.lift_force))
     central = _one(root, ".//default[@class='bellow']/general")
     central.set("dynprm", _fmt(bellow.time_constant))
-    central.set("ctrlrange", _fmt(-bellow.close_force, bellow.open_force))
     central.set("forcerange", _fmt(-bellow.close_force, bellow.open_force))
+    if bellow.control == "force":
+        central.set("ctrlrange", _fmt(-bellow.close_force, bellow.open_force))
+    else:  # position servo on the filtered target p (m): F = k p - k delta - c d delta/dt
+        central.set("ctrlrange", _fmt(-2.0 * lattice.hole_radius, 2.0 * lattice.hole_radius))
+        central.set("gainprm", _fmt(bellow.stiffness))
+        central.set("biastype", "affine")
+        central.set("biasprm", _fmt(0.0, -bellow.stiffness, -bellow.damping))
     compress = _one(root, ".//default[@class='compression']")
     _one(compress, "position").set("kp", _fmt(drive.stiffness))
     _one(compress, "position").set("timeconst", _fmt(drive.command_time_constant))
@@ -146,6 +153,8 @@ def _home_key(robot_root: ET.Element, robot: RobotParams, home: HomePose) -> ET.
     joints = [j.get("name") for j in _one(robot_root, "worldbody").iter("joint")]
     actuators = list(_one(robot_root, "actuator"))
     ctrl_by_actuator = {"pad_top": 1.0, "pad_bottom": 1.0}
+    if robot.bellow.control == "displacement":  # the servo holds the rest opening
+        ctrl_by_actuator["bellow"] = qpos_by_joint["delta"]
     qpos = [qpos_by_joint.get(name, 0.0) for name in joints]
     ctrl = [ctrl_by_actuator.get(a.get("name"), 0.0) for a in actuators]
     act = [ctrl_by_actuator.get(a.get("name"), 0.0) for a in actuators if a.get("class") in ("pad", "bellow", "compression")]

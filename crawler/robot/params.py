@@ -186,22 +186,46 @@ class PadParams:
             )
 
 
+BELLOW_CONTROLS = ("force", "displacement")  # BellowParams.control
+
+
 @dataclass(frozen=True)
 class BellowParams:
     """The central-hole bellow acting on delta (the active-nudging force pair).
 
-    The command is the force demand F in newtons, within
-    [-close_force, open_force]; positive opens the hole (pushes its top and
-    bottom points apart), negative closes it (vacuum). The applied force follows
-    dF/dt = (F_demand - F)/time_constant (MuJoCo dyntype="filter").
+    Two control modes (`control`):
+
+    * "force" (default; a pneumatic bellow under a prescribed pressure): the command is
+      the force demand F in newtons, within [-close_force, open_force]; positive opens
+      the hole (pushes its top and bottom points apart), negative closes it (vacuum).
+      The applied force follows dF/dt = (F_demand - F)/time_constant (MuJoCo
+      dyntype="filter").
+    * "displacement" (a prescribed plate stroke): the command is the target hole
+      opening delta (m, the `delta` joint's position; delta_bar = delta / (2r)),
+      filtered the same way, tracked by a position servo of `stiffness` (N/m) and
+      `damping` (N s/m), its force clipped to [-close_force, open_force]. Quasi-static
+      tracking error: the lattice's hole force / stiffness (55 um per N at the default).
+
+    Attributes:
+        open_force, close_force: force limits (N, > 0).
+        time_constant: command filter time constant (s, > 0).
+        control: "force" or "displacement".
+        stiffness: displacement servo stiffness (N/m, > 0); with the default 2e4 and
+            the hole's modal mass (~0.019 kg) h^2 k / m = 1 at h = 1 ms (explicit, < 4).
+        damping: displacement servo damping (N s/m, >= 0; explicit: h damping / m < 1).
     """
 
     open_force: float = 10.0
     close_force: float = 10.0
     time_constant: float = 0.05
+    control: str = "force"
+    stiffness: float = 2e4
+    damping: float = 5.0
 
     def __post_init__(self) -> None:
-        _require_positive(self)
+        _require_positive(self, non_negative=("damping",))
+        if self.control not in BELLOW_CONTROLS:
+            raise ValueError(f"BellowParams.control must be one of {BELLOW_CONTROLS}, got {self.control!r}")
 
 
 @dataclass(frozen=True)
@@ -360,6 +384,14 @@ class SceneParams:
             raise ValueError(
                 "SceneParams.timestep too large for the pad bellows (explicit actuator): need "
                 "timestep * sqrt(stiffness/mass) <= 1 and timestep * damping/mass <= 1"
+            )
+        bellow, m_delta = self.robot.bellow, self.robot.lattice.delta_mass
+        if self.gait == "local" and bellow.control == "displacement" and (
+            self.timestep**2 * bellow.stiffness / m_delta >= 4.0 or self.timestep * bellow.damping / m_delta >= 1.0
+        ):
+            raise ValueError(
+                "SceneParams.timestep too large for the displacement-controlled bellow (explicit servo): need "
+                "timestep^2 stiffness / delta_mass < 4 and timestep damping / delta_mass < 1"
             )
         if self.gait == "global":
             drive, h = self.robot.compression_drive, self.timestep

@@ -87,6 +87,11 @@ def shear_biased(law: LatticeLaw, bias: float) -> LatticeLaw:
     return _BIASED[key]
 
 
+def base_law(law: LatticeLaw) -> LatticeLaw:
+    """The law without the shear tilt `shear_biased` added (the law itself when it has none)."""
+    return _BASE.get(law, (law, 0.0))[0]
+
+
 def _pressed_pad_heights(params: SceneParams, home: HomePose) -> tuple[float, float]:
     """Static slide positions (top, bottom) of the pressed pads on the worktop (m), by settling the home pose.
 
