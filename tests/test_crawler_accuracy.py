@@ -6,15 +6,17 @@ import math
 
 import pytest
 
-from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, run_cycle, table
+from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, run_cycle, table, with_law_forces
+from crawler.gaits.run import local_gait_for
 from crawler.robot.params import SceneParams
 from crawler.robot.scene import CrawlerScene
 from crawler.robot.testing import AnalyticTestLaw
 from envs import lease
 
 LAW = AnalyticTestLaw().lattice_law()
-# 3.2 s cycle: the snaps settle well within the 0.5 s holds (shear mode damped in ~0.1 s)
-SHORT = dict(hold=0.5, ramp=0.2, pads=0.1, reference_timestep=1.25e-4)
+# 3.2 s cycle: the snaps settle well within the 0.5 s holds (shear mode damped in ~0.1 s); the 6 N forces of
+# the TEST law's default LocalGait
+SHORT = dict(hold=0.5, ramp=0.2, pads=0.1, reference_timestep=1.25e-4, push_force=6.0, pull_force=6.0)
 
 
 @pytest.fixture(scope="module")
@@ -77,3 +79,12 @@ def test_a_time_step_the_scene_rejects_is_a_rejected_row():
 def test_bad_options_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
         AccuracyOptions(**kwargs)
+
+
+def test_default_bellow_forces_are_those_of_the_measured_laws_own_gait():
+    """`crawler accuracy` measures the gait of the law it runs (not the TEST law's 6 N on another law)."""
+    gait = local_gait_for(LAW)
+    options = with_law_forces(AccuracyOptions(), LAW)
+    assert (options.push_force, options.pull_force) == (gait.push_force, gait.pull_force)
+    assert gait.made_for == LAW.name and gait.push_force != 6.0
+    assert with_law_forces(AccuracyOptions(push_force=2.0), LAW).push_force == 2.0

@@ -11,7 +11,7 @@ import pytest
 
 from crawler.robot.params import LatticeParams
 from crawler.report.build import ReportOptions, build_report
-from crawler.report.fe import (ASSETS, GLOBAL_COMPRESSION_HIGH, GLOBAL_COMPRESSION_LOW, GLOBAL_SWITCHING, ROBOT_SWITCHING,
+from crawler.report.fe import (ASSETS, GLOBAL_COMPRESSION_LOW, GLOBAL_SWITCHING, ROBOT_SWITCHING,
                                MissingAsset, Provenance, fe_reference, force_controlled_work_bar,
                                global_switching_section, nudging_section, robot_switch_work, switch_work)
 from crawler.report.section import missing_section, rel_err
@@ -20,7 +20,7 @@ from crawler.robot.testing import AnalyticTestLaw
 LAW = AnalyticTestLaw()
 SMALL = ReportOptions(n_cycles=1, sweep_compressions=(0.05, 0.06), sweep_force_factors=(1.5,), sweep_cycles=1,
                       timesteps=(5e-4, 1e-3), reference_timestep=2.5e-4, accuracy_hold=1.0, accuracy_ramp=0.5,
-                      dynamics_ramps=(0.5, 1.0), workers=1)
+                      convergence_ramps=(0.5, 1.0, 2.0), workers=1)
 
 
 def _assets_without(root: Path, name: str) -> Path:
@@ -50,7 +50,7 @@ def test_report_writes_json_html_and_every_figure(built):
     page = (out / "index.html").read_text()
     figures = [f for sec in report["sections"].values() for f in sec["figures"]]
     assert {"fe_landscape.png", "fe_nudging.png", "fe_active.png", "sim_crawl.png", "sim_scene.png", "sim_energy.png",
-            "sim_vs_fe.png", "sim_sweep.png", "sim_accuracy.png", "sim_dynamics.png"} <= set(figures)
+            "sim_vs_fe.png", "sim_sweep.png", "sim_accuracy.png", "sim_quasi_static.png"} <= set(figures)
     for name in figures:
         assert (out / name).stat().st_size > 1000
         assert f'src="{name}"' in page
@@ -82,27 +82,13 @@ def test_fe_numbers_are_the_assets_and_name_their_commands(built):
     assert any(manifest["robot_design"]["command"] in s for s in nudging["sources"])
 
 
-def test_gait_records_hold_the_issue_keys_consistently(built):
-    _, report = built
-    gaits = report["gaits"]
-    for record in gaits.values():
-        for key in ("stride_mm", "energy_per_cycle_J", "cost_of_transport", "stride_rel_err_vs_fe",
-                    "energy_rel_err_vs_fe", "energy_law_qs_per_cycle_J", "energy_rel_err_vs_law",
-                    "energy_net_law_qs_per_cycle_J"):
-            assert key in record
-        assert record["energy_per_cycle_J"] == pytest.approx(sum(record["energy_per_cycle_J_by_actuator"].values()))
-    local = gaits["local"]
-    assert local["stride_rel_err_vs_fe"] == pytest.approx(rel_err(local["stride_mm"], local["fe_stride_mm"]))
-    ratio = local["energy_per_cycle_J"] / gaits["global"]["energy_per_cycle_J"]
-    assert report["energy_ratio_local_to_global"] == pytest.approx(ratio)
-
-
 def test_local_gait_strides_the_test_laws_sheared_gamma_times_H(built):
     _, report = built
     lattice = LatticeParams()
     stride = 1e3 * LAW.sheared_gamma(lattice.compression) * lattice.length
-    assert report["gaits"]["local"]["switches_ok"]
-    assert report["gaits"]["local"]["stride_mm"] == pytest.approx(stride, rel=0.01)
+    for key in ("local", "local_force_control"):
+        assert report["gaits"][key]["switches_ok"]
+        assert report["gaits"][key]["stride_mm"] == pytest.approx(stride, rel=0.01)
     assert report["sections"]["sim_scene"]["numbers"]["gamma_after_stroke_1"] == pytest.approx(
         LAW.sheared_gamma(lattice.compression), abs=2e-3)
 
@@ -128,68 +114,59 @@ def test_sweep_forces_are_multiples_of_the_laws_switching_forces(built):
         assert push == pull == pytest.approx(k * force, rel=1e-4)
 
 
-def test_law_stride_is_reported_beside_the_fe_stride(built):
-    """stride_law_mm: the law's gamma change symmetric -> sheared x H (the TEST law's symmetric state has
-    gamma = 0), so the errors of the fit and of the dynamics show apart;
-    the FE stride is the design record's, whatever the law."""
+RULES = ("positive_per_step", "per_phase", "net")
+
+
+def test_gait_records_hold_the_issue_keys_consistently(built):
+    """Every gait block: energy per cycle by the three rules (ordered), the quasi-static limit, FE in the same mode,
+    their errors, the stride and steps outside the law's domain."""
     _, report = built
-    lattice = LatticeParams()
-    local = report["gaits"]["local"]
-    assert local["stride_law_mm"] == pytest.approx(1e3 * LAW.sheared_gamma(lattice.compression) * lattice.length,
-                                                   rel=1e-6)
-    assert local["stride_rel_err_vs_law"] == pytest.approx(rel_err(local["stride_mm"], local["stride_law_mm"]))
-    assert local["law_stride_rel_err_vs_fe"] == pytest.approx(rel_err(local["stride_law_mm"], local["fe_stride_mm"]))
-    assert local["fe_stride_mm"] == report["sections"]["fe_nudging"]["numbers"]["fe_stride_robot"]
-    compare = report["sections"]["sim_vs_fe"]["numbers"]
-    assert compare["local_push_force"] == compare["local_pull_force"] == 6.0  # the TEST law keeps LocalGait()
+    gaits = report["gaits"]
+    assert set(gaits) == {"local", "local_force_control", "global"}
+    for key, record in gaits.items():
+        energy = record["energy_per_cycle_J"]
+        assert set(energy) == set(RULES) and energy["net"] <= energy["per_phase"] <= energy["positive_per_step"]
+        for name in ("stride_mm", "quasi_static_limit_J", "fe_same_mode_J", "energy_rel_err_vs_fe",
+                     "stride_rel_err_vs_fe", "steps_outside_domain", "dynamic_excess_J", "failure_reason"):
+            assert name in record, (key, name)
+        assert record["energy_rel_err_vs_fe"] == pytest.approx(rel_err(record["quasi_static_limit_J"],
+                                                                       record["fe_same_mode_J"]))
+        study = record["quasi_static_study"]
+        assert set(SMALL.convergence_ramps) <= set(study["ramps_s"]) and study["ramps_s"] == sorted(study["ramps_s"])
+        own = record["gait"]["params"]["bellow_ramp" if key.startswith("local") else "ramp_up"]
+        k = study["ramps_s"].index(own)
+        assert record["dynamic_excess_J"]["per_phase"] == pytest.approx(study["energy_J"]["per_phase"][k]
+                                                                        - record["quasi_static_limit_J"])
+    assert gaits["local"]["control"] == "displacement" and gaits["local_force_control"]["control"] == "force"
 
 
-def test_law_energy_is_the_laws_quasi_static_cycle_at_the_gaits_own_drive(built):
-    """energy_law_qs_per_cycle_J: local, the TEST law's force-controlled cycle at the gait's 6 N push and pull
-    (crawler.robot.states.force_controlled_cycle); global, the baseline law's loading work w_high - w_low."""
-    from crawler.robot.states import force_controlled_cycle, global_switching
-    from envs.laws import resolve_law
+def test_headline_ratios_are_like_for_like_and_stated_first(built):
+    out, report = built
+    gaits = report["gaits"]
+    local, force, glob = gaits["local"], gaits["local_force_control"], gaits["global"]
+    assert report["energy_ratio_local_to_global"] == pytest.approx(local["quasi_static_limit_J"] / glob["quasi_static_limit_J"])
+    assert report["energy_ratio_local_to_global_force_control"] == pytest.approx(
+        force["quasi_static_limit_J"] / glob["quasi_static_limit_J"])
+    assert report["energy_ratio_local_to_global_from_B1"] == pytest.approx(
+        local["quasi_static_limit_J"] / (glob["quasi_static_limit_J"] - glob["below_operating_point_J"]))
+    assert glob["below_operating_point_J"] > 0  # the baseline law's loading up to its B1
+    assert "equal stride" in report["energy_ratio_definition"] and "per_phase" in report["energy_ratio_definition"]
+    assert list(report["sections"])[0] == "headline"
+    assert report["headline"][0].startswith("energy_ratio_local_to_global = ")
+    # equal stride: the global gait's FE stride is the local gait's FE stride
+    assert glob["fe_stride_mm"] == pytest.approx(local["fe_stride_mm"], rel=1e-9)
+    fe_local = json.loads((ASSETS / ROBOT_SWITCHING).read_text())["fe"]["work_bar"]
+    assert local["fe_same_mode_J"] == pytest.approx(fe_local["energy_difference"] * LatticeParams().energy_scale, rel=2e-3)
+    assert report["fe_energy_ratio_local_to_global"] == pytest.approx(local["fe_same_mode_J"] / glob["fe_same_mode_J"])
 
+
+def test_the_global_gait_runs_the_baseline_law_at_the_equal_stride_compression(built):
     _, report = built
-    lattice, gaits = LatticeParams(), report["gaits"]
-    newtons, joules = lattice.hole_force_scale, lattice.energy_scale
-    cycle = force_controlled_cycle(LAW.lattice_law(), lattice.compression, 6.0 / newtons, -6.0 / newtons)
-    local, glob = gaits["local"], gaits["global"]
-    assert local["energy_law_qs_per_cycle_J"] == pytest.approx(cycle.work_positive * joules, rel=1e-9)
-    assert local["energy_net_law_qs_per_cycle_J"] == pytest.approx(cycle.work_net * joules, rel=1e-9)
-    switch = global_switching(resolve_law("baseline"), GLOBAL_COMPRESSION_LOW, GLOBAL_COMPRESSION_HIGH)
-    assert glob["energy_law_qs_per_cycle_J"] == pytest.approx(switch.work * joules, rel=1e-9)
-    assert glob["energy_net_law_qs_per_cycle_J"] is None
-    for record in (local, glob):
-        drive = record["energy_per_cycle_J_by_actuator"]["drive"]
-        assert record["energy_rel_err_vs_law"] == pytest.approx(rel_err(drive, record["energy_law_qs_per_cycle_J"]))
-    compare = report["sections"]["sim_vs_fe"]
-    assert compare["numbers"]["local_energy_law_qs_per_cycle_J"] == local["energy_law_qs_per_cycle_J"]
-    assert any("POSITIVE drive work" in n for n in compare["notes"])
-    assert any("force_controlled_cycle" in n for n in compare["notes"])
-
-
-def test_dynamics_study_reruns_each_gait_per_ramp_time_against_the_law(built):
-    """One row per gait and ramp time; the local gait's excess over the law's positive work splits exactly into the
-    extra dissipation (net - law net) and the extra work pushed back ((positive - net) - law's)."""
-    _, report = built
-    sec = report["sections"]["sim_dynamics"]
-    rows = sec["tables"][0]["rows"]
-    assert [(r[0], r[1]) for r in rows] == [(g, ramp) for g in ("local", "global") for ramp in SMALL.dynamics_ramps]
-    local = report["gaits"]["local"]
-    law_positive, law_net = local["energy_law_qs_per_cycle_J"], local["energy_net_law_qs_per_cycle_J"]
-    for gait, ramp, period, positive, net, err, extra_net, extra_back, stride, *_ in rows:
-        assert err == pytest.approx(rel_err(positive, report["gaits"][gait]["energy_law_qs_per_cycle_J"]))
-        if gait == "local":
-            assert positive - law_positive == pytest.approx(extra_net + extra_back, rel=1e-9)
-            assert extra_net == pytest.approx(net - law_net)
-        else:
-            assert extra_net is None and extra_back is None
-    # the local gait at its own ramp time is the report's local gait
-    same = next(r for r in rows if r[0] == "local" and r[1] == local["gait"]["params"]["bellow_ramp"])
-    assert same[3] == pytest.approx(local["energy_per_cycle_J_by_actuator"]["drive"], rel=1e-9)
-    assert sec["series"]["global"]["ramp_s"] == list(SMALL.dynamics_ramps)
-    assert sec["numbers"]["local_energy_law_qs_per_cycle"] == law_positive
+    glob = report["gaits"]["global"]
+    params = glob["gait"]["params"]
+    assert params["compression_low"] == GLOBAL_COMPRESSION_LOW and 0.05 < params["compression_high"] < 0.06
+    assert glob["switches_ok"] and glob["steps_outside_domain"] == 0
+    assert abs(glob["stride_rel_err_vs_fe"]) < 0.01
 
 
 def test_provenance_names_manifest_commands_and_falls_back_to_the_path(tmp_path):
@@ -271,21 +248,6 @@ def test_robot_switch_work_is_work_bar_times_mu_L2_depth(tmp_path):
         robot_switch_work(Provenance(tmp_path), LatticeParams())
 
 
-def test_local_fe_energy_is_the_shipped_switch_work_against_the_bellow_work(built):
-    _, report = built
-    work_bar = json.loads((ASSETS / ROBOT_SWITCHING).read_text())["fe"]["work_bar"]
-    fe_energy = (work_bar["forward"] + work_bar["return"]) * LatticeParams().energy_scale
-    nudging = report["sections"]["fe_nudging"]
-    assert nudging["numbers"]["switch_work_cycle_robot"] == pytest.approx(fe_energy, rel=1e-12)
-    manifest = json.loads((ASSETS / "fe" / "MANIFEST.json").read_text())["entries"]["robot_switching"]
-    assert any(manifest["command"] in s for s in nudging["sources"])
-    local = report["gaits"]["local"]
-    assert local["fe_energy_per_cycle_J"] == pytest.approx(fe_energy, rel=1e-12)
-    drive = local["energy_per_cycle_J_by_actuator"]["drive"]
-    assert local["energy_rel_err_vs_fe"] == pytest.approx(rel_err(drive, fe_energy))
-    assert any("BELLOW" in n for n in report["sections"]["sim_vs_fe"]["notes"])
-
-
 def test_missing_robot_switching_asset_is_a_note(tmp_path):
     assets = _assets_without(tmp_path, "robot_switching")
     lattice = LatticeParams()
@@ -315,28 +277,6 @@ def test_the_shipped_robot_switching_gives_a_force_controlled_cycle_above_the_di
     work = robot_switch_work(Provenance(ASSETS), LatticeParams())
     assert work["force_control_cycle_J"] > 3 * work["cycle_J"] > 0
     assert work["force_control_cycle_J"] == pytest.approx(0.01228, rel=1e-3)
-
-
-def test_global_gait_is_compared_with_the_fe_and_the_laws_global_switch(built):
-    """The global gait (baseline law) against the shipped FE global switching at the same compressions:
-    stride |gamma_high - gamma_low| H, energy = the FE loading work w mu L^2 depth; and the law's own stride."""
-    _, report = built
-    record = json.loads((ASSETS / GLOBAL_SWITCHING).read_text())
-    assert (record["eps_low"], record["eps_high"]) == (GLOBAL_COMPRESSION_LOW, GLOBAL_COMPRESSION_HIGH)
-    lattice = LatticeParams()
-    glob = report["gaits"]["global"]
-    assert glob["fe_stride_mm"] == pytest.approx(1e3 * record["stride_gamma"] * lattice.length, rel=1e-12)
-    assert glob["fe_energy_per_cycle_J"] == pytest.approx(record["work_bar"]["total"] * lattice.energy_scale, rel=1e-12)
-    assert glob["stride_law_mm"] == pytest.approx(glob["fe_stride_mm"], rel=0.02)  # the baseline law's fit
-    assert glob["law_stride_rel_err_vs_fe"] == pytest.approx(rel_err(glob["stride_law_mm"], glob["fe_stride_mm"]))
-    drive = glob["energy_per_cycle_J_by_actuator"]["drive"]
-    assert glob["energy_rel_err_vs_fe"] == pytest.approx(rel_err(drive, glob["fe_energy_per_cycle_J"]))
-    section = report["sections"]["fe_global"]
-    manifest = json.loads((ASSETS / "fe" / "MANIFEST.json").read_text())["entries"]["global_switching"]
-    assert any(manifest["command"] in src for src in section["sources"])
-    assert section["numbers"]["reversible"] is True and section["numbers"]["matches_global_gait"] is True
-    notes = report["sections"]["sim_vs_fe"]["notes"]
-    assert any("compression servo" in n for n in notes) and any("global_switching" in n for n in notes)
 
 
 def test_missing_global_switching_asset_is_a_note(tmp_path):

@@ -1,6 +1,7 @@
 """Run time against error of the physics time step and integrator (a benchmark, issue 5).
 
-One scripted local gait cycle (crawler.gaits.definitions.switch_cycle from home, commands
+One scripted local gait cycle (crawler.gaits.definitions.switch_cycle from home, with the bellow
+forces of the measured law's own gait unless given (crawler.gaits.run.local_gait_for), commands
 from `control_table` updated every `control_period` s) is run at each time step
 h and integrator, and compared with a converged small-step reference run
 (Euler at `reference_timestep`; converged is checked by rerunning it at half
@@ -36,6 +37,7 @@ import mujoco
 import numpy as np
 
 from crawler.gaits.definitions import control_table, switch_cycle
+from crawler.gaits.run import local_gait_for
 from crawler.robot.law import LatticeLaw
 from crawler.robot.params import SceneParams
 from crawler.robot.scene import CrawlerScene
@@ -56,7 +58,8 @@ class AccuracyOptions:
         integrators: MuJoCo integrators to compare (crawler.experiments.stability.INTEGRATORS).
         reference_timestep: time step of the Euler reference run (s); also run at half of it.
         control_period: how often the scripted commands change (s).
-        push_force, pull_force: central bellow force opening and closing the hole (N).
+        push_force, pull_force: central bellow force opening and closing the hole (N); None (default):
+            those of the gait of the law being measured (crawler.gaits.run.local_gait_for(law)).
         hold, ramp, pads: switch_cycle phase lengths (s): settling after each bellow ramp,
             the ramp itself, and each pad change.
         scene: the scene all runs share besides time step, integrator and contact time constant.
@@ -66,8 +69,8 @@ class AccuracyOptions:
     integrators: tuple[str, ...] = ("Euler", "implicitfast", "RK4")
     reference_timestep: float = 6.25e-5
     control_period: float = 4e-3
-    push_force: float = 6.0
-    pull_force: float = 6.0
+    push_force: float | None = None
+    pull_force: float | None = None
     hold: float = 4.0
     ramp: float = 1.0
     pads: float = 0.5
@@ -76,7 +79,7 @@ class AccuracyOptions:
     def __post_init__(self) -> None:
         for name in ("reference_timestep", "control_period", "push_force", "pull_force", "hold", "ramp", "pads"):
             value = getattr(self, name)
-            if not _positive(value):
+            if not (_positive(value) or (value is None and name in ("push_force", "pull_force"))):
                 raise ValueError(f"AccuracyOptions.{name} must be a positive finite number, got {value!r}")
         if not self.timesteps or not self.integrators:
             raise ValueError("AccuracyOptions needs at least one time step and one integrator")
@@ -171,6 +174,7 @@ def _scene(options: AccuracyOptions, law: LatticeLaw, timestep: float) -> Crawle
 
 def run_cycle(scene: CrawlerScene, integrator: str, options: AccuracyOptions) -> CycleRun:
     """One switch cycle from home on `scene` with `integrator` (its model's own time step)."""
+    options = with_law_forces(options, scene.law)
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
     model = scene.model
@@ -204,6 +208,20 @@ def run_cycle(scene: CrawlerScene, integrator: str, options: AccuracyOptions) ->
     return CycleRun(h, integrator, stride, ledger.actuation_work_positive, ledger.drive_work_positive, wall)
 
 
+def with_law_forces(options: AccuracyOptions, law: LatticeLaw) -> AccuracyOptions:
+    """`options` with the bellow forces it leaves None set to those of the law's own gait,
+    crawler.gaits.run.local_gait_for(law, options.scene.robot.lattice) (N).
+
+    Raises:
+        ValueError: a force is needed and the law has no local switching cycle at the scene's compression.
+    """
+    if options.push_force is not None and options.pull_force is not None:
+        return options
+    gait = local_gait_for(law, options.scene.robot.lattice)
+    return replace(options, push_force=gait.push_force if options.push_force is None else options.push_force,
+                   pull_force=gait.pull_force if options.pull_force is None else options.pull_force)
+
+
 def _rejected(timestep: float, integrator: str, why: str) -> CycleRun:
     return CycleRun(timestep, integrator, math.nan, math.nan, math.nan, math.nan, f"rejected: {why}")
 
@@ -211,9 +229,14 @@ def _rejected(timestep: float, integrator: str, why: str) -> CycleRun:
 def accuracy_table(law: LatticeLaw, options: AccuracyOptions = AccuracyOptions()) -> AccuracyResult:
     """Run the reference, its half-step check and every (time step, integrator) of `options`.
 
+    Bellow forces not given in `options` are those of the law's own gait (`local_gait_for(law)`).
+
     Raises:
         RuntimeError: the reference run itself is unstable or has no energy.
+        ValueError: the forces are not given and the law has no local switching cycle at the
+            scene's compression.
     """
+    options = with_law_forces(options, law)
     reference, check = (run_cycle(_scene(options, law, h), "Euler", options)
                         for h in (options.reference_timestep, 0.5 * options.reference_timestep))
     for run in (reference, check):

@@ -46,7 +46,7 @@ from crawler.robot.scene import base_law
 from crawler.robot.states import global_switching
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
 from envs.laws import resolve_law
-from envs.options import is_fitted_law
+from envs.options import is_fitted_law, law_switching
 
 SERIES = ("t", "x_top", "x_bottom", "gamma", "delta_bar", "eps")  # t (s), x (m), reduced coordinates (1)
 # cumulative drive works since reset (J) at every row of the series, beside SERIES
@@ -89,13 +89,19 @@ def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields)
     bellow_control="displacement" in `fields` gives the displacement-controlled gait, whose strokes
     move the hole opening between the law's symmetric and sheared rest states. A TEST fixture
     (crawler.robot.testing, e.g. AnalyticTestLaw()): `LocalGait(**fields)`, whose 6 N defaults and
-    timing are tuned to the analytic TEST law.
+    timing are tuned to the analytic TEST law (in displacement control with the strokes between the
+    law's rest states).
 
     Raises:
         ValueError: a fitted law with no switching cycle at lattice.compression when it is
             needed (the message of `crawler.robot.states.local_switching`), or invalid `fields`.
     """
     if not is_fitted_law(law):
+        if fields.get("bellow_control") == "displacement" and "stroke_open" not in fields:
+            switching = law_switching(resolve_law(law), lattice.compression)
+            two_r = 2.0 * lattice.hole_radius
+            fields = {"stroke_open": switching.sheared[1] * two_r, "stroke_closed": switching.symmetric[1] * two_r,
+                      **fields}
         return LocalGait(**fields)
     fields = {**FITTED_LAW_TIMING, **fields}
     given = {name: fields.pop(name) for name in _LAW_DERIVED if name in fields}

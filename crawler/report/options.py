@@ -1,0 +1,56 @@
+"""The options of the report's simulated sections (`crawler.report.build.build_report`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """What the simulated sections run (defaults keep the whole report to a few minutes on 2 cores).
+
+    Attributes:
+        n_cycles: gait cycles per simulated run (the first is reported apart from the steady ones).
+        sweep_compressions: compressions eps of the sweep grid.
+        sweep_force_factors: bellow force factors k of the sweep grid (1): push k F_fwd and pull
+            k |F_ret|, F_fwd > 0 and F_ret < 0 the law's forward and return switching forces (N) at
+            the robot's compression (LatticeParams().compression), so k < 1 does not switch there.
+        sweep_cycles: measured cycles per sweep point (after 1 warm-up).
+        timesteps: physics time steps (s) of the run-time-against-error study; each divides 4 ms.
+        reference_timestep: its small-step Euler reference (s).
+        accuracy_hold, accuracy_ramp: bellow hold and ramp times of its switch cycle (s);
+            None: crawler.experiments.accuracy.AccuracyOptions' defaults.
+        convergence_ramps: drive ramp times (s) of the quasi-static convergence study
+            (crawler.gaits.quasi_static): each gait rerun, one cycle, with its bellow force or stroke
+            ramps (local) or compression ramps (global) this long, holds unchanged; the gait's own
+            ramp is added when absent. Geometric at the slow end (the limit is Aitken's
+            extrapolation of the three slowest).
+        render: draw the scene (EGL offscreen); False skips the picture.
+        workers: sweep worker processes (None: the sweep engine's default).
+    """
+
+    n_cycles: int = 3
+    sweep_compressions: tuple[float, ...] = (0.05, 0.06, 0.07)
+    sweep_force_factors: tuple[float, ...] = (0.75, 1.25, 1.75)
+    sweep_cycles: int = 2
+    timesteps: tuple[float, ...] = (2.5e-4, 5e-4, 1e-3, 2e-3)
+    reference_timestep: float = 6.25e-5
+    accuracy_hold: float | None = None
+    accuracy_ramp: float | None = None
+    convergence_ramps: tuple[float, ...] = (1.0, 4.0, 16.0, 32.0, 64.0, 128.0)
+    render: bool = True
+    workers: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("n_cycles", "sweep_cycles"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"ReportOptions.{name} must be an integer >= 1, got {value!r}")
+        for name in ("sweep_compressions", "sweep_force_factors", "timesteps", "convergence_ramps"):
+            values = getattr(self, name)
+            if not values or not all(isinstance(v, int | float) and math.isfinite(v) and v > 0 for v in values):
+                raise ValueError(f"ReportOptions.{name} must be a non-empty tuple of positive numbers, got {values!r}")
+        if len(self.timesteps) < 2:
+            raise ValueError("ReportOptions.timesteps needs at least two time steps")
+
