@@ -63,7 +63,7 @@ def test_local_gait_for_matches_a_fitted_law_and_keeps_the_test_fixture_defaults
     gait = local_gait_for(LAW.lattice_law(), lattice, direction=-1, bellow_hold=2.0)
     assert gait == LocalGait.for_law(LAW.lattice_law(), lattice, **{**FITTED_LAW_TIMING, "bellow_hold": 2.0}, direction=-1)
     newtons = lattice.energy_scale / (2 * lattice.hole_radius)
-    assert gait.push_force == pytest.approx(1.5 * LAW.switch_force_bar(0.05) * newtons, rel=1e-4)
+    assert gait.push_force == pytest.approx(1.3 * LAW.switch_force_bar(0.05) * newtons, rel=1e-4)
     assert local_gait_for(LAW, lattice, pad_time=0.1) == LocalGait(pad_time=0.1)
 
 
@@ -94,7 +94,8 @@ def test_sweep_point_gait_follows_the_law_unless_every_field_is_given(monkeypatc
     assert run.calls[-1][1]["compression"] == 0.05
     no_cycle = PitchforkTestLaw().lattice_law()  # no local switching cycle: only a fully given gait runs
     evaluate_point({"bellow_push_N": 2.0, "bellow_pull_N": 1.0, "shear_sign": -1, "law": no_cycle})
-    assert run.calls[-1][0] == LocalGait(push_force=2.0, pull_force=1.0, shear_sign=-1, **FITTED_LAW_TIMING)
+    assert run.calls[-1][0] == LocalGait(push_force=2.0, pull_force=1.0, shear_sign=-1, **FITTED_LAW_TIMING,
+                                         made_for=no_cycle.name)
     evaluate_point({"bellow_push_N": 2.0, "law": LAW})  # a TEST fixture: LocalGait's own defaults
     assert run.calls[-1][0] == LocalGait(push_force=2.0)
     with pytest.raises(ValueError, match="bellow-force path"):

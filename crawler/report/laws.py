@@ -8,7 +8,6 @@ crawler.robot.states; they show the error of the fit (law against FE) apart from
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -31,8 +30,6 @@ def law_object(law: Any) -> Any:
 
 def law_label(law: Any) -> str:
     return "analytic TEST law (not fitted to FE)" if not isinstance(law, str | Path) else str(law)
-
-
 
 
 def law_cycle(law: Any, lattice: LatticeParams) -> dict[str, float]:
@@ -105,7 +102,6 @@ def law_local_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[s
                     "the snaps dissipate)")
 
 
-
 def global_gait_law(law: Any) -> tuple[Any, str]:
     """(the law the global gait runs, a note saying which): the shipped baseline law when present."""
     if (ASSETS / LAW_ASSETS["baseline"]).is_file():
@@ -114,19 +110,7 @@ def global_gait_law(law: Any) -> tuple[Any, str]:
                  "may not switch this law")
 
 
-
-
 def local_gait_label(law: Any, gait: Any) -> str:
     """How the local gait was chosen (crawler.gaits.run.local_gait_for) and its bellow forces."""
     rule = "LocalGait.for_law" if is_fitted_law(law) else "default LocalGait (TEST law)"
     return f"{rule}: push {gait.push_force:.4g} N, pull {gait.pull_force:.4g} N"
-
-
-def _nan(value: float | None) -> float:
-    return math.nan if value is None else value
-
-
-def get(record: Mapping[str, Any] | None, key: str) -> Any:
-    """record[key], None when there is no record."""
-    return None if record is None else record[key]
-

@@ -18,7 +18,7 @@ from crawler.gaits.run import evaluate_point, local_gait_for
 from crawler.report import figures as figs
 from crawler.report.laws import law_cycle, local_gait_label
 from crawler.report.options import ReportOptions
-from crawler.report.section import Log, Section, rel_err
+from crawler.report.section import Log, Section, plain, rel_err
 from crawler.robot.params import LatticeParams
 from envs.crawler_v0 import CrawlerEnv
 from envs.laws import resolve_law
