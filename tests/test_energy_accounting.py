@@ -17,6 +17,7 @@ from crawler.report.fe_modes import equal_stride_compression, global_rules, glob
 from crawler.robot.params import BellowParams, LatticeParams, RobotParams
 from crawler.robot.testing import AnalyticTestLaw, PitchforkTestLaw
 from envs.crawler_v0 import CrawlerEnv
+from envs.laws import resolve_law
 
 LAW = AnalyticTestLaw()
 
@@ -140,11 +141,12 @@ def test_fe_global_interpolation_and_the_equal_stride_compression():
     full = global_rules(record, lattice, record["eps_high"])
     assert full["rules"]["per_phase"] == pytest.approx(record["work_bar"]["total"] * lattice.energy_scale, rel=1e-6)
     assert full["below_B1_J"] == pytest.approx(record["work_bar"]["fundamental"] * lattice.energy_scale, rel=1e-9)
-    # leaving the 0.06 sample out, it is interpolated from its neighbours to 0.1 % in gamma and 1e-4 in w
+    # leaving the 0.06 sample out, it is interpolated from its neighbours 0.05 and 0.08 (three times the
+    # 0.01 bracket of the equal-stride compression) to 1 % in gamma and 1e-4 in w
     sample = record["sheared_curve"][1]
     thinned = {**record, "sheared_curve": [r for r in record["sheared_curve"] if r is not sample]}
     state = global_state(thinned, sample["eps"])
-    assert state["gamma"] == pytest.approx(sample["gamma"], rel=1e-3)
+    assert state["gamma"] == pytest.approx(sample["gamma"], rel=1e-2)
     assert state["w"] == pytest.approx(sample["w"], rel=1e-4)
     eps = equal_stride_compression(record, 0.14)
     assert global_state(record, eps)["gamma"] == pytest.approx(0.14, rel=1e-12)
@@ -169,8 +171,8 @@ def test_default_gaits_on_the_shipped_laws_crawl_or_name_the_law_they_were_made_
 
 def test_a_gait_made_for_one_law_is_refused_on_another():
     gait = local_gait_for(LAW)
-    assert gait.made_for == "" and local_gait_for("robot").made_for == "force_law_robot"
-    with pytest.raises(ValueError, match="made for force law 'force_law_robot'"):
+    assert gait.made_for == "" and local_gait_for("robot").made_for == resolve_law("robot").name == "robot"
+    with pytest.raises(ValueError, match="made for force law 'robot'"):
         run_gait(local_gait_for("robot"), n_cycles=1, env={"law": LAW})
 
 

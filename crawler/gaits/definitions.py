@@ -27,8 +27,9 @@ the top one when direction == shear_sign, else the bottom one. Swapping the
 pad order reverses the robot.
 
 Commands are in the env's action units (`ACTION_NAMES` order): drive = central
-bellow force demand (N, + opens the hole) or target compression eps (1); pads =
-inflation command in [0, 1]. `cycle_actions(dt)` gives one cycle as per-env-step
+bellow force demand (N, + opens the hole; a force-controlled bellow), target hole
+opening delta (m; a displacement-controlled bellow, RobotParams.bellow.control =
+"displacement") or target compression eps (1); pads = inflation command in [0, 1]. `cycle_actions(dt)` gives one cycle as per-env-step
 actions; the schedule language is `Phase` + `control_table`.
 """
 

@@ -118,20 +118,24 @@ def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields)
 FITTED_GLOBAL = {"compression_low": 0.03, "compression_high": 0.0845, "ramp_up": 4.0, "ramp_down": 4.0, "hold": 4.0}
 
 
+MIN_GLOBAL_STRIDE_GAMMA = 0.01  # a law's quasi-static global stride (in H) below which global_gait_for refuses it
+
+
 def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_sign: int = 1, **fields) -> GlobalGait:
     """The global gait a force law runs by default.
 
     A fitted law (`envs.options.is_fitted_law`): `FITTED_GLOBAL` (any of them given in `fields` wins),
     made_for the law, after checking that the law switches between the two compressions
     (crawler.robot.states.global_switching: its natural path loses stability (B1) between them, or
-    shears smoothly to the side shear_sign) and that compression_low is below its B1. shear_sign: the
+    shears smoothly to the side shear_sign), by at least MIN_GLOBAL_STRIDE_GAMMA, and that
+    compression_low is below its B1. shear_sign: the
     side the robot's shear bias (CompressionParams.shear_bias_force, > 0 by default) buckles it to. A
     TEST fixture: `GlobalGait(**fields)` (defaults tuned to the pitchfork TEST law). `lattice` is
     accepted for symmetry with local_gait_for (the global switch does not depend on its compression).
 
     Raises:
-        ValueError: the law does not switch between the compressions (naming the law and why),
-            or invalid `fields`.
+        ValueError: the law does not switch between the compressions or hardly shears (naming
+            the law and why), or invalid `fields`.
     """
     del lattice  # the global gait starts from the env's compression = compression_low
     if not is_fitted_law(law):
@@ -144,6 +148,11 @@ def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_si
     except ValueError as error:
         raise ValueError(f"force law {resolved.name!r} has no global switching between compressions {low} and "
                          f"{high} (a GlobalGait cannot crawl on it): {error}") from error
+    if switch.stride_gamma < MIN_GLOBAL_STRIDE_GAMMA:
+        raise ValueError(f"force law {resolved.name!r} hardly shears between compressions {low} and {high} (quasi-static "
+                         f"stride gamma {switch.stride_gamma:.3g} H, B1 "
+                         f"{'none' if switch.eps_critical is None else f'{switch.eps_critical:.4g}'}): a GlobalGait "
+                         "does not crawl on it")
     if switch.eps_critical is not None and not low < switch.eps_critical < high:
         raise ValueError(f"force law {resolved.name!r}: B1 at eps = {switch.eps_critical:.5g} is not between "
                          f"compression_low {low} and compression_high {high}")

@@ -18,7 +18,8 @@ From the shipped FE records (read with json/numpy; the FE code is never imported
   gives positive_per_step = per_phase = w_high - w_low and net = 0, of which w_B1 - w_low is the one-off
   loading below B1. States between the record's sheared samples are interpolated: w by cubic Hermite
   with dw/deps = sigma (the record's compressive stress), gamma^2 linearly in eps (gamma^2 grows about
-  linearly past a pitchfork).
+  linearly past a pitchfork; from the curvature of gamma^2 between the samples, the error at the
+  equal-stride compression, 0.0004 below the 0.06 sample, is ~2e-4 in gamma).
 """
 
 from __future__ import annotations
