@@ -15,7 +15,7 @@ from crawler.gaits.run import global_gait_for, local_gait_for, run_gait
 from crawler.report.fe import ASSETS, GLOBAL_SWITCHING, ROBOT_SWITCHING, force_controlled_work_bar
 from crawler.report.fe_modes import equal_stride_compression, global_rules, global_state, local_displacement_rules, local_force_rules
 from crawler.robot.params import BellowParams, LatticeParams, RobotParams
-from crawler.robot.testing import AnalyticTestLaw, PitchforkTestLaw
+from crawler.robot.testing import AnalyticTestLaw
 from envs.crawler_v0 import CrawlerEnv
 from envs.laws import resolve_law
 
@@ -92,21 +92,23 @@ def test_a_gait_and_an_env_in_different_control_modes_are_refused():
 
 
 def test_convergence_study_approaches_the_laws_quasi_static_global_work():
-    """The global gait on the pitchfork TEST law slowed down: the servo's per_phase work falls towards the law's
-    quasi-static loading work w_high - w_low (reversible pitchfork), and the loading below B1 is reported apart."""
+    """The global gait on the baseline law slowed down (short ramps for CI): the servo's per_phase work falls
+    towards the law's quasi-static loading work w_high - w_low (a reversible path), and the loading below B1
+    is reported apart."""
     from crawler.robot.states import global_switching
 
-    law = PitchforkTestLaw()
-    gait = GlobalGait(compression_low=0.02, compression_high=0.08, hold=2.0)
-    switch = global_switching(law.lattice_law(), 0.02, 0.08)
-    study = convergence_study(gait, law, (0.5, 1.0, 2.0, 4.0), operating_eps=switch.eps_critical)
+    gait = global_gait_for("baseline", compression_high=0.06)
+    switch = global_switching(resolve_law("baseline"), gait.compression_low, gait.compression_high)
+    study = convergence_study(gait, "baseline", (1.0, 2.0, 4.0), operating_eps=switch.eps_critical)
     values = study.values("per_phase")
     quasi_static = switch.work * LatticeParams().energy_scale
-    assert np.all(np.diff(np.abs(values - quasi_static)) < 0), values
-    assert study.limit("per_phase") == pytest.approx(quasi_static, rel=0.02)
-    assert all(p.switches_ok for p in study.points)
+    assert np.all(np.diff(values) < 0) and values[-1] > quasi_static, values
+    assert values[-1] == pytest.approx(quasi_static, rel=0.05)
+    assert abs(study.limit("per_phase") - quasi_static) < abs(values[-1] - quasi_static)
+    assert all(p.switches_ok and p.steps_outside_domain == 0 for p in study.points)
+    assert study.slowest.stride_m == pytest.approx(switch.stride_gamma * LatticeParams().length, rel=0.01)
     below = study.slowest.below_operating_point
-    assert 0.0 < below < values[-1]
+    assert 0.2 * values[-1] < below < 0.4 * values[-1]  # the loading from eps 0.03 up to B1 = 0.0385
 
 
 # -- FE in each control mode ------------------------------------------------------------

@@ -33,6 +33,8 @@ from crawler.gaits.definitions import Gait, GlobalGait
 from crawler.gaits.run import run_gait
 
 RAMP_FIELDS = {"local": ("bellow_ramp",), "global": ("ramp_up", "ramp_down")}
+COARSE_FROM = 16.0  # (s) ramps this long or longer run at the coarser control rate
+COARSE_FRAME_SKIP = 100  # physics steps per env step for them (CrawlerEnv's default: 20)
 
 
 @dataclass(frozen=True)
@@ -117,11 +119,13 @@ def _aitken(ramps: np.ndarray, values: np.ndarray) -> float | None:
 
 
 def convergence_study(gait: Gait, law: Any, ramps: tuple[float, ...], env: dict | None = None,
-                      operating_eps: float | None = None) -> Convergence:
+                      operating_eps: float | None = None, coarse_from: float = COARSE_FROM) -> Convergence:
     """Rerun `gait` on `law` at each drive ramp time of `ramps` (s, increasing; see the module docstring).
 
     env: further CrawlerEnv keyword arguments (the law goes in as `law`). operating_eps: the compression
-    below which stroke 1's drive work is the one-off loading (the global gait's B1), or None.
+    below which stroke 1's drive work is the one-off loading (the global gait's B1), or None. Ramps of
+    coarse_from s or more run at the coarser control rate COARSE_FRAME_SKIP (env steps of 0.1 s at the
+    default 1 ms physics step; the commands are ramps of >= 160 such steps, the physics step unchanged).
 
     Raises:
         ValueError: ramps not positive and increasing, or the gait rejects a ramp (a phase shorter than
@@ -133,7 +137,8 @@ def convergence_study(gait: Gait, law: Any, ramps: tuple[float, ...], env: dict 
     for ramp in ramps:
         slowed = dataclasses.replace(gait, **dict.fromkeys(RAMP_FIELDS[gait.kind], float(ramp)))
         start = time.perf_counter()
-        result = run_gait(slowed, n_cycles=1, warmup_cycles=0, env={**(env or {}), "law": law})
+        coarse = {"frame_skip": COARSE_FRAME_SKIP} if ramp >= coarse_from else {}
+        result = run_gait(slowed, n_cycles=1, warmup_cycles=0, env={**coarse, **(env or {}), "law": law})
         wall = time.perf_counter() - start
         summary = result.summary()
         rules = {rule: summary[f"drive_energy_{rule}_J"] for rule in RULES}
