@@ -411,19 +411,13 @@ def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dic
         ref["energy_force_control_J"]["local"] = numbers["switch_work_force_control_cycle_robot"]
     if "switch_work_cycle_robot" in numbers:
         ref["energy_J"]["local"] = numbers["switch_work_cycle_robot"]
-        ref["notes"].append("local energy_rel_err_vs_fe: the simulated BELLOW (drive actuator) positive work per "
-                            "cycle against the FE quasi-static bellow work of one forward + one return switch "
-                            "(fe_energy_per_cycle_J); the pads' work is not compared (energy_per_cycle_J is the "
-                            "total of drive and pads). The FE work is displacement-controlled (SPEC 1, actuation "
-                            "energy: delta prescribed, the lattice does not snap under it); the bellow is "
-                            "force-controlled, so at each snap it does the work F x (jump of delta) at constant "
-                            "force, which a quasi-static delta control never pays: the simulated work is expected "
-                            "to exceed the FE work by that. energy_rel_err_vs_fe_force_control compares it with the "
-                            "FE cycle under force control at the switching forces (the snaps paid; the gait pushes "
-                            "and pulls beyond them by its margins)")
+        ref["notes"].append("FE switch energy of the robot design: the positive bellow work of one forward and one "
+                            "return switch along the FE delta-controlled path (displacement control) and the force-"
+                            "controlled cycle at the switching forces; the gaits are compared with the FE in their own "
+                            "control mode and accounting rule by crawler.report.fe_modes")
     else:
         ref["notes"].append("no FE switch energy of the robot design (no energies in the design record, no "
-                            f"{ROBOT_SWITCHING}): local energy_rel_err_vs_fe is n/a")
+                            f"{ROBOT_SWITCHING}): the local gait's FE energy is n/a")
     return ref
 
 
@@ -444,12 +438,9 @@ def _global_reference(ref: dict[str, Any], glob: Section | None) -> None:
     ref["energy_J"]["global"] = numbers["work_robot"]
     ref["notes"].append("global gait, against the FE of the baseline lattice (bonded, shear and hole free) at the same "
                         f"compressions: stride |gamma_high - gamma_low| x H = |{numbers['gamma_high']:.5g} - "
-                        f"{numbers['gamma_low']:.3g}| x H; energy_rel_err_vs_fe: the simulated compression servo's "
-                        "(drive actuator's) positive work per cycle against the FE quasi-static loading work of "
-                        f"the compression from eps = {numbers['eps_low']} to {numbers['eps_high']} (fe_energy_per_cycle_"
-                        f"J; path reversible: {numbers['reversible']}, so a quasi-static unloading "
-                        + ("returns it and the loading work is the positive work of a quasi-static cycle)"
-                           if numbers["reversible"] else "does not return it)"))
+                        f"{numbers['gamma_low']:.3g}| x H; energy: the FE quasi-static loading work of the compression "
+                        f"from eps = {numbers['eps_low']} to {numbers['eps_high']} (path reversible: "
+                        f"{numbers['reversible']})")
 
 
 def fe_sections(prov: Provenance, out: Path, lattice: LatticeParams) -> list[Section]:
