@@ -563,12 +563,12 @@ def _stroke_drive(gait: Gait, stroke: int) -> str:
 # -- sweeps ------------------------------------------------------------------------------
 POINT_KEYS = {
     "gait": '"local" (default) or "global"',
-    "compression": "local: the env's compression eps (default LatticeParams'); global: compression_high (default GlobalGait's)",
-    "compression_low": "global only: compression_low, where the env starts (default GlobalGait's)",
+    "compression": "local: the env's compression eps (default LatticeParams'); global: compression_high (default global_gait_for's)",
+    "compression_low": "global only: compression_low, where the env starts (default global_gait_for's)",
     "bellow_push_N": "local only: push_force (N, default local_gait_for's)",
     "bellow_pull_N": "local only: pull_force (N, default local_gait_for's)",
     "shear_sign": "local only: sign of gamma in the law's sheared state, +1 or -1 (default local_gait_for's)",
-    "period_s": "cycle period (s); all phase durations scaled (default: local_gait_for's or GlobalGait's)",
+    "period_s": "cycle period (s); all phase durations scaled (default: local_gait_for's or global_gait_for's)",
     "pad_friction": "pad-worktop friction coefficient, PadParams.friction (default PadParams')",
     "direction": "+1 or -1 (default +1)",
     "law": 'force law: shipped name or path, or an object CrawlerEnv takes (default "robot")',
@@ -589,12 +589,13 @@ def evaluate_point(point: dict[str, Any]) -> dict[str, float | int | bool]:
 
     Local gait: `local_gait_for(law, lattice at the point's compression)` with the given bellow
     forces and shear sign (a fitted law's switching cycle there is computed only for the ones
-    not given).
+    not given). Global gait: `global_gait_for(law)` with the given compressions.
 
     Raises:
         ValueError: unknown keys (the message lists the allowed ones), keys of the
             other gait, invalid values (from the gait and parameter classes), or a fitted
-            law with no switching cycle at the compression when a local gait field is not given.
+            law with no switching cycle at the compression when a local gait field is not given, or
+            (global) a fitted law that does not switch between the compressions.
     """
     unknown = sorted(set(point) - set(POINT_KEYS))
     if unknown:
@@ -618,12 +619,9 @@ def evaluate_point(point: dict[str, Any]) -> dict[str, float | int | bool]:
         given = {field: point[key] for key, field in _LOCAL_GIVEN.items() if key in point}
         gait: Gait = local_gait_for(env["law"], lattice, direction=direction, **given)
     else:
-        defaults = GlobalGait()
-        gait = GlobalGait(
-            compression_low=point.get("compression_low", defaults.compression_low),
-            compression_high=point.get("compression", defaults.compression_high),
-            direction=direction,
-        )
+        given = {field: point[key] for key, field in (("compression_low", "compression_low"),
+                                                      ("compression", "compression_high")) if key in point}
+        gait = global_gait_for(env["law"], direction=direction, **given)
     if "period_s" in point:
         gait = gait.with_period(point["period_s"])
     return run_gait(gait, n_cycles=point.get("n_cycles", 3), env=env, warmup_cycles=point.get("warmup_cycles", 1)).summary()
