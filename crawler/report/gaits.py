@@ -317,6 +317,11 @@ def _study_section(records: Mapping[str, Mapping[str, Any]], out: Path) -> Secti
                      "after snaps, late snaps near a fold, accelerating pads and carriages. Under force control the "
                      "snaps' dissipation stays in the limit (the work is F x stroke at constant force); under "
                      "displacement control the limit is the area under the equilibrium force-stroke path")
+    sec.notes.append("positive_per_step under force control does not fall to the FE's as the ramps slow: after each "
+                     "snap the hole rings at constant bellow force, and every opening swing counts as spent whatever "
+                     "the rate; per_phase nets the swings within the phase. Under force control the late snap at "
+                     "the fold (the lattice passes the switching force before it leaves) decays only like "
+                     "T^(-2/3), so the slowest ramp stays a few per cent above the extrapolated limit")
     sec.figures.append(figs.convergence_panels(out / "sim_quasi_static.png", panels, "ramp time (s)",
                                                "drive energy and stride against the drive ramp time").name)
     return sec
