@@ -6,8 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from crawler.gaits.run import FITTED_LAW_TIMING, evaluate_point, local_gait_for
 from crawler.gaits.definitions import LocalGait, Phase, control_table, switch_cycle
+from crawler.gaits.for_law import FITTED_LAW_TIMING, local_gait_for
+from crawler.gaits.run import evaluate_point
 from crawler.robot.params import LatticeParams, SceneParams
 from crawler.robot.scene import CrawlerScene
 from crawler.robot.testing import AnalyticTestLaw, PitchforkTestLaw

@@ -41,12 +41,12 @@ import numpy as np
 
 from crawler.gaits.accounting import RULES, energy_rules
 from crawler.gaits.definitions import ACTION_NAMES, DEFAULTS_MADE_FOR, Gait, GlobalGait, LocalGait, gait_from_dict
-from crawler.robot.params import GAITS, STANDARD_GRAVITY, LatticeParams, RobotParams
+from crawler.gaits.for_law import global_gait_for, local_gait_for
+from crawler.robot.params import GAITS, STANDARD_GRAVITY, RobotParams
 from crawler.robot.scene import base_law
-from crawler.robot.states import global_switching
 from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
 from envs.laws import resolve_law
-from envs.options import is_fitted_law, law_switching
+from envs.options import is_fitted_law
 
 SERIES = ("t", "x_top", "x_bottom", "gamma", "delta_bar", "eps")  # t (s), x (m), reduced coordinates (1)
 # cumulative drive works since reset (J) at every row of the series, beside SERIES
@@ -67,96 +67,6 @@ def robot_mass(robot: RobotParams, gait: str) -> float:
         raise ValueError(f"gait must be one of {GAITS}, got {gait!r}")
     servo = robot.compression_drive.rail_mass if gait == "global" else 0.0
     return 2.0 * (robot.fixture_mass + robot.carriage_mass + robot.pad.mass) + robot.lattice.mass + servo
-
-
-#: LocalGait timing (s) of fitted laws: the fitted robot law's sheared state is only shallowly
-#: stable (return switching force ~ -0.08 N against +1.1 N forward), so a bellow released before
-#: the snap has settled lets the overshoot carry the lattice back (LocalGait's 0.5 s ramp / 1 s
-#: hold, tuned to the TEST law, does so with force_law_robot_v2). These are the settling times of
-#: crawler.gaits.definitions.switch_cycle, the accuracy study's cycle.
-FITTED_LAW_TIMING = {"bellow_ramp": 1.0, "bellow_hold": 4.0, "pad_time": 0.5}
-_LAW_DERIVED = ("push_force", "pull_force", "shear_sign")  # LocalGait.for_law's fields
-
-
-def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields) -> LocalGait:
-    """The local gait a force law runs by default: bellow forces and timing matched to the law.
-
-    A fitted law (`envs.options.is_fitted_law`: a shipped name, a force-law file or a
-    LatticeLaw): `FITTED_LAW_TIMING` and `LocalGait.for_law(law, lattice)`, i.e. push and pull
-    1.3 and 2 times the law's forward and return switching forces at lattice.compression (N)
-    and the law's shear sign; any of these given in `fields` wins (given all of push_force,
-    pull_force and shear_sign, the law's switching cycle is not computed); made_for the law.
-    bellow_control="displacement" in `fields` gives the displacement-controlled gait, whose strokes
-    move the hole opening between the law's symmetric and sheared rest states. A TEST fixture
-    (crawler.robot.testing, e.g. AnalyticTestLaw()): `LocalGait(**fields)`, whose 6 N defaults and
-    timing are tuned to the analytic TEST law (in displacement control with the strokes between the
-    law's rest states).
-
-    Raises:
-        ValueError: a fitted law with no switching cycle at lattice.compression when it is
-            needed (the message of `crawler.robot.states.local_switching`), or invalid `fields`.
-    """
-    if not is_fitted_law(law):
-        if fields.get("bellow_control") == "displacement" and "stroke_open" not in fields:
-            switching = law_switching(resolve_law(law), lattice.compression)
-            two_r = 2.0 * lattice.hole_radius
-            fields = {"stroke_open": switching.sheared[1] * two_r, "stroke_closed": switching.symmetric[1] * two_r,
-                      **fields}
-        return LocalGait(**fields)
-    fields = {**FITTED_LAW_TIMING, **fields}
-    given = {name: fields.pop(name) for name in _LAW_DERIVED if name in fields}
-    if len(given) == len(_LAW_DERIVED) and fields.get("bellow_control", "force") == "force":
-        return LocalGait(**fields, **given, made_for=resolve_law(law).name)
-    return dataclasses.replace(LocalGait.for_law(resolve_law(law), lattice, **fields), **given)
-
-
-#: GlobalGait compressions and timing of fitted laws (global_gait_for): the shipped FE global switching's
-#: compressions (crawler.report.fe: the baseline lattice from below its B1, eps = 0.039, to the FE energy
-#: comparison's eps* = 0.0845) and ramps and holds that make the gait quasi-static: with a 1 s ramp and hold
-#: the lattice still rings after buckling at the end of the hold (stride 4 % short of the law's, servo positive
-#: work 18 % above its quasi-static loading work); with 4 s holds the stride is within 0.5 % of the law's.
-FITTED_GLOBAL = {"compression_low": 0.03, "compression_high": 0.0845, "ramp_up": 4.0, "ramp_down": 4.0, "hold": 4.0}
-
-
-MIN_GLOBAL_STRIDE_GAMMA = 0.01  # a law's quasi-static global stride (in H) below which global_gait_for refuses it
-
-
-def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_sign: int = 1, **fields) -> GlobalGait:
-    """The global gait a force law runs by default.
-
-    A fitted law (`envs.options.is_fitted_law`): `FITTED_GLOBAL` (any of them given in `fields` wins),
-    made_for the law, after checking that the law switches between the two compressions
-    (crawler.robot.states.global_switching: its natural path loses stability (B1) between them, or
-    shears smoothly to the side shear_sign), by at least MIN_GLOBAL_STRIDE_GAMMA, and that
-    compression_low is below its B1. shear_sign: the
-    side the robot's shear bias (CompressionParams.shear_bias_force, > 0 by default) buckles it to. A
-    TEST fixture: `GlobalGait(**fields)` (defaults tuned to the pitchfork TEST law). `lattice` is
-    accepted for symmetry with local_gait_for (the global switch does not depend on its compression).
-
-    Raises:
-        ValueError: the law does not switch between the compressions or hardly shears (naming
-            the law and why), or invalid `fields`.
-    """
-    del lattice  # the global gait starts from the env's compression = compression_low
-    if not is_fitted_law(law):
-        return GlobalGait(shear_sign=shear_sign, **fields)
-    fields = {**FITTED_GLOBAL, **fields}
-    resolved = resolve_law(law)
-    low, high = fields["compression_low"], fields["compression_high"]
-    try:
-        switch = global_switching(resolved, low, high, shear_sign)
-    except ValueError as error:
-        raise ValueError(f"force law {resolved.name!r} has no global switching between compressions {low} and "
-                         f"{high} (a GlobalGait cannot crawl on it): {error}") from error
-    if switch.stride_gamma < MIN_GLOBAL_STRIDE_GAMMA:
-        raise ValueError(f"force law {resolved.name!r} hardly shears between compressions {low} and {high} (quasi-static "
-                         f"stride gamma {switch.stride_gamma:.3g} H, B1 "
-                         f"{'none' if switch.eps_critical is None else f'{switch.eps_critical:.4g}'}): a GlobalGait "
-                         "does not crawl on it")
-    if switch.eps_critical is not None and not low < switch.eps_critical < high:
-        raise ValueError(f"force law {resolved.name!r}: B1 at eps = {switch.eps_critical:.5g} is not between "
-                         f"compression_low {low} and compression_high {high}")
-    return GlobalGait(shear_sign=shear_sign, made_for=resolved.name, **fields)
 
 
 def _mean_std(values: np.ndarray) -> tuple[float, float]:

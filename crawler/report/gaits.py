@@ -27,8 +27,9 @@ import numpy as np
 
 from crawler.gaits.accounting import RULE_DEFINITIONS, RULES
 from crawler.gaits.definitions import ACTION_NAMES, Gait
+from crawler.gaits.for_law import FITTED_GLOBAL, global_gait_for, local_gait_for
 from crawler.gaits.quasi_static import RAMP_FIELDS, Convergence, convergence_study
-from crawler.gaits.run import FITTED_GLOBAL, GaitResult, global_gait_for, local_gait_for, run_gait
+from crawler.gaits.run import GaitResult, run_gait
 from crawler.report import figures as figs
 from crawler.report.fe import GLOBAL_SWITCHING, ROBOT_SWITCHING, MissingAsset, Provenance
 from crawler.report.fe_modes import equal_stride_compression, global_rules, local_displacement_rules, local_force_rules
