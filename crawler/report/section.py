@@ -128,7 +128,7 @@ def _mm(value: Any) -> str:
 
 
 def _mj(value: Any) -> str:
-    return "n/a" if value is None else f"{1e3 * value:.0f} mJ"
+    return "n/a" if value is None else f"{1e3 * value:.3g} mJ"
 
 
 def _percent(value: Any) -> str:
@@ -137,26 +137,32 @@ def _percent(value: Any) -> str:
 
 def energy_headline(report: Mapping[str, Any], figure: str | None = "sim_energy.png") -> Headline:
     """The headline of an energy comparison report (the report.json record of crawler.report.build):
-    the local against the global gait's energy per cycle and stride in one sentence, the energy
-    figure, and each gait's stride and energy error against FE."""
+    the like-for-like local/global energy ratio in one sentence (equal stride, drive work, quasi-static,
+    per phase; with a displacement- and a pressure-driven bellow), the energy figure, and beside it each
+    gait's quasi-static energy and stride against FE in the same control mode."""
     gaits = report.get("gaits") or {}
-    local, global_ = gaits.get("local") or {}, gaits.get("global") or {}
     ratio = report.get("energy_ratio_local_to_global")
-    if ratio is None or not local or not global_:
+    if ratio is None or not gaits:
         missing = "; ".join(report.get("missing") or []) or "a simulated gait failed (see its section)"
         return Headline(f"No energy comparison in this run: {missing}.")
-    sentence = (f"Local switching costs {_mj(local.get('energy_per_cycle_J'))} per gait cycle, global switching "
-                f"{_mj(global_.get('energy_per_cycle_J'))}: the local gait uses {ratio:.2f}x the global gait's "
-                f"energy, for strides of {_mm(local.get('stride_mm'))} and {_mm(global_.get('stride_mm'))} per cycle.")
-    rows = [[name, _mm(g.get("stride_mm")), _percent(g.get("stride_rel_err_vs_fe")),
-             _mj(g.get("energy_per_cycle_J")), _percent(g.get("energy_rel_err_vs_fe"))]
-            for name, g in (("local", local), ("global", global_))]
-    accuracy = {"columns": ["gait", "stride", "vs FE", "energy per cycle", "vs FE"], "rows": rows}
-    notes = ("Accuracy against finite elements: stride against the FE rest states; energy against the FE "
-             "quasi-static switch work (displacement-controlled for the local gait, whose bellow is "
-             "force-controlled and pays for the snap: see the section 'Simulated against FE').",
-             f"Force law {report.get('law')}; positive actuator work per cycle, all actuators.")
+    force = report.get("energy_ratio_local_to_global_force_control")
+    stride = (gaits.get("local") or {}).get("quasi_static_stride_mm")
+    sentence = (f"At equal stride ({_mm(stride)} per cycle), quasi-static, the local gait needs {_x(ratio)} the "
+                f"global gait's drive energy with a displacement-controlled bellow (FE {_x(report.get('fe_energy_ratio_local_to_global'))}) "
+                f"and {_x(force)} with a pressure-driven one (FE "
+                f"{_x(report.get('fe_energy_ratio_local_to_global_force_control'))}).")
+    rows = [[name, g.get("control"), _mm(g.get("quasi_static_stride_mm")), _percent(g.get("stride_rel_err_vs_fe")),
+             _mj(g.get("quasi_static_limit_J")), _percent(g.get("energy_rel_err_vs_fe"))]
+            for name, g in gaits.items()]
+    accuracy = {"columns": ["gait", "control", "stride", "vs FE", "energy per cycle", "vs FE"], "rows": rows}
+    notes = ("Accuracy against finite elements in the same control mode: stride against the FE rest states, "
+             "energy against the FE quasi-static drive work (per_phase: positive work summed per gait phase).",
+             f"Force law {report.get('law')}; the definitions are in the section 'Headline'.")
     return Headline(sentence, figure, accuracy, notes)
+
+
+def _x(value: Any) -> str:
+    return "n/a" if value is None else f"{value:.3g}x"
 
 
 def _headline_html(headline: Headline) -> str:
