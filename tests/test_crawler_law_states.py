@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from crawler.robot.law import LatticeLaw
-from crawler.robot.states import (LEG_NAMES, StateSearch, _descend, force_controlled_cycle, global_switching,
-                                local_switching, rest_state)
+from crawler.robot.force_cycle import LEG_NAMES, force_controlled_cycle
+from crawler.robot.global_switching import global_switching
+from crawler.robot.states import StateSearch, _descend, local_switching, rest_state
 from crawler.robot.testing import AnalyticTestLaw, PitchforkTestLaw
 from envs.modes import LatticeMode, ModeThresholds
 
@@ -36,7 +37,20 @@ def _even_evaluate(eps, gamma, dbar):
     return w, K_A * eps + C * K_D * e, w_gamma, K_D * e, outside
 
 
-EVEN = LatticeLaw(name="even triple-well test law", evaluate=_even_evaluate, kernel=None)
+def _even_hessian(eps, gamma, dbar):
+    """The exact Hessian of `_even_evaluate` (axes eps, gamma, dbar)."""
+    eps, gamma, dbar = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (eps, gamma, dbar)))
+    u = gamma * gamma
+    e = dbar + C * eps - M * u
+    w_gg = 2.0 * K * (15.0 * u * u - 12.0 * u * G**2 + G**4) + K_D * (4.0 * M * M * u - 2.0 * M * e)
+    one = np.ones_like(u)
+    rows = ((K_A + K_D * C * C) * one, -2.0 * M * gamma * K_D * C, K_D * C * one), \
+           (-2.0 * M * gamma * K_D * C, w_gg, -2.0 * M * gamma * K_D), \
+           (K_D * C * one, -2.0 * M * gamma * K_D, K_D * one)
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+EVEN = LatticeLaw(name="even triple-well test law", evaluate=_even_evaluate, kernel=None, hessian=_even_hessian)
 
 
 # -- rest states ------------------------------------------------------------------------

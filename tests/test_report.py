@@ -147,7 +147,8 @@ def test_law_stride_is_reported_beside_the_fe_stride(built):
 def test_law_energy_is_the_laws_quasi_static_cycle_at_the_gaits_own_drive(built):
     """energy_law_qs_per_cycle_J: local, the TEST law's force-controlled cycle at the gait's 6 N push and pull
     (crawler.robot.states.force_controlled_cycle); global, the baseline law's loading work w_high - w_low."""
-    from crawler.robot.states import force_controlled_cycle, global_switching
+    from crawler.robot.force_cycle import force_controlled_cycle
+    from crawler.robot.global_switching import global_switching
     from envs.laws import resolve_law
 
     _, report = built

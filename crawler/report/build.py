@@ -164,7 +164,7 @@ def law_global_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[
     LatticeParams.energy_scale (J), "eps_critical": the law's B1 or None}, note), or (None, note
     saying why) when the law has no such switch (ValueError of global_switching).
     """
-    from crawler.robot.states import global_switching
+    from crawler.robot.global_switching import global_switching
     from envs.laws import resolve_law
 
     try:
@@ -190,7 +190,7 @@ def law_local_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[s
     note saying why) when the law has no such cycle at these forces (a ValueError of
     force_controlled_cycle, e.g. a force that does not switch).
     """
-    from crawler.robot.states import force_controlled_cycle
+    from crawler.robot.force_cycle import force_controlled_cycle
     from envs.laws import resolve_law
 
     newtons, joules = lattice.hole_force_scale, lattice.energy_scale

@@ -5,7 +5,8 @@ depth) with eps = u_a/H (compression), gamma = u_s/H (shear of the top edge
 relative to the bottom) and delta_bar = delta/(2r) (opening of the central
 hole). The robot needs it twice: as a numpy `evaluate` for Python-side work
 (rest states, the reference stepping path, reading the ledger) and as a numba
-`kernel` called inside the physics step. Fitted laws come from
+`kernel` called inside the physics step, and its exact `hessian` for the equilibrium solver
+(`fe_surrogate.law.equilibrium`). Fitted laws come from
 `fe_surrogate.law.force_law` (numpy only) and `fe_surrogate.law.kernel`;
 nothing else of `fe_surrogate` is imported here.
 
@@ -33,18 +34,26 @@ class LatticeLaw:
         kernel: numba-jitted function kernel(eps, gamma, delta_bar, out) -> int
             that writes out[0:4] = (w, dw_deps, dw_dgamma, dw_ddelta_bar) and
             returns 1 outside the validity domain, else 0.
+        hessian: numpy function (eps, gamma, delta_bar) -> second derivatives of w, shape
+            broadcast(inputs) + (3, 3), axes (eps, gamma, delta_bar); exact (no finite differences).
     """
 
     name: str
     evaluate: Callable[..., tuple]
     kernel: Any
+    hessian: Callable[..., Any]
+
+    def __post_init__(self) -> None:
+        for field in ("evaluate", "hessian"):
+            if not callable(getattr(self, field)):
+                raise ValueError(f"LatticeLaw.{field} must be callable, got {getattr(self, field)!r}")
 
     @classmethod
     def from_force_law(cls, law: Any, name: str = "force law") -> LatticeLaw:
-        """Wrap a loaded `fe_surrogate.law.force_law.ForceLaw` with its numba kernel."""
+        """Wrap a loaded `fe_surrogate.law.force_law.ForceLaw` with its numba kernel and exact Hessian."""
         from fe_surrogate.law.kernel import make_kernel
 
-        return cls(name=name, evaluate=law.evaluate, kernel=make_kernel(law))
+        return cls(name=name, evaluate=law.evaluate, kernel=make_kernel(law), hessian=law.hessian)
 
     @classmethod
     def load(cls, path: str | Path) -> LatticeLaw:

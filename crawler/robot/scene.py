@@ -81,7 +81,8 @@ def shear_biased(law: LatticeLaw, bias: float) -> LatticeLaw:
             w, w_eps, w_gamma, w_dbar, outside = evaluate(eps, gamma, dbar)
             return w - beta * np.asarray(gamma), w_eps, w_gamma - beta, w_dbar, outside
 
-        biased = LatticeLaw(f"{base.name} + shear bias {beta:.3g}", biased_evaluate, biased_kernel)
+        # the tilt -beta gamma is linear: the Hessian is the base law's
+        biased = LatticeLaw(f"{base.name} + shear bias {beta:.3g}", biased_evaluate, biased_kernel, base.hessian)
         _BIASED[key] = biased
         _BASE[biased] = key
     return _BIASED[key]

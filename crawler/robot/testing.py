@@ -54,6 +54,17 @@ def _energy(eps, gamma, dbar, k_a, k_g, g_1, k_d, m, c_a):
 _energy_jit = numba.njit(cache=True)(_energy)
 
 
+def _energy_hessian(eps, gamma, dbar, k_a, k_g, g_1, k_d, m, c_a):
+    """The exact Hessian of `_energy`, (w_ee, w_eg, w_ed, w_gg, w_gd, w_dd): the shear well
+    k_g gamma^2 s^2 (s = gamma - g_1 eps) plus 1/2 k_d e^2 with e linear, grad e = (c_a, -m, 1)."""
+    g = g_1 * eps
+    w_ee = k_a + 2.0 * g_1 * g_1 * k_g * gamma * gamma + k_d * c_a * c_a
+    w_eg = -2.0 * g_1 * k_g * gamma * (3.0 * gamma - 2.0 * g) - k_d * c_a * m
+    w_gg = 2.0 * k_g * (6.0 * gamma * gamma - 6.0 * gamma * g + g * g) + k_d * m * m
+    one = np.ones_like(w_ee)
+    return w_ee, w_eg, k_d * c_a * one, w_gg, -k_d * m * one, k_d * one
+
+
 @dataclass(frozen=True)
 class AnalyticTestLaw:
     """Coefficients of the analytic test law (all dimensionless) and its validity box.
@@ -83,6 +94,10 @@ class AnalyticTestLaw:
         """(w, dw/deps, dw/dgamma, dw/ddbar, outside) as numpy arrays, broadcasting."""
         return _evaluate(_energy, self, eps, gamma, dbar)
 
+    def hessian(self, eps, gamma, dbar):
+        """The exact second derivatives of w, shape broadcast(inputs) + (3, 3), axes (eps, gamma, dbar)."""
+        return _hessian(_energy_hessian, self, eps, gamma, dbar)
+
     def sheared_gamma(self, eps: float) -> float:
         """gamma of the sheared rest state E at compression eps."""
         return self.g_1 * eps
@@ -101,7 +116,8 @@ class AnalyticTestLaw:
 
     def lattice_law(self) -> LatticeLaw:
         """This test law in the form the scene uses (numpy evaluate + numba kernel)."""
-        return LatticeLaw(name="analytic test law", evaluate=self.evaluate, kernel=_kernel(_energy_jit, self))
+        return LatticeLaw(name="analytic test law", evaluate=self.evaluate, kernel=_kernel(_energy_jit, self),
+                          hessian=self.hessian)
 
 
 def _pitchfork_energy(eps, gamma, dbar, k_a, k_2, k_4, eps_c, k_d, c_a, bias):
@@ -114,6 +130,13 @@ def _pitchfork_energy(eps, gamma, dbar, k_a, k_2, k_4, eps_c, k_d, c_a, bias):
 
 
 _pitchfork_energy_jit = numba.njit(cache=True)(_pitchfork_energy)
+
+
+def _pitchfork_hessian(eps, gamma, dbar, k_a, k_2, k_4, eps_c, k_d, c_a, bias):
+    """The exact Hessian of `_pitchfork_energy`, (w_ee, w_eg, w_ed, w_gg, w_gd, w_dd)."""
+    one = np.ones_like(eps + gamma + dbar)
+    return ((k_a + k_d * c_a * c_a) * one, -k_2 * gamma * one, k_d * c_a * one,
+            3.0 * k_4 * gamma * gamma - k_2 * (eps - eps_c), 0.0 * one, k_d * one)
 
 
 @dataclass(frozen=True)
@@ -147,6 +170,10 @@ class PitchforkTestLaw:
         """(w, dw/deps, dw/dgamma, dw/ddbar, outside) as numpy arrays, broadcasting."""
         return _evaluate(_pitchfork_energy, self, eps, gamma, dbar)
 
+    def hessian(self, eps, gamma, dbar):
+        """The exact second derivatives of w, shape broadcast(inputs) + (3, 3), axes (eps, gamma, dbar)."""
+        return _hessian(_pitchfork_hessian, self, eps, gamma, dbar)
+
     def rest_gamma(self, eps: float, sign: int = 1) -> float:
         """The rest shear of the branch towards sign(sign): the largest (sign > 0) or smallest real
         root of dw/dgamma = 0 (below eps_c, or for a weak bias, the one rest shear of the law)."""
@@ -160,7 +187,8 @@ class PitchforkTestLaw:
     def lattice_law(self) -> LatticeLaw:
         """This test law in the form the scene uses (numpy evaluate + numba kernel)."""
         name = "pitchfork test law" + (f" (bias {self.bias:.3g})" if self.bias else " (even)")
-        return LatticeLaw(name=name, evaluate=self.evaluate, kernel=_kernel(_pitchfork_energy_jit, self))
+        return LatticeLaw(name=name, evaluate=self.evaluate, kernel=_kernel(_pitchfork_energy_jit, self),
+                          hessian=self.hessian)
 
 
 def _validate(law, positive: tuple[str, ...], finite: tuple[str, ...] = ()) -> None:
@@ -190,6 +218,14 @@ def _evaluate(energy, law, eps, gamma, dbar):
         & (dbar <= law.dbar_range[1])
     )
     return w, w_eps, w_gamma, w_dbar, outside
+
+
+def _hessian(second, law, eps, gamma, dbar):
+    """A test law's Hessian, shape broadcast(inputs) + (3, 3), from its `second` derivatives function."""
+    eps, gamma, dbar = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (eps, gamma, dbar)))
+    w_ee, w_eg, w_ed, w_gg, w_gd, w_dd = second(eps, gamma, dbar, *law._coefficients)
+    rows = ((w_ee, w_eg, w_ed), (w_eg, w_gg, w_gd), (w_ed, w_gd, w_dd))
+    return np.stack([np.stack(np.broadcast_arrays(*row), axis=-1) for row in rows], axis=-2)
 
 
 @lru_cache(maxsize=16)
