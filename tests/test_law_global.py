@@ -14,7 +14,9 @@ from fe_surrogate.law.fit import FitOptions, ForceSamples, fit
 from fe_surrogate.law.force_law import ForceLaw
 from fe_surrogate.studies.global_switching import FORMAT
 from fe_surrogate.law.validation_global import compare_global, load_global_reference
-from fe_surrogate.law.report import GOALS, REPORT_KEYS, ReportOptions, run_report
+from fe_surrogate.law.record import REPORT_KEYS
+from fe_surrogate.law.report import run_report
+from fe_surrogate.law.validation_spec import GOALS, ReportOptions
 
 # w = K_A eps^2/2 + A (E_C - eps) gamma^2/2 + B gamma^4/4 + K_D (dbar + C_A eps)^2/2, even in gamma:
 # rest states dbar = -C_A eps; gamma = 0 up to B1 at eps = E_C, then gamma^2 = A (eps - E_C)/B.
@@ -139,7 +141,7 @@ def test_the_report_validates_the_baseline_by_global_switching(pitchfork_law, tm
     ForceLaw(law.basis, law.coefficients, law.domain, law.symmetric_in_gamma, law.outside_stiffness,
              {**law.metadata, "k_fold_errors": k_fold}).save(law_path)
     ref_path.write_text(json.dumps(_reference()))
-    result = run_report(["baseline"], tmp_path / "report", ReportOptions(repeats=1, mj_steps=50),
+    result = run_report(["baseline"], tmp_path / "report", ReportOptions(repeats=1),
                         laws={"baseline": law_path}, global_reference=ref_path, log=lambda s: None)
     rec = result["designs"]["baseline"]
     assert set(REPORT_KEYS) <= set(rec) and set(GOALS) <= set(rec["passed"])

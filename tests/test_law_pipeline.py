@@ -125,7 +125,7 @@ def test_an_fe_reference_of_another_design_or_mesh_is_not_used(tmp_path):
 
     from fe_surrogate.studies.design import baseline_design
     from fe_surrogate.numerics.jsonio import json_default
-    from fe_surrogate.law.report import load_fe_reference
+    from fe_surrogate.law.validation_local import load_fe_reference
 
     design, logs = baseline_design(SPEC), []
     key = json.loads(json.dumps({"design": design.describe(), "spec": asdict(SPEC)}, default=json_default))

@@ -12,8 +12,11 @@ import pytest
 from fe_surrogate.law.fit import FitOptions, ForceSamples, fit
 from fe_surrogate.law.force_law import ForceLaw, OutOfDomainWarning
 from fe_surrogate.law.pipeline import PipelineOptions, run_fit
-from fe_surrogate.law.report import (GOALS, REPORT_KEYS, ReportOptions, compare, law_eps_curve, law_state,
-                                     law_switching, positive_work, run_report)
+from fe_surrogate.law.record import REPORT_KEYS
+from fe_surrogate.law.report import run_report
+from fe_surrogate.law.switching_law import law_eps_curve, law_state, law_switching, positive_work
+from fe_surrogate.law.validation_local import compare
+from fe_surrogate.law.validation_spec import GOALS, ReportOptions
 from fe_surrogate.law.sampling import SamplingOptions
 from fe_surrogate.fem.model import ModelSpec
 
@@ -135,7 +138,8 @@ def test_report_files_keys_and_loose_agreement(coarse_report):
     assert rec["fe"]["dofs"] == law.metadata["fe_mesh"]["dofs"] == 2384
     assert (out / "baseline_paths.png").stat().st_size > 10_000
     assert "| rest_state_rel_err |" in (out / "fit_report.md").read_text()
-    assert rec["eval_us"] > 0 and (rec["mj_step_us"] is None or rec["mj_step_us"] > 0)
+    # the comparison with a bare mj_step moved to `python -m crawler bench` (the FE layer imports no robot)
+    assert rec["eval_us"] > 0 and "mj_step_us" not in rec and "crawler bench" in rec["step_comparison"]
     states = {r["state"] for r in rec["compared"]["rest_states"]}
     assert {"sheared", "symmetric", "EP1", "ES1"} <= states
     # a tiny grid: loose, but a sign or scale error of the law or the comparison would fail these.
@@ -175,7 +179,7 @@ def test_a_report_of_one_design_keeps_the_earlier_records_of_the_others(tmp_path
 
 
 def test_the_fe_reference_is_reused_only_for_the_same_comparison(tmp_path, monkeypatch):
-    import fe_surrogate.law.report as lr
+    import fe_surrogate.law.validation_local as lr
     from fe_surrogate.studies.design import baseline_design
     from fe_surrogate.fem.model import ModelSpec
 
@@ -198,7 +202,7 @@ def test_the_fe_reference_is_reused_only_for_the_same_comparison(tmp_path, monke
 
 
 def test_a_failing_fe_reference_is_reported_and_loses_no_other_design(tmp_path, monkeypatch):
-    import fe_surrogate.law.report as lr
+    import fe_surrogate.law.validation_local as lr
 
     def failing(*args, **kwargs):
         raise RuntimeError("no limit point in delta on the return from ES1 (NDLP2)")

@@ -23,8 +23,9 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from crawler.robot.scene import CrawlerScene
 from crawler.gaits.definitions import control_table, switch_cycle
+from crawler.robot.scene import CrawlerScene
+from fe_surrogate.law.kernel import kernel_eval_us
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,8 @@ class BenchResult:
     env_physics_us: float
     env_overhead_us: float
     env_ratio: float
+    law_eval_us: float
+    law_eval_ratio: float
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -54,6 +57,7 @@ class BenchResult:
             ("bare mj_step (no lattice)", self.bare_step_us, 1.0),
             ("compiled lattice callback", self.lattice_step_us, self.lattice_ratio),
             ("Python reference path", self.reference_step_us, self.reference_ratio),
+            ("force law alone (kernel)", self.law_eval_us, self.law_eval_ratio),
         ]
         lines = [f"law: {self.law}; timestep {self.timestep} s; frame_skip {self.frame_skip}; {self.nstep} steps"]
         lines += [f"{name:28s} {us:9.2f} us/step  {ratio:6.3f}x" for name, us, ratio in rows]
@@ -107,6 +111,7 @@ def run_bench(scene: CrawlerScene, nstep: int = 20_000, frame_skip: int = 10, re
     n_reference = max(frame_skip, nstep // 10 // frame_skip * frame_skip)
     reference = _time_run(loop(commands[: n_reference // frame_skip], lambda d: scene.step_reference(d, frame_skip)), repeats)
     bare_us, lattice_us = 1e6 * bare / nstep, 1e6 * lattice / nstep
+    law_us = kernel_eval_us(scene.law.kernel, _visited_states(scene, data, commands, frame_skip), repeats=repeats)
     reference_us = 1e6 * reference / n_reference
     env_us, env_physics_us = _time_env(scene, commands, frame_skip, repeats)
     return BenchResult(
@@ -124,7 +129,21 @@ def run_bench(scene: CrawlerScene, nstep: int = 20_000, frame_skip: int = 10, re
         env_physics_us=env_physics_us,
         env_overhead_us=env_us - env_physics_us,
         env_ratio=env_us / env_physics_us,
+        law_eval_us=law_us,
+        law_eval_ratio=law_us / bare_us,
     )
+
+
+def _visited_states(scene: CrawlerScene, data, commands: np.ndarray, frame_skip: int) -> np.ndarray:
+    """The lattice states (eps, gamma, delta_bar) after each command of one untimed run with the lattice on."""
+    states = np.empty((len(commands), 3))
+    with scene.lattice():
+        scene.reset(data)
+        for k, ctrl in enumerate(commands):
+            data.ctrl[:] = ctrl
+            mujoco.mj_step(scene.model, data, frame_skip)
+            states[k] = scene.reduced(data)
+    return states
 
 
 def _time_env(scene: CrawlerScene, commands: np.ndarray, frame_skip: int, repeats: int, chunk: int = 50) -> tuple[float, float]:

@@ -21,7 +21,6 @@ F_n / (mu L depth) = f L / (2 r).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np

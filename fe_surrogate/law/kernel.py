@@ -9,6 +9,8 @@ numpy-only); simulators that want the fast path import it explicitly.
 from __future__ import annotations
 
 import math
+import statistics
+import time
 
 import numpy as np
 from numba import njit
@@ -161,3 +163,30 @@ def make_kernel(law: ForceLaw):
                               occupancy, eps, gamma, dbar, out4)
 
     return kernel
+
+
+def kernel_eval_us(kernel, points: np.ndarray, calls: int = 20000, repeats: int = 7) -> float:
+    """Median over repeats of one call of a compiled law kernel (``kernel(eps, gamma, delta_bar, out)``,
+    this module's or a `crawler.robot.law.LatticeLaw`'s: w and its gradient, µs), timed from a
+    compiled loop over the states ``points`` (n, 3) in turn."""
+    points = np.ascontiguousarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+        raise ValueError(f"points must be a non-empty (n, 3) array of states, got shape {points.shape}")
+
+    @njit
+    def loop(states, n, out):
+        total = 0.0
+        for i in range(n):
+            s = states[i % states.shape[0]]
+            kernel(s[0], s[1], s[2], out)
+            total += out[1]
+        return total
+
+    out = np.empty(4)
+    loop(points, 1, out)  # compile
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        loop(points, calls, out)
+        times.append((time.perf_counter() - t0) / calls)
+    return 1e6 * statistics.median(times)

@@ -38,9 +38,12 @@ from typing import Callable
 from fe_surrogate.law.fit import (FAMILIES, CVRecord, FitOptions, candidate_options, cross_validate, fit, format_cv_table,
                         k_fold_errors, parse_size, size_label)
 from fe_surrogate.law.force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION, ForceLaw
-from fe_surrogate.studies.design import Design, baseline_design, load_design
 from fe_surrogate.law.sampling import SamplingOptions, branch_checks, sample
+from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference
+from fe_surrogate.law.validation_local import compare, load_fe_reference
+from fe_surrogate.law.validation_spec import GOALS, SWITCHING_KEYS, VALIDATION, design_by_name
 from fe_surrogate.fem.model import ModelSpec
+from fe_surrogate.studies.design import Design
 
 Log = Callable[[str], None]
 # Knot intervals per axis (eps, gamma, delta_bar) besides equal ones: the shear axis (the
@@ -50,15 +53,6 @@ DEFAULT_CANDIDATES = (("bspline3", 6), ("bspline3", 8), ("bspline3", 10), ("bspl
                       ("bspline3", (12, 16, 12)), ("bspline3", (12, 16, 16)), ("bspline3", (12, 20, 12)),
                       ("bspline3", (12, 24, 12)), ("bspline3", (10, 18, 14)), ("bspline3", (10, 20, 14)),
                       ("poly", 6), ("poly", 8), ("poly", 10))
-# The law's goals (relative errors): held-out forces (of the force scale) and, against direct FE,
-# resting states, switching forces and the work of one switch each way.
-GOALS = {"force_rms_rel": 0.01, "force_max_rel": 0.03, "rest_state_rel_err": 0.01,
-         "switch_force_rel_err": 0.03, "switch_work_rel_err": 0.03}
-SWITCHING_KEYS = ("rest_state_rel_err", "switch_force_rel_err", "switch_work_rel_err")
-# How each design is validated against FE: where the robot uses it (SPEC section 2). The robot's design
-# drives the local gait (bellow switching, `law_report`); the baseline the global gait (compression
-# switching, `law_global`).
-VALIDATION = {"robot": "local", "baseline": "global"}
 
 
 # Sampling per design (`SamplingOptions` fields over the defaults).
@@ -173,13 +167,11 @@ def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
                         log: Log) -> tuple[Callable[[ForceLaw, dict], dict], dict] | None:
     """The design's shipped FE switching reference and the comparison of a law with it, as
     `fit --report` makes them (VALIDATION): local, the direct-FE reference of
-    `fe_surrogate.law.report.fe_reference` (assets/fe/<name>_switching/<name>_fe_reference.json) and
-    `law_report.compare`; global, the record of `fe_surrogate.studies.global_switching` (checked against the
-    samples' FE ``model``) and `law_global.compare_global`. None (logged) when there is none or it
+    `fe_surrogate.law.validation_local.fe_reference` (assets/fe/<name>_switching/<name>_fe_reference.json)
+    and `fe_surrogate.law.validation_local.compare`; global, the record of
+    `fe_surrogate.studies.global_switching` (checked against the samples' FE ``model``) and
+    `fe_surrogate.law.validation_global.compare_global`. None (logged) when there is none or it
     was computed for another design or mesh."""
-    from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference  # they import this module
-    from fe_surrogate.law.report import compare, load_fe_reference
-
     if VALIDATION.get(name) == "global":
         path, kind = REFERENCE, "global"
     else:
@@ -195,23 +187,6 @@ def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
             return None
     fe = load_fe_reference(path, design, spec, log)
     return None if fe is None else (compare, fe)
-
-
-ROBOT_DESIGN = ASSETS_DIR / "robot_design"
-
-
-def design_by_name(name: str, spec: ModelSpec) -> Design:
-    """The named designs the CLI knows: "baseline" (the un-nudged lattice of
-    spec) and "robot" (the shipped `assets/robot_design`, made by
-    `python -m fe_surrogate design`)."""
-    if name == "baseline":
-        return baseline_design(spec)
-    if name == "robot":
-        if not ROBOT_DESIGN.with_suffix(".json").exists():
-            raise FileNotFoundError(f"no robot design at {ROBOT_DESIGN}.json: build it with "
-                                    "`python -m fe_surrogate design`")
-        return load_design(ROBOT_DESIGN)
-    raise ValueError(f"unknown design {name!r}: 'baseline' or 'robot', or pass a Design")
 
 
 def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = None,

@@ -7,10 +7,10 @@ where it is used, against the FE record of `fe_surrogate.studies.global_switchin
 (shipped as ``assets/fe/global_switching/global_switching.json``, written by
 ``python -m fe_surrogate global``), from the law alone:
 
-1. rest states (dw/dgamma = dw/ddelta_bar = 0, `law_report.law_state`): the
+1. rest states (dw/dgamma = dw/ddelta_bar = 0, `fe_surrogate.law.switching_law.law_state`): the
    unbuckled state's delta_bar at eps_low; the sheared state's gamma at
    eps_high and at the record's ``rest_eps`` (continued in eps from eps_high
-   down to the law's B1, `law_report.law_eps_curve`), and its delta_bar at
+   down to the law's B1, `fe_surrogate.law.switching_law.law_eps_curve`), and its delta_bar at
    eps_high;
 2. the switching point B1, where the unbuckled state (gamma = 0 by the mirror
    symmetry) loses stability: its strain eps_B1 (bisected to ``b1_tol``) and
@@ -24,10 +24,10 @@ A cubic spline cannot hold the quartic term of the pitchfork at B1 (w ~ a
 gamma^2/2 + b gamma^4/4 near gamma = 0): its curvature there is biased by about
 -b h^2/2 for shear-knot spacing h, so the law's B1 comes early, by second order
 in h (`tests/test_law_global.py`); the baseline's fit is chosen with this
-comparison (`law_pipeline.switching_reference`), which asks for fine shear knots.
+comparison (`fe_surrogate.law.pipeline.switching_reference`), which asks for fine shear knots.
 
 `compare_global` returns the rows and errors in the shape of
-`law_report.compare` (``rest_state_rel_err``, ``switch_force_rel_err``: B1's
+`fe_surrogate.law.validation_local.compare` (``rest_state_rel_err``, ``switch_force_rel_err``: B1's
 strain and force, ``switch_work_rel_err``), so the report's record, goals and
 tables are the same for both validations.
 """
@@ -43,7 +43,11 @@ from fe_surrogate.law.force_law import ASSETS_DIR, ForceLaw, OutOfDomainWarning
 from fe_surrogate.fem.geometry import LatticeGeometry
 from fe_surrogate.studies.global_switching import FORMAT
 from fe_surrogate.studies.figures import plt, save_figure
-from fe_surrogate.law.report import LawPoint, ReportOptions, _rel, _worst, law_eps_curve, law_state
+from fe_surrogate.law import equilibrium as eq
+from fe_surrogate.law.equilibrium import LawPoint
+from fe_surrogate.law.record import design_record
+from fe_surrogate.law.switching_law import MAX_JUMP, root_tol, law_eps_curve, law_state
+from fe_surrogate.law.validation_spec import ReportOptions, rel_err, worst
 
 REFERENCE = ASSETS_DIR / "fe" / "global_switching" / "global_switching.json"
 _MODEL_KEYS = (("mesh", "options"), ("material", "mu_MPa"), ("material", "nu"), ("geometry",))
@@ -89,22 +93,15 @@ def law_b1(law: ForceLaw, low: LawPoint, eps_high: float, step: float,
     if stable.eps >= eps_high - 1e-12:
         return curve, None
     unstable = min(stable.eps + step, eps_high)
-    while unstable - stable.eps > tol:
-        mid = 0.5 * (stable.eps + unstable)
-        try:
-            p = law_state(law, mid, (stable.gamma, stable.delta_bar))
-        except RuntimeError:
-            p = None
-        if p is not None and p.force_stable and abs(p.gamma - stable.gamma) + abs(p.delta_bar - stable.delta_bar) < 0.1:
-            stable = p
-        else:
-            unstable = mid
-    return curve, stable
+    x = np.array([stable.gamma, stable.delta_bar])
+    eps_b1, x_b1, _ = eq.stability_boundary(law, stable.eps, x, unstable, x, eps_tol=tol, tol=root_tol(law),
+                                            max_jump=MAX_JUMP, same_branch=0.1)
+    return curve, eq.law_point(law, eps_b1, x_b1)
 
 
 def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOptions()) -> dict:
     """Law against the FE global-switching record (module docstring): the rows and errors of
-    `law_report.compare`, the law's states and curves (for the figure), and "_law_points" (the
+    `fe_surrogate.law.validation_local.compare`, the law's states and curves (for the figure), and "_law_points" (the
     states the law was evaluated at, for its timing)."""
     geo = LatticeGeometry(**law.metadata["geometry"])
     sigma_scale = geo.width / geo.height  # dw/deps -> F_a / (mu L)
@@ -139,7 +136,7 @@ def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOpti
     def row(state, eps, key, fe, p):
         law_value = None if p is None else float(getattr(p, key))
         out["rest_states"].append({"state": state, "eps": eps, "compared": key, "fe": fe, "law": law_value,
-                                   "rel_err": _rel(law_value, fe),
+                                   "rel_err": rel_err(law_value, fe),
                                    "law_path_outside_domain": None if p is None else bool(p.outside)})
 
     row("unbuckled", eps_low, "delta_bar", st["low"]["delta_bar"], low)
@@ -151,10 +148,10 @@ def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOpti
     for quantity, fe, value in (("eps_B1", ref["eps_B1"], None if b1 is None else b1.eps),
                                 ("sigma_B1 = F_a/(mu L)", ref["sigma_B1"], sigma_b1)):
         out["switch_forces"].append({"state": "B1", "quantity": quantity, "fe_F_bar": fe, "law_F_bar": value,
-                                     "rel_err": _rel(value, fe)})
+                                     "rel_err": rel_err(value, fe)})
     work = None if low is None or high is None else high.w - low.w
     out["switch_work"].append({"way": f"loading eps {eps_low:g} -> {eps_high:g}", "fe_W_bar": ref["work_bar"]["total"],
-                               "law_W_bar": work, "rel_err": _rel(work, ref["work_bar"]["total"])})
+                               "law_W_bar": work, "rel_err": rel_err(work, ref["work_bar"]["total"])})
     for name, p in (("low", low), ("B1", b1), ("high", high)):
         out["law_states"][name] = None if p is None else {"eps": p.eps, "gamma": p.gamma, "delta_bar": p.delta_bar,
                                                           "w": p.w, "outside": p.outside}
@@ -167,9 +164,9 @@ def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOpti
     out["_law_points"] = [(p.eps, p.gamma, p.delta_bar) for p in unbuckled + curve]
     out["missing"] = [f"{r['state']} {r['compared']} at eps = {r['eps']:g}" for r in out["rest_states"]
                       if r["rel_err"] is None]
-    out["rest_state_rel_err"] = _worst([r["rel_err"] for r in out["rest_states"]])
-    out["switch_force_rel_err"] = _worst([r["rel_err"] for r in out["switch_forces"]])
-    out["switch_work_rel_err"] = _worst([r["rel_err"] for r in out["switch_work"]])
+    out["rest_state_rel_err"] = worst([r["rel_err"] for r in out["rest_states"]])
+    out["switch_force_rel_err"] = worst([r["rel_err"] for r in out["switch_forces"]])
+    out["switch_work_rel_err"] = worst([r["rel_err"] for r in out["switch_work"]])
     return out
 
 
@@ -182,13 +179,10 @@ def fe_summary(ref: dict, path: Path) -> dict:
             "command": "python -m fe_surrogate global --out DIR"}
 
 
-def global_record(law: ForceLaw, ref: dict, path: Path, options: ReportOptions = ReportOptions(),
-                  mj_us: float | None = None) -> dict:
-    """The report record of a design validated by global switching (`law_report.design_record`)."""
-    from fe_surrogate.law.report import design_record
-
+def global_record(law: ForceLaw, ref: dict, path: Path, options: ReportOptions = ReportOptions()) -> dict:
+    """The report record of a design validated by global switching (`fe_surrogate.law.record.design_record`)."""
     cmp = compare_global(law, ref, options)
-    return design_record(law, cmp, fe_summary(ref, path), {"fe": ref, "law": cmp["_law_curves"]}, options, mj_us)
+    return design_record(law, cmp, fe_summary(ref, path), {"fe": ref, "law": cmp["_law_curves"]}, options)
 
 
 def global_figure(path: Path, name: str, record: dict) -> Path:
