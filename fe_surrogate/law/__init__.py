@@ -1,6 +1,7 @@
 """The reduced force law w(eps, gamma, delta_bar): its numpy-only evaluator and file format
-(`force_law`, the one module the robot layers import), its compiled kernel, FE sampling,
-fitting, the fit pipeline and the validation against direct FE.
+(`force_law`), its compiled kernel, the one equilibrium solver of the reduced law
+(`equilibrium`: rest states, paths under load, stability; the robot layers import these three),
+FE sampling, fitting, the fit pipeline and the validation against direct FE.
 
 Importing this package imports nothing: `fe_surrogate.law.force_law` loads numpy alone.
 """
