@@ -16,7 +16,7 @@ figures show. Sections:
    and bellow force (multiples of the law's switching forces), and run time
    against error (FE reference cost against the force law at several time steps), and the
    dynamics: each gait's drive work and stride against its drive ramp time, against the law's
-   own quasi-static cycle (crawler.robot.states).
+   own quasi-static cycle (crawler.robot.states, force_cycle, global_switching).
    The local gait's bellow forces follow the law (crawler.gaits.run.local_gait_for:
    margins over a fitted law's switching forces; the fixed defaults for a TEST law).
 
@@ -157,7 +157,7 @@ def law_cycle(law: Any, lattice: LatticeParams) -> dict[str, float]:
 
 def law_global_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[str, float] | None, str]:
     """The law's own quasi-static global switch between the global gait's compressions, at robot scale
-    (crawler.robot.states.global_switching with gait.compression_low, compression_high, shear_sign), and a
+    (crawler.robot.global_switching.global_switching with gait.compression_low, compression_high, shear_sign), and a
     note saying what it is.
 
     Returns ({"stride_mm": |gamma_high - gamma_low| H (mm), "work_J": (w_high - w_low) x
@@ -174,14 +174,14 @@ def law_global_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[
     record = {"stride_mm": 1e3 * switch.stride_gamma * lattice.length, "work_J": switch.work * lattice.energy_scale,
               "eps_critical": switch.eps_critical}
     critical = "stays stable" if switch.eps_critical is None else f"loses stability at eps = {switch.eps_critical:.5g}"
-    return record, (f"global gait, the law's own quasi-static switch (crawler.robot.states.global_switching): natural "
+    return record, (f"global gait, the law's own quasi-static switch (crawler.robot.global_switching.global_switching): natural "
                     f"path {critical}, stride {record['stride_mm']:.4g} mm, work w_high - w_low = "
                     f"{record['work_J']:.4g} J (the loading work where the path is reversible)")
 
 
 def law_local_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[str, Any] | None, str]:
     """The law's own quasi-static local cycle at the local gait's bellow forces, at robot scale
-    (crawler.robot.states.force_controlled_cycle at lattice.compression with the hole forces
+    (crawler.robot.force_cycle.force_controlled_cycle at lattice.compression with the hole forces
     f = gait.push_force / hole_force_scale and -gait.pull_force / hole_force_scale, gait.shear_sign),
     and a note saying what it is.
 
@@ -206,7 +206,7 @@ def law_local_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[s
     parts = ", ".join(f"{name} {leg['positive_J']:.4g} / {leg['net_J']:.4g} J" for name, leg in legs.items())
     snaps = ", ".join(f"{f:.4g} N" for leg in legs.values() for f in leg["snap_forces_N"])
     return record, (f"local gait, energy_law_qs_per_cycle_J: the law's own quasi-static cycle at the gait's bellow forces "
-                    f"(push {gait.push_force:.4g} N, pull {gait.pull_force:.4g} N; crawler.robot.states."
+                    f"(push {gait.push_force:.4g} N, pull {gait.pull_force:.4g} N; crawler.robot.force_cycle."
                     "force_controlled_cycle): the force moved infinitely slowly between 0 and them, the lattice following "
                     f"its stable equilibrium and snapping at constant force where that is lost (at {snaps}); positive / "
                     f"net bellow work per leg: {parts}; positive work {record['work_J']:.4g} J (what a pump that "
@@ -371,7 +371,7 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, 
     compare.notes.append("stride_law_mm: the law's own quasi-static stride times H; local gait: the gamma change from "
                          f"its symmetric to its sheared rest state at eps = {lattice.compression} "
                          "(crawler.robot.states.local_switching); global gait: from its natural rest state at "
-                         "compression_low to its sheared rest state at compression_high (crawler.robot.states."
+                         "compression_low to its sheared rest state at compression_high (crawler.robot.global_switching."
                          "global_switching). law_stride_rel_err_vs_fe is the error of the fit, stride_rel_err_vs_law "
                          "that of the dynamics")
     compare.notes.append("energy_law_qs_per_cycle_J: the law's own quasi-static POSITIVE drive work of the gait's cycle "
@@ -478,9 +478,9 @@ def dynamics_section(gaits: Mapping[str, Any], laws: Mapping[str, Any], law_qs: 
         "compression servo; crawler.robot.ledger): what a pump that recovers nothing supplies. Drive net work: the signed "
         "sum (work the lattice pushes back to the drive subtracted).",
         "law quasi-static: the law's own cycle at infinitely slow driving (energy_law_qs_per_cycle_J of the gait "
-        "records). Local: crawler.robot.states.force_controlled_cycle at the gait's push and pull forces; its positive "
+        "records). Local: crawler.robot.force_cycle.force_controlled_cycle at the gait's push and pull forces; its positive "
         "work is the push and pull legs', its net work the energy its two snaps dissipate. Global: w_high - w_low "
-        "(crawler.robot.states.global_switching), the loading work of the compression; its net work is not computed "
+        "(crawler.robot.global_switching.global_switching), the loading work of the compression; its net work is not computed "
         "(0 for a reversible path).",
         "local gait: positive - law positive = (net - law net) + ((positive - net) - law's), exactly. net - law net is "
         "energy dissipated beyond the quasi-static snaps: with the shipped robot law the lattice snaps at a bellow "
