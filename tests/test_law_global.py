@@ -159,3 +159,21 @@ def test_a_missing_global_record_is_reported_not_raised(pitchfork_law, tmp_path)
     result = run_report(["baseline"], tmp_path / "report", laws={"baseline": law_path},
                         global_reference=tmp_path / "nowhere.json", log=lambda s: None)
     assert "python -m fe_surrogate global" in result["failed"]["baseline"] and result["designs"] == {}
+
+
+def test_rest_states_are_compared_per_component():
+    """Every component FE has (gamma, delta_bar, sigma) of every compared rest state; none of a vanishing value."""
+    from fe_surrogate.law.validation_spec import VANISHING, component_errors
+
+    rows, worst = component_errors([
+        {"state": "unbuckled", "eps": 0.03, "fe": {"gamma": 0.0, "delta_bar": -0.05, "sigma": 0.04},
+         "law": {"gamma": 1e-9, "delta_bar": -0.051, "sigma": 0.04}},
+        {"state": "sheared", "eps": 0.06, "fe": {"gamma": 0.2, "delta_bar": -0.1, "sigma": None},
+         "law": {"gamma": 0.19, "delta_bar": -0.1, "sigma": 0.05}},
+        {"state": "sheared", "eps": 0.08, "fe": {"gamma": 0.25, "delta_bar": -0.12}, "law": None}])
+    assert [(r["state"], r["component"]) for r in rows] == [
+        ("unbuckled", "gamma"), ("unbuckled", "delta_bar"), ("unbuckled", "sigma"), ("sheared", "gamma"),
+        ("sheared", "delta_bar"), ("sheared", "gamma"), ("sheared", "delta_bar")]
+    assert rows[0]["rel_err"] is None and rows[0]["abs_err"] == pytest.approx(1e-9) and abs(rows[0]["fe"]) < VANISHING
+    assert rows[-1]["law"] is None and rows[-1]["rel_err"] is None
+    assert worst == pytest.approx({"gamma": 0.05, "delta_bar": 0.02, "sigma": 0.0})

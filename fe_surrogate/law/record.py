@@ -90,6 +90,7 @@ def design_record(law: ForceLaw, cmp: dict, fe: dict, curves: dict, options: Rep
     return {**values, "goals": dict(GOALS), "passed": passed, "all_goals_met": passed_all,
             "not_computed": missing,
             "step_comparison": STEP_COMPARISON,
+            "rest_state_rel_err_by_component": cmp.get("rest_state_rel_err_by_component"),
             "eval_kind": "compiled kernel (numba)" if compiled_us is not None else "numpy scalar ForceLaw.evaluate",
             "eval_numpy_us": numpy_us,
             "k_fold": _k_fold(law),

@@ -13,8 +13,11 @@ Errors (relative; keys of ``fit_report.json``): ``rest_state_rel_err``,
 metadata; ``k_fold``: the out-of-fold errors, every sample held out once,
 informative), ``eval_us`` (one state's w and gradient by the compiled kernel the
 simulator calls each physics step, median; ``eval_numpy_us``: the scalar numpy
-`ForceLaw.evaluate`). The law's evaluation against a bare MuJoCo step is measured
-where the robot lives: `python -m crawler bench` (``law_eval_us`` beside ``bare_step_us``).
+`ForceLaw.evaluate`); ``rest_state_rel_err_by_component`` (informative: the worst relative error
+of each component, gamma, delta_bar and where FE has it the compressive force sigma, over the
+compared rest states; the rows per state under ``compared.rest_state_components``). The law's
+evaluation against a bare MuJoCo step is measured where the robot lives: `python -m crawler bench`
+(``law_eval_us`` beside ``bare_step_us``).
 
 Units: forces F_bar = F_n / (mu L) (F_n per unit depth, N/mm; positive opens
 the hole), works W_bar = W / (mu L^2) (W per unit depth, N = J/m; also given
@@ -66,6 +69,9 @@ def markdown(records: dict[str, dict]) -> str:
         lines.append("| out-of-fold forces, RMS / max (samples above the max goal) | informative | " + " | ".join(
             "n/a" if v is None else f"{_fmt(v['force_rms_rel'])} / {_fmt(v['force_max_rel'])} ({v['n_above']} of {v['n']}, "
             f"{v['k']} folds)" for v in kf.values()) + " |")
+    lines.append("| rest_state_rel_err_by_component | informative | " + " | ".join(
+        ", ".join(f"{k} {_fmt(v)}" for k, v in (records[n].get("rest_state_rel_err_by_component") or {}).items())
+        or "n/a" for n in names) + " |")
     lines += ["", f"The {STEP_COMPARISON}."]
     for n in names:
         c, fe = records[n]["compared"], records[n]["fe"]
@@ -84,6 +90,11 @@ def markdown(records: dict[str, dict]) -> str:
         for r in c["switch_work"]:
             lines.append(f"| switch work {r['way']} W/(mu L^2) | | {r['fe_W_bar']:.5g} | {_fmt(r['law_W_bar'], False)} | "
                          f"{_fmt(r['rel_err'])} |")
+        if c.get("rest_state_components"):
+            lines += ["", "| rest state by component | eps | FE | law | abs. error | rel. error |", "|---|---|---|---|---|---|"]
+            for r in c["rest_state_components"]:
+                lines.append(f"| {r['state']} {r['component']} | {r['eps']:.4g} | {r['fe']:.5g} | {_fmt(r['law'], False)} | "
+                             f"{_fmt(r['abs_err'], False)} | {_fmt(r['rel_err'])} |")
         for e in c["missing"]:
             lines.append(f"\nno stable law state where FE has one: {e}")
         for e in c["law_errors"]:

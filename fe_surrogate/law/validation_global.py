@@ -16,7 +16,10 @@ where it is used, against the FE record of `fe_surrogate.studies.global_switchin
    symmetry) loses stability: its strain eps_B1 (bisected to ``b1_tol``) and
    the compressive force there, sigma_B1 = F_a/(mu L) = (dw/deps) L/H
    (> 0 resisting compression);
-3. the work of the compressive force from eps_low to eps_high, w_high - w_low
+3. per state and component (`validation_spec.component_errors`): gamma, delta_bar and the
+   compressive force sigma = F_a/(mu L) of the unbuckled state at eps_low and of the sheared
+   states (``rest_state_rel_err_by_component``, informative beside ``rest_state_rel_err``);
+4. the work of the compressive force from eps_low to eps_high, w_high - w_low
    (= W/(mu L^2) per unit depth; the path is reversible, so the return gives it
    back and there is no second way to compare).
 
@@ -47,7 +50,7 @@ from fe_surrogate.law import equilibrium as eq
 from fe_surrogate.law.equilibrium import LawPoint
 from fe_surrogate.law.record import design_record
 from fe_surrogate.law.switching_law import MAX_JUMP, root_tol, law_eps_curve, law_state
-from fe_surrogate.law.validation_spec import ReportOptions, rel_err, worst
+from fe_surrogate.law.validation_spec import REST_COMPONENTS, ReportOptions, component_errors, rel_err, worst
 
 REFERENCE = ASSETS_DIR / "fe" / "global_switching" / "global_switching.json"
 _MODEL_KEYS = (("mesh", "options"), ("material", "mu_MPa"), ("material", "nu"), ("geometry",))
@@ -165,6 +168,17 @@ def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOpti
     out["missing"] = [f"{r['state']} {r['compared']} at eps = {r['eps']:g}" for r in out["rest_states"]
                       if r["rel_err"] is None]
     out["rest_state_rel_err"] = worst([r["rel_err"] for r in out["rest_states"]])
+
+    def components(p):
+        return None if p is None else {"gamma": p.gamma, "delta_bar": p.delta_bar,
+                                       "sigma": float(law.evaluate(p.eps, p.gamma, p.delta_bar).dw_deps) * sigma_scale}
+
+    fe_states = ([("unbuckled", eps_low, st["low"], low)]
+                 + [("sheared", float(c["eps"]), c, by_eps.get(round(float(c["eps"]), 9))) for c in ref["sheared_curve"]]
+                 + [("sheared", eps_high, st["high"], high)])
+    out["rest_state_components"], out["rest_state_rel_err_by_component"] = component_errors(
+        [{"state": name, "eps": eps, "fe": {k: s.get(k) for k in REST_COMPONENTS}, "law": components(p)}
+         for name, eps, s, p in fe_states])
     out["switch_force_rel_err"] = worst([r["rel_err"] for r in out["switch_forces"]])
     out["switch_work_rel_err"] = worst([r["rel_err"] for r in out["switch_work"]])
     return out

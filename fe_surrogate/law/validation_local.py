@@ -27,7 +27,10 @@ of the sampling's half angle), at fixed compression eps:
 `compare` gives the rows and the errors ``rest_state_rel_err`` (max over the
 compared rest states of |gamma_law - gamma_FE| / |gamma_FE| for sheared states,
 |delta_bar_law - delta_bar_FE| / |delta_bar_FE| for symmetric ones),
-``switch_force_rel_err`` (NB1, NLP1) and ``switch_work_rel_err`` (both ways).
+``switch_force_rel_err`` (NB1, NLP1) and ``switch_work_rel_err`` (both ways); per state and
+component (gamma and delta_bar of every compared rest state; the FE reference records no
+compressive force at them, and the hole and shear forces vanish at rest on both sides),
+``rest_state_rel_err_by_component`` (informative).
 
 Units: forces F_bar = F_n / (mu L) (F_n per unit depth, N/mm; positive opens
 the hole), works W_bar = W / (mu L^2) (W per unit depth, N = J/m), gamma = u_s/H,
@@ -52,7 +55,7 @@ from fe_surrogate.fem.model import ModelSpec
 from fe_surrogate.law.force_law import ForceLaw, OutOfDomainWarning
 from fe_surrogate.law.record import design_record
 from fe_surrogate.law.switching_law import law_eps_curve, law_state, law_switching, positive_work
-from fe_surrogate.law.validation_spec import ReportOptions, rel_err, worst
+from fe_surrogate.law.validation_spec import ReportOptions, component_errors, rel_err, worst
 from fe_surrogate.numerics.jsonio import json_default, write_json
 from fe_surrogate.studies.active import ActiveOptions, restrict, symmetric_state, trace_active
 from fe_surrogate.studies.design import Design, DesignOptions, _natural_path, _rest_state, _switching
@@ -203,6 +206,7 @@ def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -
     eps0, st = fe["eps_active"], fe["states"]
     lo, hi = law.domain.lo[0], law.domain.hi[0]
     out: dict = {"rest_states": [], "switch_forces": [], "switch_work": [], "law_errors": []}
+    by_state = []  # every compared rest state, all its components (`component_errors`)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OutOfDomainWarning)  # flagged in the records instead
         try:
@@ -229,6 +233,8 @@ def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -
                 if not (s["stable"] and lo <= s["eps"] <= hi):
                     continue
                 p = by_eps.get(round(s["eps"], 9))
+                by_state.append({"state": kind, "eps": s["eps"], "fe": {k: s[k] for k in ("gamma", "delta_bar")},
+                                 "law": None if p is None else {"gamma": p.gamma, "delta_bar": p.delta_bar}})
                 out["rest_states"].append({
                     "state": kind, "eps": s["eps"], "compared": key, "fe": s[key],
                     "law": None if p is None else getattr(p, key),
@@ -242,6 +248,8 @@ def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -
         for name, key in (("EP1", "delta_bar"), ("ES1", "gamma")):
             out["rest_states"].append({"state": name, "eps": eps0, "compared": key, "fe": st[name][key],
                                        "law": ls[name][key], "rel_err": rel_err(ls[name][key], st[name][key])})
+            by_state.append({"state": name, "eps": eps0, "fe": {k: st[name][k] for k in ("gamma", "delta_bar")},
+                             "law": {k: ls[name][k] for k in ("gamma", "delta_bar")}})
         for name in ("NB1", "NLP1"):
             F = ls[name]["f"] * f_to_F
             out["switch_forces"].append({"state": name, "fe_F_bar": st[name]["F_bar"], "law_F_bar": F,

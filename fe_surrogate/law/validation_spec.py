@@ -83,6 +83,34 @@ def worst(errors: list[float | None]) -> float | None:
     return float(max(errors)) if errors else None
 
 
+# Components of a rest state compared per state (`component_errors`): the shear, the opening and
+# the compressive force sigma = F_a/(mu L) (where the FE record has it); the hole and shear forces
+# vanish at a rest state on both sides.
+REST_COMPONENTS = ("gamma", "delta_bar", "sigma")
+# |FE value| below which a component's relative error is not formed (it vanishes, as the shear
+# of an unbuckled state, or nearly: its absolute error is given).
+VANISHING = 1e-2
+
+
+def component_errors(states: list[dict]) -> tuple[list[dict], dict]:
+    """Per state and component, the law against FE. ``states``: {"state", "eps", "fe": {component:
+    value}, "law": {component: value} or None} (None: the law has no such state). Returns the rows
+    ({"state", "eps", "component", "fe", "law", "abs_err", "rel_err"}; rel_err None where the FE
+    value is below VANISHING or the law has no state) and the worst rel_err per component of
+    REST_COMPONENTS (None where none was formed)."""
+    rows = []
+    for s in states:
+        for key in REST_COMPONENTS:
+            fe = s["fe"].get(key)
+            if fe is None:
+                continue
+            law = None if s["law"] is None else s["law"][key]
+            rows.append({"state": s["state"], "eps": s["eps"], "component": key, "fe": fe, "law": law,
+                         "abs_err": None if law is None else float(abs(law - fe)),
+                         "rel_err": rel_err(law, fe) if abs(fe) >= VANISHING else None})
+    return rows, {key: worst([r["rel_err"] for r in rows if r["component"] == key]) for key in REST_COMPONENTS}
+
+
 def design_by_name(name: str, spec: ModelSpec) -> Design:
     """The named designs the CLI knows: "baseline" (the un-nudged lattice of
     spec) and "robot" (the shipped `assets/robot_design`, made by
