@@ -7,7 +7,7 @@ law's exact gradient and Hessian):
 * `local_switching`: the local gait's cycle under bellow force control with
   the shear free (F_s = dw/dgamma = 0): the forward switching point (the
   analog of the FE's NB1), the sheared rest state the forward snap lands in
-  once the force is released (ES1) and the return switching point (NLP1);
+  once the force is released (ES1) and the return switching point (NLP1).
 
 The local cycle under a quasi-static bellow force is in `crawler.robot.force_cycle`, the global
 gait's switch by compression in `crawler.robot.global_switching`; both build on this module.
@@ -27,11 +27,6 @@ import numpy as np
 
 from crawler.robot.law import LatticeLaw
 from fe_surrogate.law import equilibrium as eq
-
-
-# Newton steps shorter than this (in gamma, delta_bar) on a positive definite Hessian are taken
-# without the energy line search of `_descend`.
-_LOCAL_NEWTON_STEP = 1e-4
 
 
 @dataclass(frozen=True)
