@@ -142,6 +142,9 @@ def test_report_files_keys_and_loose_agreement(coarse_report):
     assert rec["eval_us"] > 0 and "mj_step_us" not in rec and "crawler bench" in rec["step_comparison"]
     states = {r["state"] for r in rec["compared"]["rest_states"]}
     assert {"sheared", "symmetric", "EP1", "ES1"} <= states
+    by_component = rec["rest_state_rel_err_by_component"]  # the norm's compared components among them
+    assert by_component["sigma"] is None and max(by_component["gamma"], by_component["delta_bar"]) >= rec["rest_state_rel_err"]
+    assert {r["state"] for r in rec["compared"]["rest_state_components"]} == states
     # a tiny grid: loose, but a sign or scale error of the law or the comparison would fail these.
     # NB1 (where d2w/dgamma2 = 0 at gamma = 0) is not resolved by a 0.05-spaced gamma grid (measured:
     # ~70 % off, as is the small forward work), so only the return (NLP1, its work) is asserted here.

@@ -265,6 +265,7 @@ def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -
         out["_law_points"] = [(eps0, g, d) for c in sw["paths"].values() for g, d in zip(c["gamma"], c["delta_bar"])]
     out["missing"] = [f"{r['state']} at eps = {r['eps']:g}" for r in out["rest_states"] if r["rel_err"] is None]
     out["rest_state_rel_err"] = worst([r["rel_err"] for r in out["rest_states"]])
+    out["rest_state_components"], out["rest_state_rel_err_by_component"] = component_errors(by_state)
     out["switch_force_rel_err"] = worst([r["rel_err"] for r in out["switch_forces"]])
     out["switch_work_rel_err"] = worst([r["rel_err"] for r in out["switch_work"]])
     return out
