@@ -125,7 +125,8 @@ def test_sweep_forces_are_multiples_of_the_laws_switching_forces(built):
     assert sweep["numbers"]["law_forward_switching_force"] == pytest.approx(force, rel=1e-4)
     assert sweep["numbers"]["law_return_switching_force"] == pytest.approx(-force, rel=1e-4)
     for compression, k, push, pull, *_ in sweep["tables"][0]["rows"]:
-        assert push == pull == pytest.approx(k * force, rel=1e-4)
+        # the analytic law's forward and return forces are equal and opposite; computed, to round-off
+        assert push == pytest.approx(pull, rel=1e-12) and pull == pytest.approx(k * force, rel=1e-4)
 
 
 def test_law_stride_is_reported_beside_the_fe_stride(built):

@@ -41,6 +41,7 @@ import numpy as np
 # without the energy line search of `descend`.
 _LOCAL_NEWTON_STEP = 1e-4
 _DET_ROUND_OFF = 1e-12  # relative round-off of the 2 x 2 determinant below which it counts as zero
+_SINGULAR_SHIFT = 1e-12  # shift of an exactly singular Newton Jacobian, relative to its largest entry
 
 
 class Law(Protocol):
@@ -134,9 +135,25 @@ def solve(law: Law, eps: float, x0, force: float = 0.0, *, tol: float, max_iter:
         try:
             dx = np.linalg.solve(jacobian, residual)
         except np.linalg.LinAlgError:
-            raise NoSolution(f"singular Jacobian at eps={eps}, x={x}") from None
+            dx = _regularized_step(jacobian, residual, eps, x)
         x = x - dx * min(1.0, max_jump / np.linalg.norm(dx))
     raise NoSolution(f"no convergence in {max_iter} Newton steps from {tuple(x0)} at eps={eps}")
+
+
+def _regularized_step(jacobian: np.ndarray, residual: np.ndarray, eps: float, x: np.ndarray) -> np.ndarray:
+    """The Newton step where the Jacobian is exactly singular (a degenerate state, such as the
+    quartic shear well of the analytic TEST law at eps = 0, whose valley has no curvature): the
+    Jacobian shifted by _SINGULAR_SHIFT of its largest entry, a long step along the flat direction
+    (the caller clips it to max_jump) from which Newton goes on.
+
+    Raises:
+        NoSolution: the Jacobian is zero.
+    """
+    shift = _SINGULAR_SHIFT * float(np.abs(jacobian).max())
+    try:
+        return np.linalg.solve(jacobian + shift * np.eye(2), residual)
+    except np.linalg.LinAlgError:
+        raise NoSolution(f"singular Jacobian at eps={eps}, x={x}") from None
 
 
 def tangent(hess: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
