@@ -50,8 +50,7 @@ from crawler.robot.scene import CrawlerScene
 from fe_surrogate.continuation import ContinuationOptions, continuation
 from fe_surrogate.fem.lattice_problem import LatticeState
 from fe_surrogate.law.force_law import ASSETS_DIR, ForceLaw
-from fe_surrogate.law.pipeline import design_by_name
-from fe_surrogate.law.report import _half_angle, law_model_spec
+from fe_surrogate.law.validation_spec import design_by_name, law_half_angle, law_model_spec
 from fe_surrogate.numerics.newton import NewtonOptions, chord, newton
 from fe_surrogate.studies.active import transfer
 
@@ -64,7 +63,7 @@ class FELattice:
     def __init__(self, law: ForceLaw, design: str = "robot"):
         spec = law_model_spec(law)
         self.model = design_by_name(design, spec).model(spec)
-        half_angle = _half_angle(law)
+        half_angle = law_half_angle(law)
         self.bc = self.model.boundary(shear="controlled", opening="spread", opening_mode="control",
                                       half_angle_deg=half_angle)
         self._free_bc = self.model.boundary(shear="controlled", opening="spread", opening_mode="load",

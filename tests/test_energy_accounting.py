@@ -95,7 +95,7 @@ def test_convergence_study_approaches_the_laws_quasi_static_global_work():
     """The global gait on the baseline law slowed down (short ramps for CI): the servo's per_phase work falls
     towards the law's quasi-static loading work w_high - w_low (a reversible path), and the loading below B1
     is reported apart."""
-    from crawler.robot.states import global_switching
+    from crawler.robot.global_switching import global_switching
 
     gait = global_gait_for("baseline", compression_high=0.06)
     switch = global_switching(resolve_law("baseline"), gait.compression_low, gait.compression_high)

@@ -14,7 +14,9 @@ from fe_surrogate.law.fit import FitOptions, ForceSamples, fit
 from fe_surrogate.law.force_law import ForceLaw
 from fe_surrogate.studies.global_switching import FORMAT
 from fe_surrogate.law.validation_global import compare_global, load_global_reference
-from fe_surrogate.law.report import GOALS, REPORT_KEYS, ReportOptions, run_report
+from fe_surrogate.law.record import REPORT_KEYS
+from fe_surrogate.law.report import run_report
+from fe_surrogate.law.validation_spec import GOALS, ReportOptions
 
 # w = K_A eps^2/2 + A (E_C - eps) gamma^2/2 + B gamma^4/4 + K_D (dbar + C_A eps)^2/2, even in gamma:
 # rest states dbar = -C_A eps; gamma = 0 up to B1 at eps = E_C, then gamma^2 = A (eps - E_C)/B.
@@ -139,7 +141,7 @@ def test_the_report_validates_the_baseline_by_global_switching(pitchfork_law, tm
     ForceLaw(law.basis, law.coefficients, law.domain, law.symmetric_in_gamma, law.outside_stiffness,
              {**law.metadata, "k_fold_errors": k_fold}).save(law_path)
     ref_path.write_text(json.dumps(_reference()))
-    result = run_report(["baseline"], tmp_path / "report", ReportOptions(repeats=1, mj_steps=50),
+    result = run_report(["baseline"], tmp_path / "report", ReportOptions(repeats=1),
                         laws={"baseline": law_path}, global_reference=ref_path, log=lambda s: None)
     rec = result["designs"]["baseline"]
     assert set(REPORT_KEYS) <= set(rec) and set(GOALS) <= set(rec["passed"])
@@ -157,3 +159,21 @@ def test_a_missing_global_record_is_reported_not_raised(pitchfork_law, tmp_path)
     result = run_report(["baseline"], tmp_path / "report", laws={"baseline": law_path},
                         global_reference=tmp_path / "nowhere.json", log=lambda s: None)
     assert "python -m fe_surrogate global" in result["failed"]["baseline"] and result["designs"] == {}
+
+
+def test_rest_states_are_compared_per_component():
+    """Every component FE has (gamma, delta_bar, sigma) of every compared rest state; none of a vanishing value."""
+    from fe_surrogate.law.validation_spec import VANISHING, component_errors
+
+    rows, worst = component_errors([
+        {"state": "unbuckled", "eps": 0.03, "fe": {"gamma": 0.0, "delta_bar": -0.05, "sigma": 0.04},
+         "law": {"gamma": 1e-9, "delta_bar": -0.051, "sigma": 0.04}},
+        {"state": "sheared", "eps": 0.06, "fe": {"gamma": 0.2, "delta_bar": -0.1, "sigma": None},
+         "law": {"gamma": 0.19, "delta_bar": -0.1, "sigma": 0.05}},
+        {"state": "sheared", "eps": 0.08, "fe": {"gamma": 0.25, "delta_bar": -0.12}, "law": None}])
+    assert [(r["state"], r["component"]) for r in rows] == [
+        ("unbuckled", "gamma"), ("unbuckled", "delta_bar"), ("unbuckled", "sigma"), ("sheared", "gamma"),
+        ("sheared", "delta_bar"), ("sheared", "gamma"), ("sheared", "delta_bar")]
+    assert rows[0]["rel_err"] is None and rows[0]["abs_err"] == pytest.approx(1e-9) and abs(rows[0]["fe"]) < VANISHING
+    assert rows[-1]["law"] is None and rows[-1]["rel_err"] is None
+    assert worst == pytest.approx({"gamma": 0.05, "delta_bar": 0.02, "sigma": 0.0})

@@ -12,7 +12,7 @@ from typing import Any
 
 from crawler.gaits.definitions import GlobalGait, LocalGait
 from crawler.robot.params import LatticeParams
-from crawler.robot.states import global_switching
+from crawler.robot.global_switching import global_switching
 from envs.laws import resolve_law
 from envs.options import is_fitted_law, law_switching
 
@@ -74,7 +74,7 @@ def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_si
 
     A fitted law (`envs.options.is_fitted_law`): `FITTED_GLOBAL` (any of them given in `fields` wins),
     made_for the law, after checking that the law switches between the two compressions
-    (crawler.robot.states.global_switching: its natural path loses stability (B1) between them, or
+    (crawler.robot.global_switching.global_switching: its natural path loses stability (B1) between them, or
     shears smoothly to the side shear_sign), by at least MIN_GLOBAL_STRIDE_GAMMA, and that
     compression_low is below its B1. shear_sign: the
     side the robot's shear bias (CompressionParams.shear_bias_force, > 0 by default) buckles it to. A

@@ -13,7 +13,8 @@ from typing import Any
 
 from crawler.report.fe import ASSETS
 from crawler.robot.params import LatticeParams
-from crawler.robot.states import force_controlled_cycle, global_switching
+from crawler.robot.force_cycle import force_controlled_cycle
+from crawler.robot.global_switching import global_switching
 from crawler.robot.testing import AnalyticTestLaw
 from envs.laws import resolve_law
 from envs.options import is_fitted_law, law_switching
@@ -51,7 +52,7 @@ def law_cycle(law: Any, lattice: LatticeParams) -> dict[str, float]:
 
 def law_global_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[str, float] | None, str]:
     """The law's own quasi-static global switch between the global gait's compressions, at robot scale
-    (crawler.robot.states.global_switching with gait.compression_low, compression_high, shear_sign), and a
+    (crawler.robot.global_switching.global_switching with gait.compression_low, compression_high, shear_sign), and a
     note saying what it is.
 
     Returns ({"stride_mm": |gamma_high - gamma_low| H (mm), "work_J": (w_high - w_low) x
@@ -65,14 +66,14 @@ def law_global_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[
     record = {"stride_mm": 1e3 * switch.stride_gamma * lattice.length, "work_J": switch.work * lattice.energy_scale,
               "eps_critical": switch.eps_critical}
     critical = "stays stable" if switch.eps_critical is None else f"loses stability at eps = {switch.eps_critical:.5g}"
-    return record, (f"global gait, the law's own quasi-static switch (crawler.robot.states.global_switching): natural "
+    return record, (f"global gait, the law's own quasi-static switch (crawler.robot.global_switching.global_switching): natural "
                     f"path {critical}, stride {record['stride_mm']:.4g} mm, work w_high - w_low = "
                     f"{record['work_J']:.4g} J (the loading work where the path is reversible)")
 
 
 def law_local_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[str, Any] | None, str]:
     """The law's own quasi-static local cycle at the local gait's bellow forces, at robot scale
-    (crawler.robot.states.force_controlled_cycle at lattice.compression with the hole forces
+    (crawler.robot.force_cycle.force_controlled_cycle at lattice.compression with the hole forces
     f = gait.push_force / hole_force_scale and -gait.pull_force / hole_force_scale, gait.shear_sign),
     and a note saying what it is.
 
@@ -94,7 +95,7 @@ def law_local_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[s
     parts = ", ".join(f"{name} {leg['positive_J']:.4g} / {leg['net_J']:.4g} J" for name, leg in legs.items())
     snaps = ", ".join(f"{f:.4g} N" for leg in legs.values() for f in leg["snap_forces_N"])
     return record, (f"local gait, energy_law_qs_per_cycle_J: the law's own quasi-static cycle at the gait's bellow forces "
-                    f"(push {gait.push_force:.4g} N, pull {gait.pull_force:.4g} N; crawler.robot.states."
+                    f"(push {gait.push_force:.4g} N, pull {gait.pull_force:.4g} N; crawler.robot.force_cycle."
                     "force_controlled_cycle): the force moved infinitely slowly between 0 and them, the lattice following "
                     f"its stable equilibrium and snapping at constant force where that is lost (at {snaps}); positive / "
                     f"net bellow work per leg: {parts}; positive work {record['work_J']:.4g} J (what a pump that "
