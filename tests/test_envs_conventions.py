@@ -7,10 +7,7 @@ import numpy as np
 import pytest
 
 import envs
-from crawler.gaits.definitions import GlobalGait
-from crawler.gaits.run import local_gait_for
-from crawler.report.build import GLOBAL_HOLD, GLOBAL_RAMP
-from crawler.report.fe import GLOBAL_COMPRESSION_HIGH, GLOBAL_COMPRESSION_LOW
+from crawler.gaits.for_law import global_gait_for, local_gait_for
 from crawler.robot.testing import AnalyticTestLaw
 from envs.crawler_v0 import CrawlerEnv
 from envs.observations import OBSERVATION_NAMES, OBSERVATION_UNITS
@@ -99,9 +96,8 @@ def test_shipped_local_gait_earns_a_positive_reward_of_order_one():
 
 @pytest.mark.slow  # the baseline law's biased kernel compiles (20-80 s), a 16.8 s cycle
 def test_shipped_global_gait_earns_a_positive_reward_of_order_one():
-    """The report's global gait (crawler.report.build) on CrawlerGlobal-v0's defaults."""
-    gait = GlobalGait(compression_low=GLOBAL_COMPRESSION_LOW, compression_high=GLOBAL_COMPRESSION_HIGH,
-                      ramp_up=GLOBAL_RAMP, ramp_down=GLOBAL_RAMP, hold=GLOBAL_HOLD)
+    """The baseline law's own global gait (crawler.gaits.for_law.global_gait_for) on CrawlerGlobal-v0's defaults."""
+    gait = global_gait_for("baseline")
     assert envs.GLOBAL_ENV_KWARGS["compression"] == gait.compression_low
     mean, largest = _mean_reward(gait, envs.GLOBAL_ENV_ID)
     assert 0.1 < mean < 3.0 and largest < 100.0
