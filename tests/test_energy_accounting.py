@@ -192,3 +192,15 @@ def test_a_push_past_the_opposite_barrier_snaps_to_the_wrong_side_and_says_so():
     summary = run_gait(gait, n_cycles=1, env={"law": "robot"}, warmup_cycles=0).summary()
     assert not summary["switches_ok"]
     assert "push 3.5 N" in summary["failure_reason"] and "t=" in summary["failure_reason"]
+
+
+def test_aitken_limit_is_exact_on_a_power_law_and_refuses_slow_or_sign_changing_decay():
+    from crawler.gaits.quasi_static import MAX_AITKEN_RATIO, _aitken
+
+    ramps = np.array([1.0, 2.0, 4.0, 8.0])
+    assert _aitken(ramps, 3.0 + 0.5 / ramps) == pytest.approx(3.0, rel=1e-12)  # viscous excess ~ 1/T
+    assert _aitken(ramps, 3.0 + 0.5 * ramps ** (-2 / 3)) == pytest.approx(3.0, rel=1e-12)  # late snap ~ T^-2/3
+    slow = 2.0 ** -0.1  # ratio 0.93 > MAX_AITKEN_RATIO: amplifies noise, not trusted
+    assert slow > MAX_AITKEN_RATIO and _aitken(ramps, 1.0 + ramps ** -0.1) is None
+    assert _aitken(ramps, np.array([0.02, 0.013, 0.0068, 0.003])) is None  # would extrapolate below zero
+    assert _aitken(ramps[:2], np.array([1.0, 0.5])) is None  # fewer than three ramps

@@ -204,7 +204,9 @@ def test_importing_the_report_does_not_import_the_fe_stack():
             "print(sorted(m for m in sys.modules if m.startswith('fe_surrogate')))")
     found = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                            cwd=Path(__file__).resolve().parents[1]).stdout
-    assert set(eval(found)) <= {"fe_surrogate", "fe_surrogate.law", "fe_surrogate.law.force_law"}
+    # the contract of docs/architecture.md: the evaluator, its bases, its kernel and the law's equilibrium solver
+    assert set(eval(found)) <= {"fe_surrogate", "fe_surrogate.law", "fe_surrogate.law.force_law", "fe_surrogate.law.basis",
+                                "fe_surrogate.law.kernel", "fe_surrogate.law.equilibrium"}
 
 
 @pytest.mark.slow
@@ -325,7 +327,8 @@ def test_headline_states_the_energy_comparison_first(built):
     page = (out / "index.html").read_text()
     ratio = report["energy_ratio_local_to_global"]
     assert page.index('id="headline"') < page.index("<ul>") < page.index('<h2 id=')  # before the contents
-    assert f"the local gait uses {ratio:.2f}x the global gait&#x27;s energy" in page
+    assert ratio > 0
+    assert f"the local gait needs {ratio:.3g}x the global gait&#x27;s drive energy" in page
     assert 'src="sim_energy.png"' in page.split('id="headline"')[1].split("</section>")[0]
     assert page.count("vs FE") >= 2  # the accuracy table beside the figure
 

@@ -13,7 +13,8 @@ gait's loading from compression_low up to the law's B1, reported apart).
 
 The quasi-static limit of a rule (`Convergence.limit`) is Aitken's extrapolation of its values at the
 three slowest ramps when those ramps are geometric (T, qT, q^2 T) and the values converge
-geometrically (differences of one sign, shrinking), which holds for an excess decaying as a power of
+geometrically (differences of one sign, shrinking by at most `MAX_AITKEN_RATIO`, and an extrapolation
+of non-negative values that stays non-negative), which holds for an excess decaying as a power of
 the ramp time (viscous losses ~ 1/T; the late snap at a fold under force control ~ T^(-2/3)); else
 the slowest ramp's value. The dynamic excess at a ramp is its value minus the limit.
 """
@@ -33,6 +34,11 @@ from crawler.gaits.definitions import Gait, GlobalGait
 from crawler.gaits.run import run_gait
 
 RAMP_FIELDS = {"local": ("bellow_ramp",), "global": ("ramp_up", "ramp_down")}
+#: The largest ratio of successive differences Aitken's extrapolation is trusted with: an excess ~ T^-p over
+#: ramps doubling in length has ratio 2^-p (viscous losses p = 1: 0.5; the late snap at a fold p = 2/3: 0.63);
+#: nearer 1 the step q/(1 - q) amplifies the values' noise more than 4 times (a TEST law's short study
+#: extrapolated below zero).
+MAX_AITKEN_RATIO = 0.8
 COARSE_FROM = 16.0  # (s) ramps this long or longer run at the coarser control rate
 COARSE_FRAME_SKIP = 100  # physics steps per env step for them (CrawlerEnv's default: 20)
 
@@ -112,10 +118,13 @@ def _aitken(ramps: np.ndarray, values: np.ndarray) -> float | None:
     if not math.isclose(t[1] / t[0], t[2] / t[1], rel_tol=1e-9):
         return None
     d1, d2 = e[1] - e[0], e[2] - e[1]
-    if d1 == 0.0 or not 0.0 < d2 / d1 < 1.0:
+    if d1 == 0.0 or not 0.0 < d2 / d1 <= MAX_AITKEN_RATIO:
         return None
     q = d2 / d1
-    return float(e[2] + d2 * q / (1.0 - q))
+    limit = float(e[2] + d2 * q / (1.0 - q))
+    if limit < 0.0 <= e.min():  # past zero: the values' decay is not the assumed geometric one
+        return None
+    return limit
 
 
 def convergence_study(gait: Gait, law: Any, ramps: tuple[float, ...], env: dict | None = None,
