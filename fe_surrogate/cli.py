@@ -10,6 +10,7 @@ global      global switching at the robot's compressions (bonded): states, strid
 design      the robot's nudged lattice (bonded): cusp, nudges, landscape checks, assets
 fit         sample the reduced potential by FE, fit and ship the force law;
             --report DIR: the shipped laws against direct FE
+modes       vibration modes at the gaits' stance states: masses, damping, modes.json
 bench       mesh-convergence and timing table of the critical strain B1
 """
 from __future__ import annotations
@@ -124,6 +125,18 @@ def _fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _modes(args: argparse.Namespace) -> int:
+    from fe_surrogate.dynamics.study import FIGURE, FILENAME, ModesOptions, run_modes
+
+    try:
+        options = ModesOptions(top_mass=args.top_mass, scale=args.scale, depth=args.depth)
+    except ValueError as exc:
+        raise SystemExit(f"modes: {exc}") from exc
+    result = run_modes(options, Path(args.out), designs=tuple(args.design), log=print)
+    print(f"wrote {args.out}/{FILENAME} and {FIGURE} ({result['wall_time_s']:.0f} s)")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from fe_surrogate.bench import mesh_study, profile_landscape
     from fe_surrogate.fem.model import ModelSpec
@@ -207,6 +220,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="fit this cross-validated candidate (e.g. bspline3:12, or bspline3:10x16x12 for knot "
                         "intervals per axis eps x gamma x delta_bar) instead of the one the held-out errors choose")
     p.set_defaults(run=_fit)
+
+    p = sub.add_parser("modes", help="vibration modes of the lattice at the gaits' stance states, with the "
+                                     "robot's rigid masses; reduced masses and damping; modes.json, modes.png")
+    p.add_argument("--design", nargs="+", choices=("robot", "baseline"), default=["robot", "baseline"])
+    p.add_argument("--top-mass", type=float, default=0.32,
+                   help="rigid mass moving with the top fixture along x (kg; default: the robot's fixture 0.2 + "
+                        "carriage 0.1 + pad 0.02)")
+    p.add_argument("--scale", type=float, default=2.5, help="in-plane scale of the robot's lattice")
+    p.add_argument("--depth", type=float, default=0.1, help="depth of the robot's lattice (m)")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    p.set_defaults(run=_modes)
 
     p = sub.add_parser("bench", help="mesh table: elements, DOFs, eps_B1, sigma_B1, error, time")
     p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
