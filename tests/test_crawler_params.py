@@ -14,8 +14,37 @@ def test_lattice_derived_quantities_at_scale_2_5():
     assert lattice.energy_scale == pytest.approx(24e3 * 0.1255**2 * 0.1)
     porosity = 12 * math.pi * 5.46**2 / 50.2**2
     assert lattice.solid_fraction == pytest.approx(1.0 - porosity)
-    assert lattice.mass == pytest.approx(1100.0 * (1.0 - porosity) * 0.1255**2 * 0.1)
+    assert lattice.mass == pytest.approx(1070.0 * (1.0 - porosity) * 0.1255**2 * 0.1)
     assert lattice.compressed_height == pytest.approx(0.1255 * 0.94)
+
+
+def test_lattice_dynamics_defaults_trace_to_the_fe_modal_asset():
+    """Masses on the lattice coordinates are the shipped FE study's (assets/fe/modes/modes.json),
+    scaled with the lattice, and so are density and loss factor; explicit values still win."""
+    import json
+
+    from crawler.robot.params import MODES_ASSET
+
+    record = json.loads(MODES_ASSET.read_text())
+    for design in ("robot", "baseline"):
+        sim = record["designs"][design]["sim_parameters"]
+        for depth in (0.1, 0.05):
+            lattice = LatticeParams(dynamics_design=design, depth=depth)
+            assert lattice.density == record["elastomer"]["density_kg_m3"] == 1070.0
+            assert lattice.loss_factor == record["elastomer"]["loss_factor"]
+            # the dampings default to the loss model (state-dependent, crawler.robot.coupling)
+            assert lattice.shear_damping is lattice.delta_damping is lattice.compression_damping is None
+            assert lattice.delta_mass == pytest.approx(sim["mass_fractions"]["delta"] * lattice.mass, rel=1e-12)
+            assert lattice.top_mass == pytest.approx(sim["mass_fractions"]["top_share"] * lattice.mass, rel=1e-12)
+            assert lattice.bottom_mass == pytest.approx(sim["mass_fractions"]["bottom_share"] * lattice.mass, rel=1e-12)
+        # the FE study's lattice mass at the defaults is the params' (same density and geometry)
+        assert LatticeParams(dynamics_design=design).mass == pytest.approx(sim["lattice_mass_kg_at_default"], rel=1e-5)
+    assert LatticeParams(shear_damping=3.0).shear_damping == 3.0
+    robot = RobotParams()
+    assert robot.fixture_body_mass == pytest.approx(0.2 + 0.1 + robot.lattice.bottom_mass)
+    assert robot.top_body_mass == pytest.approx(0.2 + robot.lattice.top_mass)
+    with pytest.raises(ValueError, match="no FE dynamics"):
+        LatticeParams(dynamics_design="other")
 
 
 @pytest.mark.parametrize(

@@ -47,6 +47,7 @@ from crawler.robot.params import LatticeParams
 from crawler.report.fe import (ASSETS, GLOBAL_COMPRESSION_HIGH, GLOBAL_COMPRESSION_LOW, Provenance, fe_costs,
                                fe_reference, fe_sections)
 from crawler.report.section import Log, Section, missing_section, plain, rel_err, rel_ratio, write_html
+from crawler.report import dynamics as lattice_dynamics
 
 
 REPORT_COMMAND = "python -m crawler report --out {out}"
@@ -683,11 +684,12 @@ def build_report(out: str | Path, *, law: Any = "robot", assets: str | Path = AS
         sections.append(_guarded("sim_sweep", "Sweep maps", lambda: sweep_section(sim_law, out, options, log), log))
         sections.append(_guarded("sim_accuracy", "Run time against error",
                                  lambda: accuracy_section(sim_law, out, options, fe, fe_costs(by_key)), log))
+    sections.append(dyn := _guarded(lattice_dynamics.KEY, lattice_dynamics.TITLE, lambda: lattice_dynamics.section(out, prov), log))
     fe_energy = by_key["fe_energy"]
     command = REPORT_COMMAND.format(out=out) + ("" if law == "robot" else f" --law {law}" if isinstance(law, str | Path)
                                                  else " (law object)")
     report = {"format": "crawler-report", "version": 1, "command": command, "law": _law_label(law),
-              "options": asdict(options), **top,
+              "options": asdict(options), **top, "dynamics": dyn.data.get("dynamics"),
               "fe_energy_ratio_local_to_global_forward": fe_energy.numbers.get("ratio_forward", (None,))[0],
               "fe_energy_ratio_local_to_global_round_trip": fe_energy.numbers.get("ratio_round_trip", (None,))[0],
               "manifest_found": prov.manifest_found,

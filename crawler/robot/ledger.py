@@ -80,7 +80,8 @@ CONSTANTS, CONSTANTS_SIZE = _offsets(
         ("energy_scale", 1),  # E = mu L^2 depth (J)
         ("offset", 3),  # r0
         ("jacobian", 3 * NV_MAX),  # A, row-major (3, nv) in a (3, NV_MAX) block, 1/m
-        ("damping", 3),  # c_bar (N s m)
+        ("damping", 3),  # c_bar, constant part (N s m)
+        ("hysteretic", 3),  # coefficient of sqrt(|w_ii|) in c_bar (N s m), crawler.robot.coupling
         ("mass", NV_MAX),  # diagonal of the (constant, diagonal) mass matrix (kg)
         ("dof_damping", NV_MAX),  # MuJoCo joint damping D (N s/m)
         ("dof_role", NV_MAX),  # ROLE_*

@@ -100,7 +100,7 @@ def robot_mjcf(robot: RobotParams, gait: str) -> str:
     carriage.set("pos", _fmt(0.0, height + 0.5 * robot.fixture_width, z))
     _set_inertial(bottom, robot.fixture_body_mass, half_fixture)
     _set_inertial(carriage, robot.carriage_mass, half_fixture)
-    top_mass = robot.fixture_mass + 0.5 * lattice.mass + (drive.rail_mass if gait == "global" else 0.0)
+    top_mass = robot.top_body_mass + (drive.rail_mass if gait == "global" else 0.0)
     _set_inertial(top, top_mass, half_fixture)
     for body, side in ((bottom, "bottom"), (top, "top")):
         _one(body, f"geom[@name='fixture_{side}']").set("size", _fmt(*half_fixture))

@@ -14,14 +14,19 @@ out-of-plane depth is along z.
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 from dataclasses import dataclass, field, fields
+
+from fe_surrogate.law.force_law import ASSETS_DIR
 
 # Reference lattice geometry (SPEC section 1), scale 1, in metres.
 _LATTICE_SIZE_1 = 50.2e-3  # L = H = 4a (m)
 _HOLE_SPACING_1 = 12.55e-3  # a (m)
 _HOLE_RADIUS_1 = 5.46e-3  # r (m)
 _HOLES_FULL_EQUIVALENT = 12  # 3x3 full holes + 6 half holes on the vertical edges
+MODES_ASSET = ASSETS_DIR / "fe" / "modes" / "modes.json"  # python -m fe_surrogate modes
 STANDARD_GRAVITY = 9.81  # (m/s^2), along -z in every scene
 
 GAITS = ("local", "global")
@@ -44,44 +49,89 @@ def _require_positive(obj, non_negative: tuple[str, ...] = (), signed: tuple[str
                 raise ValueError(f"{type(obj).__name__}.{f.name} must be a positive finite number, got {value!r}")
 
 
+@functools.lru_cache(maxsize=None)
+def fe_dynamics(design: str = "robot") -> dict:
+    """The robot-layer block (`sim_parameters`) of one design in the shipped FE modal study
+    assets/fe/modes/modes.json (`python -m fe_surrogate modes`), with the elastomer record."""
+    record = json.loads(MODES_ASSET.read_text())
+    if design not in record["designs"]:
+        raise ValueError(f"no FE dynamics of design {design!r} in {MODES_ASSET} (have {sorted(record['designs'])})")
+    return {**record["designs"][design]["sim_parameters"], "elastomer": record["elastomer"]}
+
+
+_FROM_FE = ("delta_mass_fraction", "top_mass_fraction", "bottom_mass_fraction", "compression_mass_fraction")
+
+
 @dataclass(frozen=True)
 class LatticeParams:
     """The elastomer lattice as the robot sees it.
+
+    Masses and dampings on the lattice coordinates come from the FE modal study
+    assets/fe/modes/modes.json (`python -m fe_surrogate modes`, design `dynamics_design`)
+    wherever a field is left at None; the docstring of each says how. The elastomer's
+    density and loss factor are the study's (Ecoflex 00-30 datasheet density 1.07 g/cm^3;
+    hysteretic loss factor tan delta_m = 0.1, zeta = tan delta_m / 2, see
+    fe_surrogate/dynamics/elastomer.py).
 
     Attributes:
         scale: in-plane scale factor of the reference lattice (L = H = 50.2 mm at 1).
         depth: out-of-plane depth (m).
         shear_modulus: mu (Pa).
-        density: elastomer density (kg/m^3), silicone elastomers are 1050-1200.
+        density: elastomer density (kg/m^3); default the FE study's.
+        loss_factor: hysteretic loss factor tan delta_m of the elastomer; default the FE study's.
         compression: eps = u_a/H applied once by the glide spacing (dimensionless).
-        shear_damping: viscous damping on the shear displacement u_s = x_top - x_bottom
-            (N s/m, >= 0; 0 gives an undamped, energy-conserving lattice); the lattice's
-            own (material) damping, not a tuning knob.
-        delta_damping: viscous damping on the hole opening delta (N s/m, >= 0).
-        compression_damping: viscous damping on the compressive displacement u_a (N s/m, >= 0).
-        delta_mass_fraction: effective (modal) mass of the delta coordinate as a
-            fraction of the lattice mass, so that 1/2 m_delta (d delta/dt)^2 is the
-            kinetic energy of the hole-opening mode. Default 0.02: the solid in the
-            central cell is ~4.6% of the lattice mass and moves at about half the
-            opening rate on average, which weights it by ~1/4 to 1/2.
+        dynamics_design: design whose FE modal study supplies the defaults ("robot", "baseline").
+        shear_damping, delta_damping, compression_damping: the lattice's damping on u_s = x_top -
+            x_bottom, on the hole opening delta and on u_a. None (default): the elastomer's hysteretic
+            loss (loss_factor) as the equivalent viscous damping at each coordinate's local natural
+            frequency, c_i = loss_factor sqrt(|k_ii(r)| m_i) with k_ii the law's stiffness at the
+            current state and m_i the mass MuJoCo moves with the coordinate (crawler.robot.coupling):
+            every lattice mode then has the loss model's damping ratio loss_factor / 2. A number
+            (N s/m, >= 0): a constant viscous damping instead (0: undamped, energy-conserving).
+        delta_mass_fraction: effective mass of the delta coordinate over the lattice mass; default
+            the FE mode-matched value: the law's static opening stiffness over omega_hole^2 of the FE
+            hole-opening mode (the Guyan shape alone misses the cells' internal motion the mode carries).
+        top_mass_fraction, bottom_mass_fraction: lattice mass moving with the top (bottom) fixture
+            along x while the other is held, over the lattice mass: the diagonal of the consistent
+            kinetic energy in (x_top, x_bottom) from the Guyan shear shape (the cross term is dropped;
+            exact for the gaits' one-pad-held strokes, in which one fixture is held).
+        compression_mass_fraction: Guyan mass on u_a over the lattice mass.
     """
 
     scale: float = 2.5
     depth: float = 0.1
     shear_modulus: float = 24e3
-    density: float = 1100.0
+    density: float | None = None
+    loss_factor: float | None = None
     compression: float = 0.06
-    shear_damping: float = 2.0
-    delta_damping: float = 1.0
-    compression_damping: float = 2.0
-    delta_mass_fraction: float = 0.02
+    dynamics_design: str = "robot"
+    shear_damping: float | None = None
+    delta_damping: float | None = None
+    compression_damping: float | None = None
+    delta_mass_fraction: float | None = None
+    top_mass_fraction: float | None = None
+    bottom_mass_fraction: float | None = None
+    compression_mass_fraction: float | None = None
 
     def __post_init__(self) -> None:
-        _require_positive(self, non_negative=("shear_damping", "delta_damping", "compression_damping"))
+        if any(getattr(self, n) is None for n in (*_FROM_FE, "density", "loss_factor")):
+            fe = fe_dynamics(self.dynamics_design)
+            for name, value in (("density", fe["density_kg_m3"]), ("loss_factor", fe["loss_factor"])):
+                if getattr(self, name) is None:
+                    object.__setattr__(self, name, float(value))
+            derived = {"delta_mass_fraction": fe["mass_fractions"]["delta"],
+                       "top_mass_fraction": fe["mass_fractions"]["top_share"],
+                       "bottom_mass_fraction": fe["mass_fractions"]["bottom_share"],
+                       "compression_mass_fraction": fe["mass_fractions"]["compression"]}
+            for name in _FROM_FE:
+                if getattr(self, name) is None:
+                    object.__setattr__(self, name, float(derived[name]))
+        _require_positive(self, non_negative=("shear_damping", "delta_damping", "compression_damping", "loss_factor"))
         if self.compression >= 0.5:
             raise ValueError(f"LatticeParams.compression must be below 0.5, got {self.compression}")
-        if self.delta_mass_fraction >= 1.0:
-            raise ValueError(f"LatticeParams.delta_mass_fraction must be below 1, got {self.delta_mass_fraction}")
+        for name in ("delta_mass_fraction", "top_mass_fraction", "bottom_mass_fraction", "compression_mass_fraction"):
+            if getattr(self, name) >= 1.0:
+                raise ValueError(f"LatticeParams.{name} must be below 1, got {getattr(self, name)}")
 
     @property
     def length(self) -> float:
@@ -113,6 +163,21 @@ class LatticeParams:
     def delta_mass(self) -> float:
         """Effective mass of the delta coordinate (kg)."""
         return self.delta_mass_fraction * self.mass
+
+    @property
+    def top_mass(self) -> float:
+        """Lattice mass moving with the top fixture along x, the bottom held (kg)."""
+        return self.top_mass_fraction * self.mass
+
+    @property
+    def bottom_mass(self) -> float:
+        """Lattice mass moving with the bottom fixture along x, the top held (kg)."""
+        return self.bottom_mass_fraction * self.mass
+
+    @property
+    def compression_mass(self) -> float:
+        """Lattice mass moving with u_a, the compression of the top edge (kg)."""
+        return self.compression_mass_fraction * self.mass
 
     @property
     def energy_scale(self) -> float:
@@ -272,8 +337,11 @@ class RobotParams:
         carriage_mass: mass of each glide carriage (kg).
         fixture_width: fixture bar size along y (m), visual only.
         glide_damping: viscous damping of each glide along x (N s/m, >= 0).
-    Each fixture also carries half the lattice mass (lumped rigid translation);
-    the delta coordinate carries LatticeParams.delta_mass. The pads hang from
+    Fixture, carriage, pad and rail masses are the hardware's (chosen defaults of the
+    rig, not identified). Each fixture also carries its share of the lattice mass
+    (LatticeParams.top_mass, bottom_mass; from FE) and the delta coordinate carries
+    LatticeParams.delta_mass. glide_damping is hardware (the glides' viscous friction),
+    as are the pad bellows' and the compression servo's dampings. The pads hang from
     the carriages (the global gait's compression slide sits between the top
     carriage and the top fixture).
     """
@@ -300,14 +368,21 @@ class RobotParams:
     @property
     def fixture_body_mass(self) -> float:
         """Mass moving with each fixture along x, without its pad (kg); the global
-        gait's top glide also carries the compression slide (compression_slide_mass)."""
-        return self.fixture_mass + self.carriage_mass + 0.5 * self.lattice.mass
+        gait's top glide also carries the compression slide (compression_slide_mass). This is the
+        bottom fixture's body; the top one is top_body_mass plus its carriage."""
+        return self.fixture_mass + self.carriage_mass + self.lattice.bottom_mass
+
+    @property
+    def top_body_mass(self) -> float:
+        """Mass of the top fixture body (kg): the fixture and its share of the lattice mass."""
+        return self.fixture_mass + self.lattice.top_mass
 
     @property
     def compression_slide_mass(self) -> float:
-        """Mass moving along y with the global gait's compress slide (kg): the top
-        fixture, its half of the lattice and the servo's slide (not the carriage or pad)."""
-        return self.fixture_mass + 0.5 * self.lattice.mass + self.compression_drive.rail_mass
+        """Mass moving along y with the global gait's compress slide (kg): the top fixture body
+        (top_body_mass; MuJoCo gives a body one mass for x and y, so the lattice share is the
+        x one, not LatticeParams.compression_mass) and the servo's slide (not the carriage or pad)."""
+        return self.top_body_mass + self.compression_drive.rail_mass
 
 
 @dataclass(frozen=True)
