@@ -129,7 +129,8 @@ def _modes(args: argparse.Namespace) -> int:
     from fe_surrogate.dynamics.study import FIGURE, FILENAME, ModesOptions, run_modes
 
     try:
-        options = ModesOptions(top_mass=args.top_mass, scale=args.scale, depth=args.depth)
+        options = ModesOptions(top_mass_local=args.top_mass_local, top_mass_global=args.top_mass_global,
+                               scale=args.scale, depth=args.depth)
     except ValueError as exc:
         raise SystemExit(f"modes: {exc}") from exc
     result = run_modes(options, Path(args.out), designs=tuple(args.design), log=print)
@@ -224,9 +225,12 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("modes", help="vibration modes of the lattice at the gaits' stance states, with the "
                                      "robot's rigid masses; reduced masses and damping; modes.json, modes.png")
     p.add_argument("--design", nargs="+", choices=("robot", "baseline"), default=["robot", "baseline"])
-    p.add_argument("--top-mass", type=float, default=0.32,
-                   help="rigid mass moving with the top fixture along x (kg; default: the robot's fixture 0.2 + "
-                        "carriage 0.1 + pad 0.02)")
+    p.add_argument("--top-mass-local", type=float, default=0.32,
+                   help="rigid mass moving with the top fixture along x in the local gait, the robot design's "
+                        "stances (kg; default: the robot's fixture 0.2 + carriage 0.1 + pad 0.02)")
+    p.add_argument("--top-mass-global", type=float, default=0.52,
+                   help="the same in the global gait, the baseline's stances (kg; default: plus the compression "
+                        "servo's slide 0.2)")
     p.add_argument("--scale", type=float, default=2.5, help="in-plane scale of the robot's lattice")
     p.add_argument("--depth", type=float, default=0.1, help="depth of the robot's lattice (m)")
     p.add_argument("--out", required=True, help="output folder (created)")

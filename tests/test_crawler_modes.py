@@ -23,7 +23,7 @@ def test_linearization_matches_a_ring_down_of_the_stepped_simulation():
     fe = load_fe_modes()
     st = fe["designs"]["robot"]["states"][0]["state"]
     law = LatticeLaw.load(ASSETS_DIR / "force_law_robot.json")
-    scene = stance_scene("robot", st["eps"], law, timestep=2.5e-4)
+    scene = stance_scene("robot", st["eps"], law, "local", timestep=2.5e-4)
     gamma, dbar = rest_state(scene.law, st["eps"], start=(st["gamma"], st["delta_bar"]))
     data = stance_data(scene, gamma, dbar)
     M, C, K = linearize(scene, data, glide=True)
@@ -54,18 +54,20 @@ def test_simulated_damping_ratios_within_tolerance_of_the_loss_model(table):
 
 
 def test_callback_applies_the_hysteretic_damping_of_the_reference_path():
-    """At a moving state the compiled callback's lattice force equals the coupling's reference
-    (law gradient + c_i(r) = eta sqrt(|k_ii(r)| m_i)), and the damping ratio of a coordinate
-    oscillating alone is the loss model's, eta / 2."""
+    """At a moving, sheared state the compiled callback's lattice force equals the coupling's reference
+    (law gradient + the hysteretic damping matrix), and every mode of the linearization there has the
+    loss model's damping ratio eta / 2 (the matrix is built for that; forward-difference Hessian)."""
     import mujoco
     import numpy as np
 
-    from crawler.robot.params import LatticeParams, RobotParams, SceneParams
+    from crawler.robot.params import RobotParams, SceneParams
     from crawler.robot.scene import CrawlerScene
 
     law = LatticeLaw.load(ASSETS_DIR / "force_law_robot.json")
     scene = CrawlerScene(SceneParams(robot=RobotParams(glide_damping=0.0)), law)
-    data = scene.make_data()
+    sheared = load_fe_modes()["designs"]["robot"]["states"][1]["state"]
+    gamma, dbar = rest_state(scene.law, sheared["eps"], start=(sheared["gamma"], sheared["delta_bar"]))
+    data = stance_data(scene, gamma, dbar)
     data.qvel[scene.joints["glide_top"].dof] = 0.01
     data.qvel[scene.joints["delta"].dof] = -0.02
     with scene.lattice():
@@ -73,11 +75,12 @@ def test_callback_applies_the_hysteretic_damping_of_the_reference_path():
     r = scene.reduced(data)
     _, *grad, _ = scene.law.evaluate(*r)
     grad = np.array(grad, dtype=float)
-    curvature = scene.coupling.curvature(scene.law.evaluate, r, grad)
-    elastic, damping = scene.coupling.generalized_force(grad, data.qvel, curvature)
+    hessian = scene.coupling.hessian(scene.law.evaluate, r, grad)
+    elastic, damping = scene.coupling.generalized_force(grad, data.qvel, hessian)
     np.testing.assert_allclose(data.qfrc_passive, elastic + damping, rtol=1e-6, atol=1e-9)
-    assert np.all(scene.coupling.hysteretic[1:] > 0)  # u_a has no joint in the local gait
-    lattice = scene.params.robot.lattice
+    assert np.all(scene.coupling.modal_mass[1:] > 0) and scene.coupling.modal_mass[0] == 0  # no u_a joint (local)
+    data.qvel[:] = 0.0
     M, C, K = linearize(scene, data)
-    for j in range(2):  # each joint alone: zeta = C / (2 sqrt(K M)) = eta / 2
-        assert C[j, j] / (2 * np.sqrt(K[j, j] * M[j, j])) == pytest.approx(lattice.loss_factor / 2, rel=1e-3)  # forward-difference curvature
+    assert abs(K[0, 1]) > 0.1 * np.sqrt(K[0, 0] * K[1, 1])  # coupled shear and opening
+    for mode in modes(M, C, K):
+        assert mode["damping_ratio"] == pytest.approx(scene.params.robot.lattice.loss_factor / 2, rel=1e-3)

@@ -32,8 +32,10 @@ def test_lattice_dynamics_defaults_trace_to_the_fe_modal_asset():
             lattice = LatticeParams(dynamics_design=design, depth=depth)
             assert lattice.density == record["elastomer"]["density_kg_m3"] == 1070.0
             assert lattice.loss_factor == record["elastomer"]["loss_factor"]
-            # the dampings default to the loss model (state-dependent, crawler.robot.coupling)
-            assert lattice.shear_damping is lattice.delta_damping is lattice.compression_damping is None
+            # shear and opening: the loss model's state-dependent damping (crawler.robot.coupling)
+            assert lattice.shear_damping is None and lattice.delta_damping is None
+            unit = lattice.loss_factor * math.sqrt(lattice.shear_modulus * lattice.density) * lattice.length * depth
+            assert lattice.compression_damping == pytest.approx(sim["damping_bar"]["compression"] * unit, rel=1e-12)
             assert lattice.delta_mass == pytest.approx(sim["mass_fractions"]["delta"] * lattice.mass, rel=1e-12)
             assert lattice.top_mass == pytest.approx(sim["mass_fractions"]["top_share"] * lattice.mass, rel=1e-12)
             assert lattice.bottom_mass == pytest.approx(sim["mass_fractions"]["bottom_share"] * lattice.mass, rel=1e-12)

@@ -123,8 +123,8 @@ def asset():
 
 
 def test_shipped_modes_asset_checks(asset):
-    """The shipped study: every stance stable, K_r = law Hessian within 5 % (Frobenius; the law's curvature in delta at the sheared stance is 10 % off), each stance has a
-    shear and a hole-opening mode, the Guyan (u_s, delta) model reproduces the FE shear mode within 1 %
+    """The shipped study: every stance stable, K_r = law Hessian within 5 % (Frobenius; at the robot's
+    sheared stance the law's opening stiffness is 10 % off), each stance has a shear and a hole-opening mode, the Guyan (u_s, delta) model reproduces the FE shear mode within 1 %
     and the Rayleigh pair gives the loss model's ratio at both fitted modes."""
     zeta = asset["elastomer"]["damping_ratio"]
     for design in ("robot", "baseline"):

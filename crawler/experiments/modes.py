@@ -2,8 +2,9 @@
 
 For each design and stance state of the shipped FE modal study (assets/fe/modes/modes.json,
 `python -m fe_surrogate modes`), the robot's scene is built with that design's law and FE-derived
-lattice parameters (crawler.robot.params.LatticeParams(dynamics_design=...)) at the state's
-compression and linearized there, as the FE modes are taken: the bottom fixture held (its pad
+lattice parameters (crawler.robot.params.LatticeParams(dynamics_design=...)), in the scene of the
+design's gait (the FE study's `gait`: robot local, baseline global), at the state's compression
+and linearized there, as the FE modes are taken: the bottom fixture held (its pad
 pressed; its glide DOF removed), u_a held (the glide spacing), the top fixture with its carriage
 and pad free along x, the bellow slack (its filter state and force zero). The linear model
 
@@ -46,10 +47,11 @@ def load_fe_modes(path=MODES_ASSET) -> dict:
     return json.loads(path.read_text())
 
 
-def stance_scene(design: str, eps: float, law: LatticeLaw, timestep: float = 1e-3) -> CrawlerScene:
-    """The local-gait scene of `design` at compression eps with its FE-derived lattice parameters."""
+def stance_scene(design: str, eps: float, law: LatticeLaw, gait: str = "local", timestep: float = 1e-3) -> CrawlerScene:
+    """The `gait` scene of `design` at compression eps with its FE-derived lattice parameters (the global
+    gait's compression servo holds u_a; its slide moves with the top fixture along x)."""
     lattice = LatticeParams(compression=eps, dynamics_design=design)
-    return CrawlerScene(SceneParams(robot=RobotParams(lattice=lattice), gait="local", timestep=timestep), law)
+    return CrawlerScene(SceneParams(robot=RobotParams(lattice=lattice), gait=gait, timestep=timestep), law)
 
 
 def stance_data(scene: CrawlerScene, gamma: float, delta_bar: float) -> mujoco.MjData:
@@ -68,8 +70,8 @@ def _lattice_force(scene: CrawlerScene, qpos: np.ndarray, qvel: np.ndarray) -> n
     r = scene.coupling.reduced(qpos)
     _, w_eps, w_gamma, w_dbar, _ = scene.law.evaluate(r[0], r[1], r[2])
     gradient = np.array([w_eps, w_gamma, w_dbar], dtype=float)
-    curvature = scene.coupling.curvature(scene.law.evaluate, r, gradient)
-    elastic, damping = scene.coupling.generalized_force(gradient, qvel, curvature)
+    hessian = scene.coupling.hessian(scene.law.evaluate, r, gradient)
+    elastic, damping = scene.coupling.generalized_force(gradient, qvel, hessian)
     return elastic + damping
 
 
@@ -138,11 +140,12 @@ def ring_down(scene: CrawlerScene, data: mujoco.MjData, joint: str, speed: float
     return {"hz": 1.0 / period, "damping_ratio": decrement / math.sqrt(4 * math.pi**2 + decrement**2)}
 
 
-def compare_state(design: str, state: dict, law: LatticeLaw, zeta_model: float) -> list[dict]:
+def compare_state(design: str, gait: str, state: dict, law: LatticeLaw, zeta_model: float) -> list[dict]:
     """Report rows {design, state, mode, fe_hz, sim_hz, rel_err, damping_ratio_model, damping_ratio_sim}
-    for the lowest shear and hole-opening modes of one FE stance record."""
+    for the lowest shear and hole-opening modes of one FE stance record, in the scene of `gait` (the one
+    whose rigid masses the FE study attached)."""
     st = state["state"]
-    scene = stance_scene(design, st["eps"], law)
+    scene = stance_scene(design, st["eps"], law, gait)
     gamma, dbar = rest_state(scene.law, st["eps"], start=(st["gamma"], st["delta_bar"]))
     data = stance_data(scene, gamma, dbar)
     M, C, K = linearize(scene, data)
@@ -172,7 +175,7 @@ def mode_table(fe: dict | None = None) -> list[dict]:
     for design, rec in fe["designs"].items():
         law = LatticeLaw.load(ASSETS_DIR / f"force_law_{design}.json")
         for state in rec["states"]:
-            rows.extend(compare_state(design, state, law, zeta))
+            rows.extend(compare_state(design, rec["gait"], state, law, zeta))
     return rows
 
 

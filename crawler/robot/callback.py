@@ -29,7 +29,6 @@ foreign callback and always restores the previous (empty) one.
 from __future__ import annotations
 
 import ctypes
-import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -43,7 +42,7 @@ from numba import types
 from numba.core import cgutils
 from numba.core.extending import intrinsic
 
-from crawler.robot.coupling import CURVATURE_STEP, LatticeCoupling
+from crawler.robot.coupling import CURVATURE_STEP, LatticeCoupling, hysteretic_damping
 from crawler.robot.ledger import (
     ACCUMULATOR_SLICE,
     ACCUMULATORS,
@@ -189,7 +188,9 @@ def model_constants(model: mujoco.MjModel, coupling: LatticeCoupling) -> np.ndar
     block[:, :nv] = coupling.jacobian
     row[c["jacobian"] : c["jacobian"] + 3 * NV_MAX] = block.ravel()
     row[c["damping"] : c["damping"] + 3] = coupling.damping
-    row[c["hysteretic"] : c["hysteretic"] + 3] = coupling.hysteretic
+    row[c["modal_mass"] : c["modal_mass"] + 3] = coupling.modal_mass
+    row[c["scales"] : c["scales"] + 3] = coupling.scales
+    row[c["loss_factor"]] = coupling.loss_factor
     row[c["mass"] : c["mass"] + nv] = mass
     row[c["dof_damping"] : c["dof_damping"] + nv] = model.dof_damping
     for j in range(model.njnt):
@@ -228,7 +229,7 @@ def make_core(kernel):
     c_nv, c_nu, c_h, c_e = CONSTANTS["nv"], CONSTANTS["nu"], CONSTANTS["timestep"], CONSTANTS["energy_scale"]
     c_r0, c_a, c_damp, c_mass = CONSTANTS["offset"], CONSTANTS["jacobian"], CONSTANTS["damping"], CONSTANTS["mass"]
     c_dd, c_role, c_adof, c_gear = (CONSTANTS[k] for k in ("dof_damping", "dof_role", "actuator_dof", "actuator_gear"))
-    c_hy, fd = CONSTANTS["hysteretic"], CURVATURE_STEP
+    c_mm, c_sc, c_eta, fd = CONSTANTS["modal_mass"], CONSTANTS["scales"], CONSTANTS["loss_factor"], CURVATURE_STEP
     u = USERDATA
     u_status, u_tprev, u_stage, u_out_now = u["status"], u["time_prev"], u["stage"], u["outside_now"]
     u_w, u_ke, u_w0, u_ke0 = u["elastic_energy"], u["kinetic_energy"], u["elastic_energy_start"], u["kinetic_energy_start"]
@@ -351,20 +352,21 @@ def make_core(kernel):
             outside = 1.0 if kernel(r0, r1, r2, out) else 0.0
             finite = np.isfinite(out[0]) and np.isfinite(out[1]) and np.isfinite(out[2]) and np.isfinite(out[3])
         e = c[c_e]
-        cb0, cb1, cb2 = c[c_damp], c[c_damp + 1], c[c_damp + 2]
-        if finite:  # hysteretic damping: c_bar_i += hysteretic_i sqrt(|w_ii|), w_ii a forward difference
+        d0, d1, d2 = c[c_damp] * v0, c[c_damp + 1] * v1, c[c_damp + 2] * v2
+        mm = c[c_mm : c_mm + 3]
+        if finite and ((mm[0] > 0.0 and v0 != 0.0) or (mm[1] > 0.0 and v1 != 0.0) or (mm[2] > 0.0 and v2 != 0.0)):
+            # hysteretic damping (crawler.robot.coupling): Hessian columns by forward differences
             w, g0, g1, g2 = out[0], out[1], out[2], out[3]
-            if c[c_hy] != 0.0 and v0 != 0.0:
-                kernel(r0 + fd, r1, r2, out)
-                cb0 += c[c_hy] * math.sqrt(abs((out[1] - g0) / fd))
-            if c[c_hy + 1] != 0.0 and v1 != 0.0:
-                kernel(r0, r1 + fd, r2, out)
-                cb1 += c[c_hy + 1] * math.sqrt(abs((out[2] - g1) / fd))
-            if c[c_hy + 2] != 0.0 and v2 != 0.0:
-                kernel(r0, r1, r2 + fd, out)
-                cb2 += c[c_hy + 2] * math.sqrt(abs((out[3] - g2) / fd))
+            hess = np.zeros((3, 3))
+            for j in range(3):
+                if mm[j] > 0.0:
+                    kernel(r0 + fd * (j == 0), r1 + fd * (j == 1), r2 + fd * (j == 2), out)
+                    hess[0, j], hess[1, j], hess[2, j] = (out[1] - g0) / fd, (out[2] - g1) / fd, (out[3] - g2) / fd
             out[0], out[1], out[2], out[3] = w, g0, g1, g2
-        d0, d1, d2 = cb0 * v0, cb1 * v1, cb2 * v2
+            cb = hysteretic_damping(hess, mm, c[c_sc : c_sc + 3], e, c[c_eta])
+            d0 += cb[0, 0] * v0 + cb[0, 1] * v1 + cb[0, 2] * v2
+            d1 += cb[1, 0] * v0 + cb[1, 1] * v1 + cb[1, 2] * v2
+            d2 += cb[2, 0] * v0 + cb[2, 1] * v1 + cb[2, 2] * v2
         ke = 0.0
         for j in range(nv):
             a0, a1, a2 = c[c_a + j], c[c_a + nvm + j], c[c_a + 2 * nvm + j]

@@ -81,7 +81,9 @@ CONSTANTS, CONSTANTS_SIZE = _offsets(
         ("offset", 3),  # r0
         ("jacobian", 3 * NV_MAX),  # A, row-major (3, nv) in a (3, NV_MAX) block, 1/m
         ("damping", 3),  # c_bar, constant part (N s m)
-        ("hysteretic", 3),  # coefficient of sqrt(|w_ii|) in c_bar (N s m), crawler.robot.coupling
+        ("modal_mass", 3),  # masses of the hysteretic damping (kg), crawler.robot.coupling
+        ("scales", 3),  # s = (H, H, 2r) (m)
+        ("loss_factor", 1),  # eta of the hysteretic damping
         ("mass", NV_MAX),  # diagonal of the (constant, diagonal) mass matrix (kg)
         ("dof_damping", NV_MAX),  # MuJoCo joint damping D (N s/m)
         ("dof_role", NV_MAX),  # ROLE_*

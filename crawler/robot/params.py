@@ -59,16 +59,18 @@ def fe_dynamics(design: str = "robot") -> dict:
     return {**record["designs"][design]["sim_parameters"], "elastomer": record["elastomer"]}
 
 
-_FROM_FE = ("delta_mass_fraction", "top_mass_fraction", "bottom_mass_fraction", "compression_mass_fraction")
+_FROM_FE = ("delta_mass_fraction", "top_mass_fraction", "bottom_mass_fraction", "compression_mass_fraction",
+            "compression_damping")
 
 
 @dataclass(frozen=True)
 class LatticeParams:
     """The elastomer lattice as the robot sees it.
 
-    Masses and dampings on the lattice coordinates come from the FE modal study
-    assets/fe/modes/modes.json (`python -m fe_surrogate modes`, design `dynamics_design`)
-    wherever a field is left at None; the docstring of each says how. The elastomer's
+    Masses on the lattice coordinates and the compression damping come from the FE modal
+    study assets/fe/modes/modes.json (`python -m fe_surrogate modes`, design `dynamics_design`)
+    wherever a field is left at None, the shear and opening dampings from its loss model; the
+    docstring of each says how. The elastomer's
     density and loss factor are the study's (Ecoflex 00-30 datasheet density 1.07 g/cm^3;
     hysteretic loss factor tan delta_m = 0.1, zeta = tan delta_m / 2, see
     fe_surrogate/dynamics/elastomer.py).
@@ -81,13 +83,17 @@ class LatticeParams:
         loss_factor: hysteretic loss factor tan delta_m of the elastomer; default the FE study's.
         compression: eps = u_a/H applied once by the glide spacing (dimensionless).
         dynamics_design: design whose FE modal study supplies the defaults ("robot", "baseline").
-        shear_damping, delta_damping, compression_damping: the lattice's damping on u_s = x_top -
-            x_bottom, on the hole opening delta and on u_a. None (default): the elastomer's hysteretic
-            loss (loss_factor) as the equivalent viscous damping at each coordinate's local natural
-            frequency, c_i = loss_factor sqrt(|k_ii(r)| m_i) with k_ii the law's stiffness at the
-            current state and m_i the mass MuJoCo moves with the coordinate (crawler.robot.coupling):
-            every lattice mode then has the loss model's damping ratio loss_factor / 2. A number
-            (N s/m, >= 0): a constant viscous damping instead (0: undamped, energy-conserving).
+        shear_damping, delta_damping: the lattice's damping on u_s = x_top - x_bottom and on the hole
+            opening delta. None (default): the elastomer's hysteretic loss (loss_factor) as the
+            damping matrix on (u_s, delta) that gives every mode of the lattice's linearization about
+            the current state the loss model's damping ratio loss_factor / 2, from the law's Hessian
+            and the masses MuJoCo moves with the two coordinates (crawler.robot.coupling). A number
+            (N s/m, >= 0): a constant viscous damping on that coordinate instead (0: undamped).
+        compression_damping: viscous damping on u_a (N s/m, >= 0). Default: the loss model's
+            equivalent viscous damping at the FE stances, tan delta_m sqrt(k_aa m_aa) with the Guyan
+            mass m_aa on u_a (geometric mean over the stances; scales as tan delta_m sqrt(mu rho) L
+            depth). u_a only moves in the global gait, where the servo holds it (its own damping is
+            hardware).
         delta_mass_fraction: effective mass of the delta coordinate over the lattice mass; default
             the FE mode-matched value: the law's static opening stiffness over omega_hole^2 of the FE
             hole-opening mode (the Guyan shape alone misses the cells' internal motion the mode carries).
@@ -119,7 +125,9 @@ class LatticeParams:
             for name, value in (("density", fe["density_kg_m3"]), ("loss_factor", fe["loss_factor"])):
                 if getattr(self, name) is None:
                     object.__setattr__(self, name, float(value))
-            derived = {"delta_mass_fraction": fe["mass_fractions"]["delta"],
+            unit = self.loss_factor * math.sqrt(self.shear_modulus * self.density) * self.length * self.depth
+            derived = {"compression_damping": fe["damping_bar"]["compression"] * unit,
+                       "delta_mass_fraction": fe["mass_fractions"]["delta"],
                        "top_mass_fraction": fe["mass_fractions"]["top_share"],
                        "bottom_mass_fraction": fe["mass_fractions"]["bottom_share"],
                        "compression_mass_fraction": fe["mass_fractions"]["compression"]}

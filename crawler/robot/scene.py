@@ -190,8 +190,8 @@ class CrawlerScene:
             gradient = np.array([w_eps, w_gamma, w_dbar], dtype=float)
             if not np.all(np.isfinite(gradient)):
                 raise FloatingPointError(f"force law {self.law.name!r} returned non-finite values at r={r}")
-            curvature = self.coupling.curvature(self.law.evaluate, r, gradient)
-            elastic, damping = self.coupling.generalized_force(gradient, data.qvel, curvature)
+            hessian = self.coupling.hessian(self.law.evaluate, r, gradient)
+            elastic, damping = self.coupling.generalized_force(gradient, data.qvel, hessian)
             data.qfrc_applied[:] = elastic + damping
             mujoco.mj_step(self.model, data)
         data.qfrc_applied[:] = 0.0

@@ -47,6 +47,7 @@ from fe_surrogate.studies.figures import element_outlines, save_figure
 Log = Callable[[str], None]
 FORMAT, VERSION, FILENAME, FIGURE = "fe-modes", 1, "modes.json", "modes.png"
 DESIGNS = ("robot", "baseline")
+GAITS = {"robot": "local", "baseline": "global"}  # the gait whose stances each design's modes are taken at
 SHEAR, HOLE = "shear", "hole opening"
 
 
@@ -54,14 +55,18 @@ SHEAR, HOLE = "shear", "hole opening"
 class ModesOptions:
     """Options of the modal study.
 
-    top_mass: rigid mass moving with the top fixture along x (kg): fixture 0.2 + carriage 0.1 +
-        pad 0.02, the robot layer's hardware defaults (the FE layer does not read them).
+    top_mass_local: rigid mass moving with the top fixture along x in the local gait (kg): fixture
+        0.2 + carriage 0.1 + pad 0.02, the robot layer's hardware defaults (the FE layer does not
+        read them); the robot design's stances.
+    top_mass_global: the same in the global gait, which adds the compression servo's slide 0.2 (kg);
+        the baseline's stances.
     scale, depth: the robot's lattice (in-plane scale, depth m).
-    shear_modulus_pa: mu (Pa) of the law's energy scale (the FE material's mu).
-    n_modes: modes computed per state; half_angle_deg: the bellow's spread pair.
+    n_modes: modes computed per state; half_angle_deg: the bellow's spread pair;
+    elastomer: density and loss model (fe_surrogate.dynamics.elastomer).
     """
 
-    top_mass: float = 0.32
+    top_mass_local: float = 0.32
+    top_mass_global: float = 0.52
     scale: float = 2.5
     depth: float = 0.1
     n_modes: int = 10
@@ -69,8 +74,13 @@ class ModesOptions:
     elastomer: Elastomer = field(default_factory=Elastomer)
 
     def __post_init__(self):
-        if not (math.isfinite(self.top_mass) and self.top_mass >= 0.0):
-            raise ValueError(f"ModesOptions.top_mass must be a number >= 0 (kg), got {self.top_mass!r}")
+        for name in ("top_mass_local", "top_mass_global"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0):
+                raise ValueError(f"ModesOptions.{name} must be a number >= 0 (kg), got {getattr(self, name)!r}")
+
+    def top_mass(self, design: str) -> float:
+        """The rigid top mass of the design's gait (GAITS)."""
+        return self.top_mass_local if GAITS[design] == "local" else self.top_mass_global
         if not (isinstance(self.n_modes, int) and 2 <= self.n_modes <= 40):
             raise ValueError(f"ModesOptions.n_modes must be an integer in [2, 40], got {self.n_modes!r}")
         RobotScale(self.scale, self.depth)
@@ -99,8 +109,8 @@ def _mode_rows(res: ModalResult, alpha: float, beta: float) -> list[dict]:
 
 
 def analyse_state(model, law: ForceLaw, target: StanceTarget, options: ModesOptions, symmetric: bool,
-                  area_mass, log: Log) -> tuple[dict, dict]:
-    """One stance: (JSON record, fields for the figure)."""
+                  area_mass, top_mass: float, log: Log) -> tuple[dict, dict]:
+    """One stance with the rigid `top_mass` (kg) on u_s: (JSON record, fields for the figure)."""
     t0 = time.perf_counter()
     scale, el = RobotScale(options.scale, options.depth), options.elastomer
     state = reach_stance(model, target, symmetric_spine=symmetric, half_angle_deg=options.half_angle_deg)
@@ -111,14 +121,14 @@ def analyse_state(model, law: ForceLaw, target: StanceTarget, options: ModesOpti
     K_law = law_stiffness(law, target.eps, state.gamma, state.delta_bar, model.spec.geometry, scale,
                           model.spec.material.mu * 1e6)
     bc = model.boundary(shear="free")
-    res = free_vibration(bc.space, bc.u_s_dof, K, M, options.top_mass, basis, options.n_modes)
+    res = free_vibration(bc.space, bc.u_s_dof, K, M, top_mass, basis, options.n_modes)
     i_s, i_h = res.first(SHEAR), res.first(HOLE)
     if i_s is None or i_h is None:
         raise RuntimeError(f"{target.name}: no {'shear' if i_s is None else 'hole-opening'} mode among the "
                            f"lowest {options.n_modes}: raise n_modes")
     alpha, beta = rayleigh_pair(res.omega[[i_s, i_h]], el.damping_ratio, res.lattice_fraction[[i_s, i_h]])
     M2 = M_r[1:, 1:].copy()
-    M2[0, 0] += options.top_mass
+    M2[0, 0] += top_mass
     w_red, _ = reduced_modes(M2, K_r[1:, 1:])
     rigid_x = np.zeros(M.shape[0])
     rigid_x[0::2] = 1.0
@@ -136,7 +146,7 @@ def analyse_state(model, law: ForceLaw, target: StanceTarget, options: ModesOpti
                    "compression_kg": float(M_r[0, 0]), "delta_guyan_kg": float(M_r[2, 2]),
                    "delta_mode_matched_kg": float(K_law[2, 2] / res.omega[i_h] ** 2),
                    "cross_us_delta_kg": float(M_r[1, 2]), "cross_ua_delta_kg": float(M_r[0, 2]),
-                   "cross_ua_us_kg": float(M_r[0, 1]), "top_rigid_kg": options.top_mass},
+                   "cross_ua_us_kg": float(M_r[0, 1]), "top_rigid_kg": top_mass},
         "rayleigh": {"alpha_per_s": alpha, "beta_s": beta, "fitted_at_hz": [float(res.hz[i_s]), float(res.hz[i_h])]},
         "modes": _mode_rows(res, alpha, beta), "lowest": {"shear": i_s, "hole_opening": i_h},
         "guyan_us_delta_hz": (w_red / (2 * np.pi)).tolist(),
@@ -158,11 +168,12 @@ def sim_parameters(states: list[dict], options: ModesOptions, mu_pa: float) -> d
     diagonal of the consistent kinetic energy in (x_top, x_bottom)), compression (on u_a), delta (the
     mode-matched effective mass of the hole opening: the law's static opening stiffness over the FE
     hole mode's omega^2, since the Guyan shape misses the internal cell motion the mode carries).
-    damping_bar, for reference: the equivalent constant viscous dampings of the hysteretic loss at the
-    stances' modes, c = eta k_ii / omega (shear, delta) and c = eta sqrt(k_aa m_aa) (compression),
-    geometric mean over the stances, in units of eta sqrt(mu rho) L D (dimensionless). The robot
-    layer applies the loss model state by state instead (crawler.robot.coupling): a constant c
-    cannot give the loss model's damping ratio at stances whose stiffness differs.
+    damping_bar: the equivalent constant viscous dampings of the hysteretic loss at the stances'
+    modes, c = eta k_ii / omega (shear, delta) and c = eta sqrt(k_aa m_aa) (compression), geometric
+    mean over the stances, in units of eta sqrt(mu rho) L D (dimensionless). The robot layer uses
+    the compression one; on shear and opening it applies the loss model state by state instead
+    (crawler.robot.coupling): a constant c cannot give the loss model's damping ratio at stances
+    whose stiffness differs (2.6x in shear between the robot's two stances).
     """
     el = options.elastomer
     L = RobotScale(options.scale, options.depth).length(50.2)
@@ -205,10 +216,11 @@ def run_modes(options: ModesOptions = ModesOptions(), out: Path | None = None, d
         log(f"{name}: {model.mesh.n_dofs} DOFs")
         states = []
         for target in stance_targets(name):
-            rec, shapes = analyse_state(model, law, target, options, design.is_mirror_symmetric(), area_mass, log)
+            rec, shapes = analyse_state(model, law, target, options, design.is_mirror_symmetric(), area_mass,
+                                        options.top_mass(name), log)
             states.append(rec)
             figure_fields.update({f"{name} {k}": (model.mesh, *v) for k, v in shapes.items()})
-        result["designs"][name] = {"model": model.describe(), "states": states,
+        result["designs"][name] = {"model": model.describe(), "gait": GAITS[name], "states": states,
                                    "sim_parameters": sim_parameters(states, options, spec.material.mu * 1e6)}
     result["wall_time_s"] = time.perf_counter() - t0
     if out is not None:
