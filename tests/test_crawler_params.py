@@ -39,8 +39,9 @@ def test_lattice_dynamics_defaults_trace_to_the_fe_modal_asset():
             assert lattice.delta_mass == pytest.approx(sim["mass_fractions"]["delta"] * lattice.mass, rel=1e-12)
             assert lattice.top_mass == pytest.approx(sim["mass_fractions"]["top_share"] * lattice.mass, rel=1e-12)
             assert lattice.bottom_mass == pytest.approx(sim["mass_fractions"]["bottom_share"] * lattice.mass, rel=1e-12)
-        # the FE study's lattice mass at the defaults is the params' (same density and geometry)
-        assert LatticeParams(dynamics_design=design).mass == pytest.approx(sim["lattice_mass_kg_at_default"], rel=1e-5)
+        # the FE study's lattice mass at the defaults is the params' (same density; the robot design's
+        # nudged holes have 0.1 % less elastomer than the circular ones of the formula)
+        assert LatticeParams(dynamics_design=design).mass == pytest.approx(sim["lattice_mass_kg_at_default"], rel=2e-3)
     assert LatticeParams(shear_damping=3.0).shear_damping == 3.0
     robot = RobotParams()
     assert robot.fixture_body_mass == pytest.approx(0.2 + 0.1 + robot.lattice.bottom_mass)

@@ -90,8 +90,10 @@ def test_masses_by_name(scene):
     full = np.zeros((scene.model.nv, scene.model.nv))
     mujoco.mj_fullM(scene.model, data, full)
     glide = robot.fixture_body_mass + robot.pad.mass
-    # the global gait's top glide also carries the compression servo's slide (rail_mass) with the fixture
-    glide_top = glide + (robot.compression_drive.rail_mass if "compress" in scene.joints else 0.0)
+    # the top glide: its fixture body (the lattice's top share), carriage and pad; in the global gait
+    # also the compression servo's slide (rail_mass) with the fixture
+    glide_top = (robot.top_body_mass + robot.carriage_mass + robot.pad.mass
+                 + (robot.compression_drive.rail_mass if "compress" in scene.joints else 0.0))
     assert full[scene.joints["glide_bottom"].dof, scene.joints["glide_bottom"].dof] == pytest.approx(glide)
     assert full[scene.joints["glide_top"].dof, scene.joints["glide_top"].dof] == pytest.approx(glide_top)
     assert full[scene.joints["pad_top"].dof, scene.joints["pad_top"].dof] == pytest.approx(robot.pad.mass)

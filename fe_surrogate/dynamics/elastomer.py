@@ -23,6 +23,8 @@ import numpy as np
 
 __all__ = ["Elastomer", "rayleigh_pair", "rayleigh_ratio"]
 
+_ROUNDING = 1e-9  # a mode without rigid mass has lattice fraction 1 up to rounding
+
 
 @dataclass(frozen=True)
 class Elastomer:
@@ -74,8 +76,9 @@ def rayleigh_pair(omegas, zeta: float, lattice_fractions=(1.0, 1.0)) -> tuple[fl
     f = np.asarray(lattice_fractions, dtype=float)
     if w.shape != (2,) or not np.all(w > 0) or w[0] == w[1]:
         raise ValueError(f"omegas must be two distinct positive frequencies (rad/s), got {omegas!r}")
-    if f.shape != (2,) or not np.all((f > 0) & (f <= 1)):
+    if f.shape != (2,) or not np.all((f > 0) & (f <= 1 + _ROUNDING)):
         raise ValueError(f"lattice_fractions must be two numbers in (0, 1], got {lattice_fractions!r}")
+    f = np.minimum(f, 1.0)
     A = np.column_stack([f / (2 * w), w / 2])
     alpha, beta = np.linalg.solve(A, [zeta, zeta])
     return float(alpha), float(beta)
