@@ -25,7 +25,7 @@ from crawler.report.section import Section, plain
 from crawler.robot.params import MODES_ASSET
 
 KEY, TITLE = "lattice_dynamics", "Reduced dynamics from FE: masses, damping, vibration modes"
-MODES_FILE = "modes/modes.json"
+MODES_FILE = "fe/modes/modes.json"  # relative to the assets folder, as Provenance reads it
 FIGURE = "modes.png"
 COLUMNS = ("design", "state", "mode", "fe_hz", "sim_hz", "rel_err", "damping_ratio_model", "damping_ratio_sim",
            "within_tolerance")
@@ -56,11 +56,11 @@ def _damping(fe: dict, source: str, rows: list[dict]) -> dict:
 def section(out: Path, prov: Provenance) -> Section:
     """The section (module docstring); its data["dynamics"] is report.json's `dynamics`."""
     fe = prov.json(MODES_FILE)
-    source = f"assets/fe/{MODES_FILE}: {prov.command(MODES_FILE)}"
+    source = f"assets/{MODES_FILE}: {prov.command(MODES_FILE)}"
     rows = [{**r, "within_tolerance": within_tolerance(r)} for r in mode_table(fe)]
     sec = Section(KEY, TITLE)
     sec.sources.append(source)
-    figure = prov.path("modes") / FIGURE
+    figure = prov.path(MODES_FILE).parent / FIGURE
     if figure.exists():
         shutil.copyfile(figure, out / FIGURE)
         sec.figures.append(FIGURE)

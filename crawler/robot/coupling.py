@@ -10,10 +10,11 @@ slides, nq = nv):
 
 so the lattice's generalized force is exact and energy-consistent:
 
-    f = -E A^T grad w(r)  -  A^T (c_bar(r) * (A qdot))
+    f = -E A^T grad w(r)  -  A^T c_bar(r) (A qdot)
 
-with E = mu L^2 depth (J) and c_bar_i = c_i s_i^2 (N s m) the physical viscous
-damping c_i (N s/m) of u_a, u_s, delta scaled by their lengths s = (H, H, 2r).
+with E = mu L^2 depth (J) and c_bar (3 x 3, N s m) the lattice damping in r: a constant
+viscous c_i (N s/m) on u_a, u_s or delta gives c_bar_ii = c_i s_i^2, scaled by the lengths
+s = (H, H, 2r); the material damping below adds s_i C_ij(r) s_j.
 
 Material damping (the elastomer's hysteretic loss, loss factor eta), on the coordinates x_i =
 s_i r_i that have a joint (mass m_i, the mass MuJoCo moves with it): the damping matrix that
