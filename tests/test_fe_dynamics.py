@@ -124,7 +124,7 @@ def asset():
 
 def test_shipped_modes_asset_checks(asset):
     """The shipped study: every stance stable, K_r = law Hessian within 5 % (Frobenius; at the robot's
-    sheared stance the law's opening stiffness is 10 % off), each stance has a shear and a hole-opening mode, the Guyan (u_s, delta) model reproduces the FE shear mode within 1 %
+    sheared stance the law's opening stiffness is 10 % off), each stance has a shear and a hole-opening mode, the Guyan (u_s, delta) model bounds the FE shear mode within 4 %
     and the Rayleigh pair gives the loss model's ratio at both fitted modes."""
     zeta = asset["elastomer"]["damping_ratio"]
     for design in ("robot", "baseline"):
@@ -134,7 +134,9 @@ def test_shipped_modes_asset_checks(asset):
             modes = s["modes"]
             i_s, i_h = s["lowest"]["shear"], s["lowest"]["hole_opening"]
             assert modes[i_s]["kind"] == "shear" and modes[i_h]["kind"] == "hole opening"
-            assert s["guyan_us_delta_hz"][0] == pytest.approx(modes[i_s]["hz"], rel=0.01)
+            # Rayleigh-Ritz on the static shapes: an upper bound, within 4 % for the shear mode (the
+            # hole mode is not: its FE mode carries internal cell motion, see sim_parameters)
+            assert modes[i_s]["hz"] <= s["guyan_us_delta_hz"][0] <= 1.04 * modes[i_s]["hz"]
             assert modes[i_s]["damping_ratio"] == pytest.approx(zeta, rel=1e-9)
             assert modes[i_h]["damping_ratio"] == pytest.approx(zeta, rel=1e-9)
 

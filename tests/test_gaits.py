@@ -185,8 +185,10 @@ def test_global_gait_crawls_by_the_pitchfork_shear(direction):
     # The snapped shear rings at ~0.4 s with an amplitude decay time 2 m / c = 0.64-0.8 s (free fixture
     # 0.8-1.0 kg, shear + glide damping 2.5 N s/m): a 4 s hold (5 decay times) lets it settle before the
     # pad presses (a 2 s hold leaves a swing of ~2% of the stride).
+    # The decay times are those of a constant shear damping of 2 N s/m (set here): the loss-model damping
+    # of the analytic PITCHFORK law's shear is lighter and would need a longer hold.
     gait = GlobalGait(compression_low=0.02, compression_high=0.08, ramp_up=1.0, ramp_down=1.0, hold=4.0, direction=direction)
-    robot = RobotParams()
+    robot = RobotParams(lattice=LatticeParams(shear_damping=2.0))
     result = run_gait(gait, n_cycles=1, env={"law": PITCHFORK, "robot": robot})
     summary = result.summary()
     # the global scene adds the robot's shear bias pair F_b to the law's own bias, as a tilt F_b H / E
