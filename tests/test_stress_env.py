@@ -390,9 +390,9 @@ def test_undamped_lattice_conserves_energy_without_drift(energy_traces):
     e0 = energy[:1000].mean()
     assert np.abs(energy - e0).max() < 0.03 * e0
     assert abs(energy[-1000:].mean() - e0) < 1e-4 * e0
-    # no friction acts (pads lifted); the lifted pads' bellows do ~1e-7 J on the (decoupled) pad slides;
-    # the ledger closes to the same discretisation error
-    assert abs(ledger.work_friction) < 1e-12 and abs(ledger.actuation_work_net) < 1e-4 * e0
+    # no friction acts (pads lifted); the lifted pads' bellows do ~1e-7 J on the (decoupled) pad slides
+    # (~1e-4 of the kick's ~1 mJ with the FE lattice masses); the ledger closes to the same discretisation error
+    assert abs(ledger.work_friction) < 1e-12 and abs(ledger.actuation_work_net) < 2e-4 * e0
     assert abs(ledger.balance_error) < 0.03 * e0
 
 
