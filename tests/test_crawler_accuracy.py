@@ -7,14 +7,16 @@ import math
 import pytest
 
 from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, run_cycle, table
-from crawler.robot.params import SceneParams
+from crawler.robot.params import LatticeParams, RobotParams, SceneParams
 from crawler.robot.scene import CrawlerScene
 from crawler.robot.testing import AnalyticTestLaw
 from envs import lease
 
 LAW = AnalyticTestLaw().lattice_law()
-# 3.2 s cycle: the snaps settle well within the 0.5 s holds (shear mode damped in ~0.1 s)
-SHORT = dict(hold=0.5, ramp=0.2, pads=0.1, reference_timestep=1.25e-4)
+# 3.2 s cycle: the snaps settle well within the 0.5 s holds (shear mode damped in ~0.1 s) with constant
+# dampings of 2, 1, 2 N s/m on u_s, delta, u_a (the loss model's, zeta = 0.05, rings for seconds)
+DAMPED = SceneParams(robot=RobotParams(lattice=LatticeParams(shear_damping=2.0, delta_damping=1.0, compression_damping=2.0)))
+SHORT = dict(hold=0.5, ramp=0.2, pads=0.1, reference_timestep=1.25e-4, scene=DAMPED)
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +47,7 @@ def test_rk4_runs_have_ledger_energies_close_to_euler():
     apart, total 4e-3, Euler's pad landing work being the slow part to converge)."""
     options = AccuracyOptions(**SHORT)
     with lease.suspended():
-        scene = CrawlerScene(SceneParams(), LAW)
+        scene = CrawlerScene(DAMPED, LAW)
         euler, rk4 = (run_cycle(scene, name, options) for name in ("Euler", "RK4"))
     assert euler.note == rk4.note == ""
     assert rk4.energy == pytest.approx(euler.energy, rel=1e-2)
