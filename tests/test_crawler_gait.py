@@ -64,7 +64,7 @@ def test_local_gait_for_matches_a_fitted_law_and_keeps_the_test_fixture_defaults
     gait = local_gait_for(LAW.lattice_law(), lattice, direction=-1, bellow_hold=2.0)
     assert gait == LocalGait.for_law(LAW.lattice_law(), lattice, **{**FITTED_LAW_TIMING, "bellow_hold": 2.0}, direction=-1)
     newtons = lattice.energy_scale / (2 * lattice.hole_radius)
-    assert gait.push_force == pytest.approx(1.3 * LAW.switch_force_bar(0.05) * newtons, rel=1e-4)
+    assert gait.push_force == pytest.approx(1.1 * LAW.switch_force_bar(0.05) * newtons, rel=1e-4)
     assert local_gait_for(LAW, lattice, pad_time=0.1) == LocalGait(pad_time=0.1)
 
 

@@ -61,10 +61,10 @@ def _assert_bounded(box, gamma, delta_bar):
 
 # -- quasi-static ------------------------------------------------------------------------
 def test_slow_local_gait_crawls_the_law_stride_and_the_ledger_closes(env, law, switching):
-    """The law-derived push (1.3 x the forward switching force; 1.5 snapped the lattice through the
+    """The law-derived push (1.1 x the forward switching force; 1.5 snapped the lattice through the
     delta_bar face of the box for ~10 ms, and with a stiffness jump at the face (the previous outside
     extension) that impact alone put 13% of the actuation work into the balance error)."""
-    gait = local_gait_for(law)  # 1.3 / 2 x the law's switching forces, settling holds
+    gait = local_gait_for(law)  # 1.1 / 2 x the law's switching forces, settling holds
     result = run_gait(gait, n_cycles=1, env=env, warmup_cycles=0)
     assert result.instability == "" and result.switched.all() and result.slip.max() < 1e-6
     assert result.stride[0] == pytest.approx(_law_stride(env, switching), rel=0.01)

@@ -104,7 +104,7 @@ def test_cycle_runs_from_rest_to_rest_and_releases_the_pad_of_the_travel_directi
 def test_for_law_sets_the_bellow_forces_by_margins_over_the_switching_forces():
     gait = LocalGait.for_law(LAW.lattice_law(), bellow_hold=0.8, direction=-1)
     # the analytic TEST law switches at +-f_switch both ways
-    assert gait.push_force == pytest.approx(1.3 * _switch_force(), rel=1e-8)
+    assert gait.push_force == pytest.approx(1.1 * _switch_force(), rel=1e-8)
     assert gait.pull_force == pytest.approx(2.0 * _switch_force(), rel=1e-8)
     assert (gait.shear_sign, gait.bellow_hold, gait.direction) == (1, 0.8, -1)
     thin = LatticeParams(depth=0.05)  # forces scale with the depth: half the force, twice the margin

@@ -336,7 +336,7 @@ class LocalGait(_GaitData):
         cls,
         law: LatticeLaw,
         lattice: LatticeParams = LatticeParams(),
-        push_margin: float = 1.3,
+        push_margin: float = 1.1,
         pull_margin: float = 2.0,
         symmetric_start: tuple[float, float] | None = None,
         search: StateSearch = StateSearch(),
@@ -356,8 +356,10 @@ class LocalGait(_GaitData):
             law: the robot's force law (a `crawler.robot.law.LatticeLaw`).
             lattice: the robot's lattice: its compression (eps) and the scale of the forces.
             push_margin, pull_margin: factors (> 1) over the switching forces; the default push
-                margin 1.3 keeps the shipped robot law's hole opening inside its fitted box after the
-                forward snap's overshoot (1.5 carries it to delta_bar 0.307 against the box edge 0.3).
+                margin 1.1 keeps the shipped robot law's hole opening inside its fitted box during the
+                forward snap's ringing with the FE-identified (lightly damped) lattice: with 1.3 the
+                opening passes the box edge delta_bar = 0.3 for 3 physics steps per two cycles, with
+                1.5 it reached 0.307.
             symmetric_start: guess of the symmetric rest state for a law whose natural
                 rest path does not reach it (see `crawler.robot.states.local_switching`).
             search: numerical settings of the law's state computations.

@@ -31,7 +31,7 @@ def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields)
 
     A fitted law (`envs.options.is_fitted_law`: a shipped name, a force-law file or a
     LatticeLaw): `FITTED_LAW_TIMING` and `LocalGait.for_law(law, lattice)`, i.e. push and pull
-    1.3 and 2 times the law's forward and return switching forces at lattice.compression (N)
+    1.1 and 2 times the law's forward and return switching forces at lattice.compression (N)
     and the law's shear sign; any of these given in `fields` wins (given all of push_force,
     pull_force and shear_sign, the law's switching cycle is not computed); made_for the law.
     bellow_control="displacement" in `fields` gives the displacement-controlled gait, whose strokes
