@@ -181,7 +181,13 @@ def _report(args: argparse.Namespace) -> int:
     out = _check_writable(args.out, "--out", folder=True)
     options = ReportOptions(n_cycles=args.cycles, render=not args.no_render, workers=args.workers)
     report = build_report(out, law=args.law, options=options)
+    failed = report["failed_sections"]
     print(f"wrote {Path(args.out) / 'index.html'} and report.json ({report['wall_time_s']:.1f} s)")
+    if failed:
+        verdict = "kept (--allow-partial)" if args.allow_partial else "exit 1; --allow-partial accepts it"
+        print(f"{PROG} report: {len(failed)} section(s) failed: {', '.join(failed)} (their errors are in the page and "
+              f"report.json); {verdict}", file=sys.stderr)
+        return 0 if args.allow_partial else 1
     return 0
 
 
@@ -261,6 +267,8 @@ def _parser() -> argparse.ArgumentParser:
     report = commands.add_parser("report", help="FE figures from the shipped assets and simulated gaits, as HTML + JSON")
     report.add_argument("--out", required=True, metavar="DIR", help="folder for index.html, report.json and the PNGs")
     report.add_argument("--law", default="robot", help=_LAW_HELP)
+    report.add_argument("--allow-partial", action="store_true",
+                        help="exit 0 even when simulated sections failed (they are listed at the end and in report.json)")
     report.add_argument("--cycles", type=_positive(int), default=3, help="gait cycles per simulated run (default 3)")
     report.add_argument("--workers", type=_positive(int), default=None, help="sweep worker processes (default: one per core)")
     report.add_argument("--no-render", action="store_true", help="skip the offscreen picture of the scene")

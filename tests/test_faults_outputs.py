@@ -2,6 +2,7 @@
 counts give clear errors or the right file, never a runaway read, a replaced symlink or a crash."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -72,3 +73,21 @@ def test_zero_counts_and_steps_are_user_errors(argv, needle, capsys):
         main(argv)
     err = capsys.readouterr().err
     assert stop.value.code == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_report_whose_sections_fail_exits_1_and_names_them(tmp_path, monkeypatch, capsys):
+    """`crawler report` printed 'wrote index.html' and exited 0 with every simulated section failed."""
+    import crawler.report.build as build
+
+    def broken(*_, **__):
+        raise RuntimeError("no gait on this law")
+
+    for name in ("gait_sections", "sweep_section", "accuracy_section"):
+        monkeypatch.setattr(build, name, broken)
+    assert main(["report", "--out", str(tmp_path / "r"), "--law", "test", "--no-render"]) == 1
+    err = capsys.readouterr().err
+    assert "3 section(s) failed: sim_gaits, sim_sweep, sim_accuracy" in err and "--allow-partial" in err
+    report = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert report["failed_sections"] == ["sim_gaits", "sim_sweep", "sim_accuracy"]
+    assert main(["report", "--out", str(tmp_path / "p"), "--law", "test", "--no-render", "--allow-partial"]) == 0
+    assert "kept (--allow-partial)" in capsys.readouterr().err

@@ -48,9 +48,10 @@ from crawler.report.section import Log, Section, energy_headline, missing_sectio
 from crawler.robot.params import LatticeParams
 from envs.laws import resolve_law
 
-__all__ = ["REPORT_COMMAND", "ReportOptions", "build_report"]
+__all__ = ["FAILED", "REPORT_COMMAND", "ReportOptions", "build_report"]
 
 REPORT_COMMAND = "python -m crawler report --out {out}"
+FAILED = "failed:"  # how a section whose computation raised says so (report.json "failed_sections")
 
 
 def _guarded(key: str, title: str, make: Callable[[], Any], log: Log) -> Any:
@@ -59,7 +60,7 @@ def _guarded(key: str, title: str, make: Callable[[], Any], log: Log) -> Any:
         return make()
     except Exception as error:  # noqa: BLE001 - a failed simulation is reported, not fatal
         log(f"report: section {key} failed: {type(error).__name__}: {error}")
-        return missing_section(key, title, f"failed: {type(error).__name__}: {error}")
+        return missing_section(key, title, f"{FAILED} {type(error).__name__}: {error}")
 
 
 def _headline_section(top: dict) -> Section:
@@ -120,6 +121,7 @@ def build_report(out: str | Path, *, law: Any = "robot", assets: str | Path = AS
               "fe_energy_ratio_local_to_global_round_trip": fe_energy.numbers.get("ratio_round_trip", (None,))[0],
               "manifest_found": prov.manifest_found,
               "missing": [m for sec in sections for m in sec.missing],
+              "failed_sections": [sec.key for sec in sections if any(m.startswith(FAILED) for m in sec.missing)],
               "sections": {sec.key: sec.as_dict() for sec in sections}}
     report["wall_time_s"] = time.perf_counter() - started
     report = plain(report)
