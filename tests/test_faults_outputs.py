@@ -3,6 +3,7 @@ counts give clear errors or the right file, never a runaway read, a replaced sym
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -91,3 +92,22 @@ def test_a_report_whose_sections_fail_exits_1_and_names_them(tmp_path, monkeypat
     assert report["failed_sections"] == ["sim_gaits", "sim_sweep", "sim_accuracy"]
     assert main(["report", "--out", str(tmp_path / "p"), "--law", "test", "--no-render", "--allow-partial"]) == 0
     assert "kept (--allow-partial)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("factor, value", [(1e3, None), (None, 1e300), (None, float("nan"))])
+def test_a_corrupt_law_coefficient_is_refused_at_load_naming_it(tmp_path, factor, value):
+    """One coefficient at 1e300, or x1e3, loaded quietly and showed up later as a Newton failure or a
+    different trajectory."""
+    from fe_surrogate.law.force_law import ASSETS_DIR, ForceLaw, ForceLawFormatError
+
+    data = json.loads((ASSETS_DIR / "force_law_robot.json").read_text())
+    values = data["coefficients"]["values"]
+    k = 1000
+    values[k] = values[k] * factor if factor is not None else value
+    path = tmp_path / "law.json"
+    path.write_text(json.dumps(data, allow_nan=True))
+    shape = data["coefficients"]["shape"]
+    index = [int(i) for i in __import__("numpy").unravel_index(k, shape)]
+    with pytest.raises(ForceLawFormatError, match=rf"law.json: .*coefficient {re.escape(str(index))} = "):
+        ForceLaw.load(path)
+    ForceLaw.load(ASSETS_DIR / "force_law_robot.json")  # the shipped law passes

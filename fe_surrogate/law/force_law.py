@@ -236,6 +236,29 @@ def _spring_profile(x: np.ndarray) -> np.ndarray:
     return np.where(a < 1.0, near, far)
 
 
+#: A fitted law's coefficients stay within this multiple of its samples' energy scale (metadata.fit.energy_scale,
+#: the RMS of w over the samples): a spline's coefficients are of the order of the values it fits (the shipped
+#: laws: at most 4.4x). Past it a coefficient is corrupt (a law file edited by hand, a bit flip, a unit slip).
+MAX_COEFFICIENT_RATIO = 100.0
+
+
+def _check_plausible(coefficients: np.ndarray, metadata: dict) -> None:
+    """ValueError naming the first coefficient that is not finite or is implausibly large for the law's own
+    energy scale (`MAX_COEFFICIENT_RATIO`); laws without a fit record are checked for finiteness only."""
+    bad = ~np.isfinite(coefficients)
+    scale = (metadata.get("fit") or {}).get("energy_scale") if isinstance(metadata.get("fit"), dict) else None
+    limit = None
+    if isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0:
+        limit = MAX_COEFFICIENT_RATIO * scale
+        with np.errstate(invalid="ignore"):
+            bad |= np.abs(coefficients) > limit
+    if bad.any():
+        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        bound = "" if limit is None else f" (|c| must stay below {MAX_COEFFICIENT_RATIO:g} x the fit's energy scale {scale:.4g})"
+        raise ValueError(f"coefficient {list(index)} = {float(coefficients[index])!r} is not plausible{bound}; "
+                         f"{int(bad.sum())} such coefficient(s) in all")
+
+
 def _require_finite(points: np.ndarray, finite: np.ndarray) -> None:
     """Raise ValueError where a finite state gave a non-finite result: so far outside the
     box (|d| ~ 1e150 box widths) that the extension's quadratic well overflows float64."""
@@ -503,7 +526,9 @@ class ForceLaw:
                     f"coefficient count {values.size} (shape {shape}) does not match the "
                     f"{data['family']} grid, which needs shape {basis.coefficient_shape}"
                 )
-            return cls(basis, values.reshape(shape), Domain.from_json(data["domain"]), data["symmetric_in_gamma"],
+            coefficients = values.reshape(shape)
+            _check_plausible(coefficients, data["metadata"])
+            return cls(basis, coefficients, Domain.from_json(data["domain"]), data["symmetric_in_gamma"],
                        data["outside_stiffness"], data["metadata"])
         except (KeyError, TypeError, ValueError) as exc:
             detail = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
