@@ -1,4 +1,4 @@
-"""`Crawler-v0`: the buckling-lattice crawler robot (SPEC section 2) as a gymnasium environment."""
+"""`Crawler-v0`: the buckling-lattice crawler robot (docs/environment.md) as a gymnasium environment."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     r"""
     ## Description
     A soft crawling robot whose muscle is a multistable buckling lattice
-    (Shen et al., Phys. Rev. B 107, 214103 (2023); SPEC section 2). The
+    (Shen et al., Phys. Rev. B 107, 214103 (2023); docs/physics.md). The
     lattice lies flat on a worktop between two rigid fixtures (`top`,
     `bottom`), each on a glide along x (the lattice's shear direction). A
     pneumatic bellow under each fixture presses a friction pad on the worktop

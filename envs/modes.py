@@ -1,6 +1,6 @@
 """The lattice's current mode, read from its reduced coordinates.
 
-Modes (SPEC section 1): `unbuckled` (fundamental path: no shear, the central
+Modes (docs/physics.md): `unbuckled` (fundamental path: no shear, the central
 hole closes only as much as uniform compression makes it), `symmetric` (the
 polarized mode of the isolated branch: no shear, the central hole squashed
 vertically) and the two mirror-image sheared modes, `sheared_right` (the top

@@ -2,7 +2,7 @@
 
 Commands
 --------
-landscape   the bifurcation landscape of a lattice (SPEC section 1)
+landscape   the bifurcation landscape of a lattice (docs/physics.md)
 cusp        locus of B1 against a symmetric-mode nudge, and its cusp
 active      active nudging by a force pair in the central hole at fixed compression
 energy      actuation energy: local (active nudging) against global (compression)
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_model_arguments(p)
     p.set_defaults(run=_cusp)
 
-    p = sub.add_parser("active", help="F_n against delta from the symmetric state EP1 (SPEC: active nudging)")
+    p = sub.add_parser("active", help="F_n against delta from the symmetric state EP1 (active nudging)")
     p.add_argument("--eps", type=float, default=0.0814, help="fixed compression u_a/H")
     p.add_argument("--bc", choices=("sliding", "bonded"), default="sliding")
     p.add_argument("--out", required=True, help="output folder (created)")

@@ -71,7 +71,7 @@ def test_global_work_equals_strain_energy_change():
     g = global_actuation(model, EnergyOptions(), lambda s: None)
     assert g["work"] > 0
     assert g["eps_star"] > g["eps_B1"]
-    assert g["mismatch"] < 1e-5  # SPEC section 4
+    assert g["mismatch"] < 1e-5  # docs/physics.md, energy checks
     seg = g["segment"]
     assert np.all(np.diff(seg.u) > 0)  # compression increases monotonically from B1
 

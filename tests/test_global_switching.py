@@ -43,7 +43,7 @@ def test_rest_strains_before_b1_are_a_clear_error():
 def test_work_equals_the_strain_energy_change():
     model = LatticeModel(ModelSpec.default(bc="bonded", **SMALL))
     run = global_switching(model, GlobalSwitchingOptions(eps_low=EPS_LOW, eps_high=EPS_HIGH), lambda s: None)
-    assert run["mismatch"] < 1e-5  # SPEC section 4
+    assert run["mismatch"] < 1e-5  # docs/physics.md, energy checks
     fundamental, sheared = run["pieces"]["fundamental"], run["pieces"]["sheared"]
     assert fundamental.u[-1] == sheared.u[0] == pytest.approx(run["eps_B1"] * model.height, rel=1e-12)
     assert fundamental.u[0] == pytest.approx(EPS_LOW * model.height, rel=1e-12)
@@ -69,7 +69,7 @@ def record(tmp_path_factory):
 @pytest.mark.slow
 def test_record_converges_with_halved_steps(record):
     checks = record["checks"]
-    assert checks["work_vs_energy_rel_mismatch"] < 1e-5  # SPEC section 4
+    assert checks["work_vs_energy_rel_mismatch"] < 1e-5  # docs/physics.md, energy checks
     assert record["work_bar"]["total"] == pytest.approx(record["energy_change_bar"], rel=1e-5)
     assert checks["converged"] and max(checks["halved_step_rel_change"].values()) < 1e-3
     assert record["reversible"] and checks["monotonic_in_eps"]

@@ -1,4 +1,4 @@
-"""The baseline landscape procedure (SPEC section 1) on a coarse mesh, and its
+"""The baseline landscape procedure (docs/physics.md) on a coarse mesh, and its
 golden numbers and mesh convergence on the default mesh (slow)."""
 import json
 

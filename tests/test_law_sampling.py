@@ -42,7 +42,7 @@ def test_undeformed_state_has_zero_energy_and_force(sampled):
 
 
 def test_reactions_are_the_gradient_along_lines(sampled):
-    """Work of the recorded reactions along every delta line equals the change of w (SPEC 4)."""
+    """Work of the recorded reactions along every delta line equals the change of w (docs/physics.md)."""
     _, s = sampled
     assert s.metadata["diagnostics"]["work_energy_rel_mismatch_max"] < 1e-4
     checked = 0

@@ -1,4 +1,4 @@
-"""Open-loop gaits of the crawler robot (SPEC section 2) as data.
+"""Open-loop gaits of the crawler robot (docs/physics.md) as data.
 
 A gait is a frozen dataclass that names one periodic control cycle of
 `Crawler-v0` (envs.crawler_v0.CrawlerEnv) and saves to and loads from JSON, so
@@ -250,7 +250,7 @@ class _GaitData:
 
 @dataclass(frozen=True)
 class LocalGait(_GaitData):
-    """The active-nudging gait (SPEC section 2) on a CrawlerEnv with gait="local".
+    """The active-nudging gait (docs/physics.md) on a CrawlerEnv with gait="local".
 
     Stroke 1: the free pad released, the bellow force ramps to +push_force in
     bellow_ramp, holds bellow_hold, ramps back to 0 in bellow_ramp and rests

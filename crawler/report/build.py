@@ -26,8 +26,8 @@ it). A missing asset gives a section saying so and how to build it; the
 report still completes.
 
 Units: SI in the robot layer; FE assets are per unit depth (N/m, J/m) at scale
-1 and are scaled to the robot by the exact hyperelastic similarity of SPEC
-section 1 (forces per depth x s, energies per depth x s^2, times the depth).
+1 and are scaled to the robot by the exact hyperelastic similarity
+(docs/physics.md; forces per depth x s, energies per depth x s^2, times the depth).
 """
 
 from __future__ import annotations
@@ -227,7 +227,7 @@ def _gait_record(result, fe: Mapping[str, float | None], law_qs: Mapping[str, fl
     second one named. Energy: `energy_per_cycle_J` is the total positive work per cycle (J, drive +
     pads); the energy errors compare only the drive's positive work per cycle (J):
     `energy_rel_err_vs_fe` with `fe_energy_per_cycle_J`, for the local gait the FE quasi-static
-    bellow work of one switch cycle (J, displacement control: SPEC 1), for the global gait the FE
+    bellow work of one switch cycle (J, displacement control: docs/physics.md), for the global gait the FE
     quasi-static loading work of the compression from compression_low to compression_high (J);
     `energy_rel_err_vs_fe_force_control` with `fe_energy_force_control_per_cycle_J`, the local cycle
     under force control at the switching forces (J; `force_controlled_work_bar`);

@@ -5,7 +5,7 @@ switching at the global gait's compressions) and the FE references the simulated
 compared with (`fe_reference`).
 
 JSON and numpy only: the FE code is never imported. FE assets are per unit depth (N/m, J/m) at
-scale 1 and are scaled to the robot by the exact hyperelastic similarity of SPEC section 1
+scale 1 and are scaled to the robot by the exact hyperelastic similarity (docs/physics.md)
 (forces per depth x s, energies per depth x s^2, times the depth).
 """
 
@@ -414,8 +414,8 @@ def fe_reference(sections: Mapping[str, Section], lattice: LatticeParams) -> dic
         ref["notes"].append("local energy_rel_err_vs_fe: the simulated BELLOW (drive actuator) positive work per "
                             "cycle against the FE quasi-static bellow work of one forward + one return switch "
                             "(fe_energy_per_cycle_J); the pads' work is not compared (energy_per_cycle_J is the "
-                            "total of drive and pads). The FE work is displacement-controlled (SPEC 1, actuation "
-                            "energy: delta prescribed, the lattice does not snap under it); the bellow is "
+                            "total of drive and pads). The FE work is displacement-controlled (docs/physics.md, energy: "
+                            "delta prescribed, the lattice does not snap under it); the bellow is "
                             "force-controlled, so at each snap it does the work F x (jump of delta) at constant "
                             "force, which a quasi-static delta control never pays: the simulated work is expected "
                             "to exceed the FE work by that. energy_rel_err_vs_fe_force_control compares it with the "

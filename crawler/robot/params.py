@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-# Reference lattice geometry (SPEC section 1), scale 1, in metres.
+# Reference lattice geometry (docs/physics.md), scale 1, in metres.
 _LATTICE_SIZE_1 = 50.2e-3  # L = H = 4a (m)
 _HOLE_SPACING_1 = 12.55e-3  # a (m)
 _HOLE_RADIUS_1 = 5.46e-3  # r (m)

@@ -1,4 +1,4 @@
-"""Boundary conditions of the lattice (SPEC section 1) as reduced spaces.
+"""Boundary conditions of the lattice (docs/physics.md) as reduced spaces.
 
 Sign conventions (all per unit depth; u in mm, forces in N/mm, energy in N):
   * "u_a" (mm): compression; the top edge moves by u_y = -u_a, so u_a > 0

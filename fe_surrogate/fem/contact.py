@@ -1,6 +1,6 @@
 """Where hole walls would touch.
 
-Self-contact is not modelled (SPEC section 1): FE paths stop where the walls
+Self-contact is not modelled (docs/physics.md): FE paths stop where the walls
 of a hole would meet.  The *contact gap* of a deformed lattice is the smallest
 distance (mm) between two points of one hole's wall that are not neighbours
 along the wall (their angular separation on the undeformed circle is at least

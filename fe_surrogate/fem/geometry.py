@@ -1,4 +1,4 @@
-"""Geometry of the perforated lattice block (SPEC section 1).
+"""Geometry of the perforated lattice block (docs/physics.md).
 
 Lengths in mm. Origin at the bottom-left corner of the block, x to the right,
 y up. Full circular holes sit at (i a, j a), i = 1..n_cols, j = 1..n_rows;

@@ -70,7 +70,7 @@ class LatticeProblem:
         and replaced by ``lam`` in every call).
     symmetric:
         Restrict Newton updates to the mirror-symmetric subspace (for
-        symmetric branches; SPEC section 4).
+        symmetric branches; docs/physics.md).
     stop_on_contact:
         End branches where hole walls would touch (self-contact is not
         modelled).

@@ -55,7 +55,7 @@ DEFAULT_CANDIDATES = (("bspline3", 6), ("bspline3", 8), ("bspline3", 10), ("bspl
 GOALS = {"force_rms_rel": 0.01, "force_max_rel": 0.03, "rest_state_rel_err": 0.01,
          "switch_force_rel_err": 0.03, "switch_work_rel_err": 0.03}
 SWITCHING_KEYS = ("rest_state_rel_err", "switch_force_rel_err", "switch_work_rel_err")
-# How each design is validated against FE: where the robot uses it (SPEC section 2). The robot's design
+# How each design is validated against FE: where the robot uses it (docs/physics.md). The robot's design
 # drives the local gait (bellow switching, `law_report`); the baseline the global gait (compression
 # switching, `law_global`).
 VALIDATION = {"robot": "local", "baseline": "global"}
@@ -63,7 +63,7 @@ VALIDATION = {"robot": "local", "baseline": "global"}
 
 # Sampling per design (`SamplingOptions` fields over the defaults).
 # Refinement lines (`refine_gamma`, `refine_eps`). The robot's local
-# switching cycle at its compression eps = 0.06 (SPEC 2) runs between gamma = 0 and 0.15; its
+# switching cycle at its compression eps = 0.06 runs between gamma = 0 and 0.15; its
 # return switch (NLP1: gamma 0.137, a shallow fold of the free-shear path) lies between the grid
 # shears 0.10 and 0.15, whose opening lines leave the potential's curvature there unpinned:
 # opening lines every 0.0125 to 0.025 in gamma over eps = 0.04 to 0.08. (Measured: extending

@@ -7,7 +7,7 @@ baseline, which drives the global gait, by its global switching
 same record keys and goals.
 
 Local switching. From the law alone (equilibria of the reduced potential w(eps, gamma,
-delta_bar), SPEC section 3) and from direct FE on the law's own mesh (the
+delta_bar), docs/physics.md) and from direct FE on the law's own mesh (the
 model and design named in the law's metadata, `bonded` BCs, the spread pair
 of the sampling's half angle), at fixed compression eps:
 

@@ -1,4 +1,4 @@
-"""FE sampling of the reduced potential w(eps, gamma, delta_bar) (SPEC section 3).
+"""FE sampling of the reduced potential w(eps, gamma, delta_bar) (docs/physics.md).
 
 Boundary conditions: `bonded`, with u_a, u_s and the spread opening delta
 (pair over +-half_angle_deg arcs, the robot's bellow) all controlled; every
@@ -45,7 +45,7 @@ Every accepted continuation point is a sample (grid points are flagged
 ``on_grid``); points past contact of hole walls are dropped and end the line.
 Per line: folds (reversals of the swept control: the constrained problem has
 several sheets there), stability changes and the work-energy mismatch
-|int F dc - Delta E| / max|E| (SPEC section 4) are recorded.
+|int F dc - Delta E| / max|E| (docs/physics.md) are recorded.
 
 The loading sheet (`loading_sheet`): where a line folds, it comes back over
 controls it has swept on another sheet, and the samples of different sheets at

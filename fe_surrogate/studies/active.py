@@ -1,4 +1,4 @@
-"""Active modal nudging (SPEC section 1): switching by a force pair in the central hole.
+"""Active modal nudging (docs/physics.md): switching by a force pair in the central hole.
 
 At fixed compression u_a = eps H (top edge free to shear), a pair of equal and
 opposite vertical forces F_n (N/mm, positive pushes the hole open) acts on the

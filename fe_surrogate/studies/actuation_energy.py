@@ -1,4 +1,4 @@
-"""Actuation energy: global compression versus local active nudging (SPEC section 1).
+"""Actuation energy: global compression versus local active nudging (docs/physics.md).
 
 Target: shear amplitude u_s/L = target_shear (baseline lattice, `sliding`
 BCs), energies per unit depth in N = J/m.
@@ -18,7 +18,7 @@ Quadrature (`path_work`): force and displacement are cubic splines in the
 path's arclength (so limit points in the control are harmless), integrated
 by Gauss-Legendre on every step. Checks: along an equilibrium path the work
 of the one controlled load equals the change of strain energy (reported as
-a relative mismatch; SPEC section 4), and every integral is recomputed with
+a relative mismatch; docs/physics.md), and every integral is recomputed with
 halved continuation steps (relative change reported and checked against
 `EnergyOptions.convergence_rtol`).
 """
@@ -163,7 +163,7 @@ def path_work(seg: PathSegment, positive_only: bool = False) -> float:
 
 
 def energy_mismatch(*pieces: PathSegment) -> float:
-    """|int F du - Delta E| / max(|Delta E|, |int F du|): work against strain energy (SPEC 4),
+    """|int F du - Delta E| / max(|Delta E|, |int F du|): work against strain energy (docs/physics.md),
     along consecutive pieces of a path (each integrated with its own splines)."""
     work, dE = sum(path_work(p) for p in pieces), pieces[-1].energy[-1] - pieces[0].energy[0]
     return float(abs(work - dE) / max(abs(dE), abs(work), 1e-300))
@@ -318,7 +318,7 @@ def actuation_energy(spec: ModelSpec, options: EnergyOptions, log: Log) -> dict:
 
 def run_energy(spec: ModelSpec, options: EnergyOptions = EnergyOptions(), out: Path | None = None,
                log: Log = lambda s: None) -> dict:
-    """SPEC's energy comparison; writes energy.json and energy.png to out."""
+    """The local against global energy comparison (docs/physics.md); writes energy.json and energy.png to out."""
     t0 = time.perf_counter()
 
     def works(run: dict) -> dict[str, float]:

@@ -1,4 +1,4 @@
-"""The cusp of passive modal nudging: the locus of B1 against the nudge amplitude (SPEC section 1).
+"""The cusp of passive modal nudging: the locus of B1 against the nudge amplitude (docs/physics.md).
 
 Procedure (`run_cusp`):
 

@@ -1,4 +1,4 @@
-"""The robot's lattice: a passively nudged design, checked by its landscape (SPEC sections 1, 2).
+"""The robot's lattice: a passively nudged design, checked by its landscape (docs/physics.md).
 
 Design (`run_design`, for the spec's BCs; the robot's are `bonded`):
 

@@ -1,4 +1,4 @@
-"""Global switching of the baseline lattice at the robot's compressions (SPEC section 2).
+"""Global switching of the baseline lattice at the robot's compressions (docs/physics.md).
 
 The robot's global gait moves one glide between two compressions: eps_low,
 below B1 (unbuckled, on the fundamental path), and eps_high, past B1 (on the
@@ -15,7 +15,7 @@ the central hole free (F_n = 0). Procedure (`global_switching`):
    resisting compression) from eps_low to eps_high, int F_a du_a
    (`actuation_energy.path_work`): the fundamental piece eps_low -> B1 plus the
    sheared piece B1 -> eps_high, checked against the change of strain energy
-   (`energy_mismatch`, SPEC section 4);
+   (`energy_mismatch`, docs/physics.md);
 4. the sheared rest states on the way, landed on at the strains ``rest_eps``
    between B1 and eps_high (the curve gamma(eps) that the baseline force law
    must reproduce, `fit --report`).

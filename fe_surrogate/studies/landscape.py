@@ -1,4 +1,4 @@
-"""The bifurcation landscape of a lattice under compression (SPEC section 1).
+"""The bifurcation landscape of a lattice under compression (docs/physics.md).
 
 Procedure (`run_landscape`):
 
@@ -8,7 +8,7 @@ Procedure (`run_landscape`):
    B1, classified by the symmetry of its critical mode;
 2. both half-branches born at B1 (branch switching), traced to eps_max or
    contact;
-3. the isolated symmetric branch, by homotopy (SPEC section 4): a closing
+3. the isolated symmetric branch, by homotopy (docs/physics.md): a closing
    force pair on the central hole is applied, the lattice compressed to
    eps_h, the pair released; if that lands back on the fundamental path the
    pair is made stronger, and deflated Newton from the fundamental state is
@@ -198,7 +198,7 @@ def contact_eps(branch: Branch) -> float | None:
 
 
 def work_energy_mismatch(branch: Branch, force_column: np.ndarray) -> float | None:
-    """|int F du - Delta E| / max|E| along a branch monotonic in its parameter (SPEC 4)."""
+    """|int F du - Delta E| / max|E| along a branch monotonic in its parameter (docs/physics.md)."""
     lam, energy = branch.lam, branch.monitor["energy"]
     order = np.argsort(lam)
     lam, f, energy = lam[order], force_column[order], energy[order]

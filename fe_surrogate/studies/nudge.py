@@ -1,4 +1,4 @@
-"""Passive modal nudging: imperfections x_nudge = x0 + eta u_bar (SPEC section 1).
+"""Passive modal nudging: imperfections x_nudge = x0 + eta u_bar (docs/physics.md).
 
 u_bar is the nodal displacement field of a chosen equilibrium, normalised to
 unit Euclidean norm over all nodal displacement DOFs (so eta, in mm, depends
