@@ -1,6 +1,6 @@
 <mujoco model="crawler_robot">
   <!--
-    Crawler robot (SPEC section 2): the buckling lattice lies flat on the worktop
+    Crawler robot (docs/physics.md): the buckling lattice lies flat on the worktop
     (x: shear direction along the glides, y: lattice height, z: up, the lattice
     depth). Its bottom and top edges are bonded into two rigid fixtures, each on a
     carriage gliding along x; under each carriage a pneumatic bellow presses a

@@ -5,7 +5,7 @@ switching at the global gait's compressions) and the FE references the simulated
 compared with (`fe_reference`).
 
 JSON and numpy only: the FE code is never imported. FE assets are per unit depth (N/m, J/m) at
-scale 1 and are scaled to the robot by the exact hyperelastic similarity of SPEC section 1
+scale 1 and are scaled to the robot by the exact hyperelastic similarity of the lattice (docs/physics.md)
 (forces per depth x s, energies per depth x s^2, times the depth).
 """
 

@@ -57,7 +57,7 @@ DEFAULT_CANDIDATES = (("bspline3", 6), ("bspline3", 8), ("bspline3", 10), ("bspl
 
 # Sampling per design (`SamplingOptions` fields over the defaults).
 # Refinement lines (`refine_gamma`, `refine_eps`). The robot's local
-# switching cycle at its compression eps = 0.06 (SPEC 2) runs between gamma = 0 and 0.15; its
+# switching cycle at its compression eps = 0.06 (docs/physics.md) runs between gamma = 0 and 0.15; its
 # return switch (NLP1: gamma 0.137, a shallow fold of the free-shear path) lies between the grid
 # shears 0.10 and 0.15, whose opening lines leave the potential's curvature there unpinned:
 # opening lines every 0.0125 to 0.025 in gamma over eps = 0.04 to 0.08. (Measured: extending
