@@ -108,7 +108,7 @@ def test_for_law_sets_the_bellow_forces_by_margins_over_the_switching_forces():
     assert gait.pull_force == pytest.approx(2.0 * _switch_force(), rel=1e-8)
     assert (gait.shear_sign, gait.bellow_hold, gait.direction) == (1, 0.8, -1)
     thin = LatticeParams(depth=0.05)  # forces scale with the depth: half the force, twice the margin
-    assert LocalGait.for_law(LAW.lattice_law(), thin, push_margin=2.6).push_force == pytest.approx(gait.push_force, rel=1e-8)
+    assert LocalGait.for_law(LAW.lattice_law(), thin, push_margin=2.2).push_force == pytest.approx(gait.push_force, rel=1e-8)
 
 
 @pytest.mark.parametrize(
