@@ -352,7 +352,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         return self.model.opt.timestep * self.frame_skip
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        self._check_usable()
+        self._check_usable(full=True)
         if options:  # no reset option is defined: a misspelt or foreign one must not pass silently
             raise ValueError(f"Crawler-v0 takes no reset options, got {sorted(options)}; pass settings to "
                              "gymnasium.make (docs/environment.md)")
@@ -452,10 +452,14 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             self._renderer = None
 
     # -- helpers -----------------------------------------------------------------------
-    def _check_usable(self) -> None:
-        """RuntimeError after `close()`, or when the model's physics options were changed behind the env."""
+    def _check_usable(self, full: bool = False) -> None:
+        """RuntimeError after `close()`, or when the model's physics options were changed behind the env
+        (`step` checks the time step and integrator, `reset` (full) every option the env depends on)."""
         if self._closed:
             raise RuntimeError("this Crawler env is closed (its passive-callback lease is released); make a new one")
+        opt = self.model.opt  # timestep and integrator on every step (two reads); the whole set when they differ
+        if opt.timestep == self._physics["timestep"] and opt.integrator == self._physics["integrator"] and not full:
+            return
         now = _physics_options(self.model)
         if now != self._physics:
             changed = ", ".join(f"{k} {self._physics[k]!r} -> {now[k]!r}" for k in now if now[k] != self._physics[k])

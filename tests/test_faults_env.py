@@ -55,3 +55,12 @@ def test_unknown_reset_options_are_refused(env):
         env.reset(options={"noise": 0.1})
     env.reset(options={})  # empty is fine
     env.reset(options=None)
+
+
+def test_a_changed_gravity_is_refused_at_the_next_reset(env):
+    env.unwrapped.model.opt.gravity[2] = -1.0
+    try:
+        with pytest.raises(RuntimeError, match="gravity"):
+            env.reset()
+    finally:
+        env.unwrapped.model.opt.gravity[2] = -9.81
