@@ -93,6 +93,11 @@ def base_law(law: LatticeLaw) -> LatticeLaw:
     return _BASE.get(law, (law, 0.0))[0]
 
 
+def shear_tilt(law: LatticeLaw) -> float:
+    """The tilt `shear_biased` added to `law` (dimensionless; 0 when it has none)."""
+    return _BASE.get(law, (law, 0.0))[1]
+
+
 def _pressed_pad_heights(params: SceneParams, home: HomePose) -> tuple[float, float]:
     """Static slide positions (top, bottom) of the pressed pads on the worktop (m), by settling the home pose.
 

@@ -1,0 +1,155 @@
+"""The crawler.lattice engine plugin applies the same lattice force as the law's Python evaluator and
+the compiled callback, with no mjcb_passive installed, in `mujoco.rollout` threads; each model carries
+its own law."""
+
+import mujoco
+import numpy as np
+import pytest
+from mujoco import rollout
+
+from crawler.robot.plugin import build as plugin_build
+from crawler.robot.plugin.build import PluginBuildError, compiler, load
+from crawler.robot.plugin.model import NUMERIC, fitted_law, law_vector, plugin_model, plugin_xml, with_plugin
+from crawler.robot.scene import shear_tilt
+from crawler.robot.testing import AnalyticTestLaw
+from envs import GLOBAL_ENV_KWARGS
+from envs.crawler_v0 import CrawlerEnv
+
+pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc, gcc, clang or $CC) to build the plugin")
+
+ENV_STEPS = 100  # env steps of 20 ms: 2 s of random bellow and pad commands
+FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+pytestmark = [pytestmark, pytest.mark.filterwarnings("ignore::fe_surrogate.law.force_law.OutOfDomainWarning")]
+
+
+def _env_scene(**kwargs):
+    """The scene an env of `kwargs` runs (the env closed again: its callback is not left installed)."""
+    env = CrawlerEnv(**kwargs)
+    env.close()
+    return env.scene
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return _env_scene(law="robot")
+
+
+@pytest.fixture(scope="module")
+def model(scene):
+    return plugin_model(scene)
+
+
+def _random_states(scene, rng, n):
+    """States around home: small and large excursions (outside the law's domain too), random velocities."""
+    home = scene.make_data()
+    scale = np.array([1e-3, 1e-2, 4e-2])[rng.integers(0, 3, n)]
+    qpos = home.qpos + rng.normal(size=(n, scene.model.nq)) * scale[:, None]
+    qvel = rng.normal(0.0, 0.05, size=(n, scene.model.nv))
+    qvel[::7] = 0.0  # at rest: no hysteretic damping term
+    return qpos, qvel
+
+
+def _reference_force(scene, qpos, qvel):
+    """The lattice's generalized force from the law's numpy evaluator (the reference stepping path)."""
+    c, evaluate = scene.coupling, scene.law.evaluate
+    r = c.reduced(qpos)
+    gradient = np.array(evaluate(r[0], r[1], r[2])[1:4], dtype=float)
+    elastic, damping = c.generalized_force(gradient, qvel, c.hessian(evaluate, r, gradient))
+    return elastic + damping
+
+
+def _passive(model, data, qpos, qvel):
+    data.qpos[:], data.qvel[:] = qpos, qvel
+    mujoco.mj_forward(model, data)
+    return data.qfrc_passive.copy()
+
+
+def _check_forces(scene, model, rng, n):
+    """Plugin force == the Python evaluator's == the callback's at n random states (1e-10 of the largest entry)."""
+    qpos, qvel = _random_states(scene, rng, n)
+    unregistered = mujoco.MjModel.from_xml_string(scene.xml, scene.assets)  # the callback leaves it alone
+    plugin, bare, registered = mujoco.MjData(model), mujoco.MjData(unregistered), mujoco.MjData(scene.model)
+    outside = 0
+    for q, v in zip(qpos, qvel):
+        lattice = _passive(model, plugin, q, v) - _passive(unregistered, bare, q, v)  # MuJoCo's own passive forces removed
+        expected = _reference_force(scene, q, v)
+        assert np.abs(expected).max() > 1e-3  # N: the lattice acts
+        np.testing.assert_allclose(lattice, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
+        with scene.lattice():
+            callback = _passive(scene.model, registered, q, v)
+        np.testing.assert_allclose(_passive(model, plugin, q, v), callback, rtol=0, atol=1e-10 * np.abs(callback).max())
+        outside += bool(scene.law.evaluate(*scene.coupling.reduced(q))[4])
+    assert 3 < outside < len(qpos) - 3  # both the spline and its outside extension were exercised
+
+
+def test_plugin_force_equals_the_python_law_and_the_callback(scene, model):
+    _check_forces(scene, model, np.random.default_rng(19), 60)
+
+
+def test_rollout_threads_with_the_plugin_follow_the_env(scene, model):
+    env = CrawlerEnv(law="robot")
+    assert env.scene is scene
+    env.reset(seed=3)
+    frame_skip = env.frame_skip
+    state0 = np.zeros(mujoco.mj_stateSize(model, FULL))
+    mujoco.mj_getState(env.model, env.data, state0, FULL)
+    rng = np.random.default_rng(3)
+    ctrl, path = [], []
+    for _ in range(ENV_STEPS):
+        env.step(rng.uniform(env.action_space.low, env.action_space.high))
+        ctrl.append(env.data.ctrl.copy())
+        path.append(env.data.qpos.copy())
+    env.close()
+    controls = np.repeat(np.array(ctrl), frame_skip, axis=0)
+    assert mujoco.get_mjcb_passive() is None  # the plugin alone applies the lattice
+    states, _ = rollout.rollout(model, [mujoco.MjData(model) for _ in range(2)], np.stack([state0] * 4), np.stack([controls] * 4))
+    qpos = slice(1, 1 + model.nq)  # FULLPHYSICS state: time, qpos, qvel, act
+    for trajectory in states:
+        np.testing.assert_allclose(trajectory[frame_skip - 1 :: frame_skip, qpos], np.array(path), rtol=0, atol=1e-9)
+    bare, _ = rollout.rollout(env.model, [mujoco.MjData(env.model)], state0[None], controls[None])
+    assert np.abs(bare[0, frame_skip - 1 :: frame_skip, qpos] - np.array(path)).max() > 1e-4  # the lattice mattered
+
+
+def test_each_model_carries_its_own_law(scene, model):
+    """A second model with a stiffer copy of the law (coefficients doubled) gets twice the elastic force."""
+    vector = law_vector(fitted_law(scene.law), scene.coupling, 0.0)
+    stiffer = vector.copy()
+    head = 44 + 3 * scene.model.nv  # lattice_plugin.c HEADER + the jacobian
+    stiffer[head : head + fitted_law(scene.law).coefficients.size] *= 2.0
+    other = mujoco.MjModel.from_xml_string(with_plugin(scene.xml, stiffer), scene.assets)
+    bare = mujoco.MjModel.from_xml_string(scene.xml, scene.assets)
+    q = scene.make_data().qpos.copy()
+    q[scene.joints["glide_top"].qpos] += 2e-3
+    v = np.zeros(scene.model.nv)
+    once = _passive(model, mujoco.MjData(model), q, v) - _passive(bare, mujoco.MjData(bare), q, v)
+    twice = _passive(other, mujoco.MjData(other), q, v) - _passive(bare, mujoco.MjData(bare), q, v)
+    np.testing.assert_allclose(twice, 2.0 * once, rtol=1e-12, atol=1e-12)
+
+
+def test_bad_plugin_models_are_refused(scene):
+    load()
+    xml = plugin_xml(scene)
+    broken = xml.replace(f'name="{NUMERIC}" size="', f'name="{NUMERIC}_other" size="')
+    with pytest.raises(ValueError, match="model has no custom numeric 'crawler_lattice'"):
+        mujoco.MjModel.from_xml_string(broken, scene.assets)  # the compiler's MjData runs the plugin's init
+    vector = law_vector(fitted_law(scene.law), scene.coupling, 0.0)
+    with pytest.raises(ValueError, match="its header says"):
+        mujoco.MjModel.from_xml_string(with_plugin(scene.xml, vector[:-1]), scene.assets)
+    with pytest.raises(ValueError, match="fitted force laws only"):
+        fitted_law(AnalyticTestLaw().lattice_law())
+    with pytest.raises(ValueError, match="already has a custom numeric"):
+        with_plugin(xml, np.zeros(3))
+
+
+def test_no_compiler_is_a_clear_error(monkeypatch):
+    monkeypatch.setenv("CC", "no-such-compiler-for-crawler")
+    assert plugin_build.compiler() is None
+    with pytest.raises(PluginBuildError, match="needs a C compiler"):
+        plugin_build.build()
+
+
+def test_the_global_gait_carries_its_shear_tilt_and_compression():
+    """The global env (baseline law, shear bias, compression servo): the plugin's force is the callback's."""
+    scene = _env_scene(**GLOBAL_ENV_KWARGS)
+    assert shear_tilt(scene.law) != 0.0 and "compress" in scene.joints
+    _check_forces(scene, plugin_model(scene), np.random.default_rng(7), 30)
