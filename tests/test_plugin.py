@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 from mujoco import rollout
 
+from crawler.robot.callback import model_constants
 from crawler.robot.plugin import build as plugin_build
 from crawler.robot.plugin.build import PluginBuildError, compiler, load
 from crawler.robot.plugin.model import NUMERIC, fitted_law, law_vector, plugin_model, plugin_xml, with_plugin
+from crawler.robot.ledger import USERDATA
 from crawler.robot.scene import shear_tilt
 from crawler.robot.testing import AnalyticTestLaw
 from envs import GLOBAL_ENV_KWARGS
@@ -86,12 +88,14 @@ def test_plugin_force_equals_the_python_law_and_the_callback(scene, model):
     _check_forces(scene, model, np.random.default_rng(19), 60)
 
 
-def test_rollout_threads_with_the_plugin_follow_the_env(scene, model):
+@pytest.fixture(scope="module")
+def env_run(scene):
+    """An env run of random commands: (initial FULLPHYSICS state, per-physics-step controls, qpos after
+    each env step, the final userdata (energy ledger), frame_skip)."""
     env = CrawlerEnv(law="robot")
     assert env.scene is scene
     env.reset(seed=3)
-    frame_skip = env.frame_skip
-    state0 = np.zeros(mujoco.mj_stateSize(model, FULL))
+    state0 = np.zeros(mujoco.mj_stateSize(env.model, FULL))
     mujoco.mj_getState(env.model, env.data, state0, FULL)
     rng = np.random.default_rng(3)
     ctrl, path = [], []
@@ -99,23 +103,48 @@ def test_rollout_threads_with_the_plugin_follow_the_env(scene, model):
         env.step(rng.uniform(env.action_space.low, env.action_space.high))
         ctrl.append(env.data.ctrl.copy())
         path.append(env.data.qpos.copy())
+    userdata = env.data.userdata.copy()
     env.close()
-    controls = np.repeat(np.array(ctrl), frame_skip, axis=0)
+    return state0, np.repeat(np.array(ctrl), env.frame_skip, axis=0), np.array(path), userdata, env.frame_skip
+
+
+def test_the_plugin_books_the_callbacks_energy_ledger(scene, model, env_run):
+    """Stepped like the env (keyframe reset, mj_forward, mj_step, then one more force evaluation at the
+    reached state, which books the last substep: the env calls the callback, here mj_passive runs the
+    plugin), the plugin model's userdata is the env's."""
+    _, controls, _, userdata, frame_skip = env_run
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)
+    for ctrl in controls[::frame_skip]:
+        data.ctrl[:] = ctrl
+        mujoco.mj_step(model, data, frame_skip)
+        mujoco.mj_passive(model, data)
+    assert userdata[USERDATA["steps"]] == len(controls)
+    assert np.abs(userdata[USERDATA["work_lattice_elastic"] : USERDATA["qvel_start"]]).max() > 1e-6  # J: works were booked
+    np.testing.assert_allclose(data.userdata, userdata, rtol=0, atol=1e-10 * np.abs(userdata).max())
+    assert scene.ledger(data).steps == len(controls)  # the scene's reader reads a plugin model's ledger
+
+
+def test_rollout_threads_with_the_plugin_follow_the_env(scene, model, env_run):
+    state0, controls, path, _, frame_skip = env_run
     assert mujoco.get_mjcb_passive() is None  # the plugin alone applies the lattice
     states, _ = rollout.rollout(model, [mujoco.MjData(model) for _ in range(2)], np.stack([state0] * 4), np.stack([controls] * 4))
     qpos = slice(1, 1 + model.nq)  # FULLPHYSICS state: time, qpos, qvel, act
     for trajectory in states:
-        np.testing.assert_allclose(trajectory[frame_skip - 1 :: frame_skip, qpos], np.array(path), rtol=0, atol=1e-9)
-    bare, _ = rollout.rollout(env.model, [mujoco.MjData(env.model)], state0[None], controls[None])
-    assert np.abs(bare[0, frame_skip - 1 :: frame_skip, qpos] - np.array(path)).max() > 1e-4  # the lattice mattered
+        np.testing.assert_allclose(trajectory[frame_skip - 1 :: frame_skip, qpos], path, rtol=0, atol=1e-9)
+    bare = mujoco.MjModel.from_xml_string(scene.xml, scene.assets)
+    free, _ = rollout.rollout(bare, [mujoco.MjData(bare)], state0[None], controls[None])
+    assert np.abs(free[0, frame_skip - 1 :: frame_skip, qpos] - path).max() > 1e-4  # the lattice mattered
 
 
 def test_each_model_carries_its_own_law(scene, model):
     """A second model with a stiffer copy of the law (coefficients doubled) gets twice the elastic force."""
-    vector = law_vector(fitted_law(scene.law), scene.coupling, 0.0)
+    law = fitted_law(scene.law)
+    vector = law_vector(law, model_constants(scene.model, scene.coupling), 0.0)
     stiffer = vector.copy()
-    head = 44 + 3 * scene.model.nv  # lattice_plugin.c HEADER + the jacobian
-    stiffer[head : head + fitted_law(scene.law).coefficients.size] *= 2.0
+    head = len(vector) - law.coefficients.size - law.kernel_data().occupancy.size  # the coefficients come last but one
+    stiffer[head : head + law.coefficients.size] *= 2.0
     other = mujoco.MjModel.from_xml_string(with_plugin(scene.xml, stiffer), scene.assets)
     bare = mujoco.MjModel.from_xml_string(scene.xml, scene.assets)
     q = scene.make_data().qpos.copy()
@@ -132,7 +161,7 @@ def test_bad_plugin_models_are_refused(scene):
     broken = xml.replace(f'name="{NUMERIC}" size="', f'name="{NUMERIC}_other" size="')
     with pytest.raises(ValueError, match="model has no custom numeric 'crawler_lattice'"):
         mujoco.MjModel.from_xml_string(broken, scene.assets)  # the compiler's MjData runs the plugin's init
-    vector = law_vector(fitted_law(scene.law), scene.coupling, 0.0)
+    vector = law_vector(fitted_law(scene.law), model_constants(scene.model, scene.coupling), 0.0)
     with pytest.raises(ValueError, match="its header says"):
         mujoco.MjModel.from_xml_string(with_plugin(scene.xml, vector[:-1]), scene.assets)
     with pytest.raises(ValueError, match="fitted force laws only"):

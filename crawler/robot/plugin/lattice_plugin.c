@@ -1,30 +1,31 @@
-// The crawler's lattice force as a MuJoCo passive-force engine plugin ("crawler.lattice").
+// The crawler's lattice as a MuJoCo passive-force engine plugin ("crawler.lattice").
 //
-// Computes, at every mj_passive, what the compiled mjcb_passive (crawler/robot/callback.py)
-// adds to qfrc_passive, for a fitted bspline3 force law (fe_surrogate/law/kernel.py):
+// At every mj_passive it does what the compiled mjcb_passive does (crawler/robot/callback.py,
+// make_core), for a fitted bspline3 force law (fe_surrogate/law/kernel.py):
 //
 //   r = r0 + A q,  rdot = A qdot                         (crawler/robot/coupling.py)
-//   f = -E A^T grad w(r) - A^T (c_bar + C_hyst(r)) rdot
+//   qfrc_passive += -E A^T grad w(r) - A^T (c_bar + C_hyst(r)) rdot
 //
-// w is the law's cubic B-spline with its outside extension and occupancy test, minus an
-// optional linear shear tilt beta gamma (the global gait's shear bias); C_hyst is the
-// hysteretic (loss-factor) damping from the forward-difference Hessian of w. The energy
-// ledger the callback books into mjData.userdata is NOT computed here.
+// w is the law's cubic B-spline with its outside extension and occupancy test, minus the
+// scene's linear shear tilt beta gamma (crawler/robot/scene.py, shear_biased); C_hyst is the
+// hysteretic (loss-factor) damping from the forward-difference Hessian of w; and, when the
+// model's nuserdata holds it, the energy ledger is booked into mjData.userdata exactly as the
+// callback books it (crawler/robot/ledger.py).
 //
-// Everything the plugin needs is carried by the model: the custom numeric named by the
-// instance's config attribute "numeric" (default "crawler_lattice") holds, as doubles,
+// Everything comes from the model: the custom numeric named by the instance's config
+// attribute "numeric" (default "crawler_lattice") holds, as doubles, a header
 //
-//   [0] layout version (1)   [1] nv
-//   [2..4] coefficient grid N0 N1 N2      [5..7] occupancy grid n0 n1 n2
-//   [8..10] origin   [11..13] 1/spacing   [14..16] intervals   [17..19] lo   [20..22] hi
-//   [23..25] outside stiffness   [26..28] saturation lengths
-//   [29] E (J)   [30..32] r0   [33..35] c_bar (N s m)   [36..38] modal masses (kg)
-//   [39..41] scales s (m)   [42] loss factor   [43] shear tilt beta
-//   [44 .. 44+3nv) A, row-major (3, nv), 1/m
-//   then the coefficients (N0 N1 N2, C order), then the occupancy (n0 n1 n2, 0 or 1).
+//   [0] layout version  [1] nv  [2] nu  [3..5] coefficient grid  [6..8] occupancy grid
+//   [9..11] origin  [12..14] 1/spacing  [15..17] intervals  [18..20] lo  [21..23] hi
+//   [24..26] outside stiffness  [27..29] saturation lengths  [30] shear tilt beta
+//   [31] USERDATA_SIZE  [32] CONSTANTS_SIZE  [33] NV_MAX  [34] ROLE_TANGENTIAL  [35] ROLE_NORMAL
+//   [36..39] RK4 weights  [40] number of constant fields  [41] number of userdata fields
 //
-// Written by crawler/robot/plugin/model.py. No plugin state, no per-data memory: the numeric
-// is looked up by name at each call (models carry a handful of numerics).
+// then the offsets of the CONSTANTS fields (enum Constant order) and of the USERDATA fields
+// (enum Userdata order) of crawler/robot/ledger.py, the model's CONSTANTS row
+// (callback.py, model_constants), the spline coefficients (C order) and the occupancy (0/1).
+// Written by crawler/robot/plugin/model.py. No plugin state and no per-data memory: the
+// numeric is looked up by name at each call.
 
 #include <math.h>
 #include <stdio.h>
@@ -32,21 +33,29 @@
 
 #include <mujoco/mujoco.h>
 
-#define LAYOUT_VERSION 1
-#define HEADER 44
+#define LAYOUT_VERSION 2
+#define HEADER 42
 #define CURVATURE_STEP 1e-6  // forward-difference step of the gradient in r (coupling.py)
 #define DEFAULT_NUMERIC "crawler_lattice"
+
+enum Constant { K_NV, K_NU, K_TIMESTEP, K_ENERGY_SCALE, K_OFFSET, K_JACOBIAN, K_DAMPING, K_MODAL_MASS,
+                K_SCALES, K_LOSS_FACTOR, K_MASS, K_DOF_DAMPING, K_DOF_ROLE, K_ACTUATOR_DOF, K_ACTUATOR_GEAR,
+                K_COUNT };
+enum Userdata { U_STATUS, U_TIME_PREV, U_STAGE, U_OUTSIDE_NOW, U_W, U_KE, U_W0, U_KE0, U_STEPS, U_OUTSIDE,
+                U_NONFINITE, U_EL, U_LD, U_JD, U_FR, U_NRM, U_GRAV, U_OTH, U_APOS, U_ANET, U_V0, U_VPREV,
+                U_FEL, U_FLD, U_SCRATCH, S_EL, S_LD, S_JD, S_CON, S_BIAS, S_ACT, S_START, S_STOP,
+                ACC_START, ACC_STOP, U_COUNT };
 
 static const char* kAttributes[] = {"numeric"};
 
 typedef struct {
-  const mjtNum* h;      // header
-  const mjtNum* a;      // jacobian (3, nv)
-  const mjtNum* coef;   // (N0, N1, N2)
-  const mjtNum* occ;    // (n0, n1, n2)
-  int n1, n2;           // coefficient grid strides
-  int o0, o1, o2;       // occupancy grid
-  int nv;
+  const mjtNum* h;     // header
+  const mjtNum* c;     // CONSTANTS row
+  const mjtNum* coef;  // (N0, N1, N2)
+  const mjtNum* occ;   // (n0, n1, n2)
+  int k[K_COUNT];      // CONSTANTS offsets
+  int u[U_COUNT];      // USERDATA offsets
+  int n1, n2, o0, o1, o2, nvmax;
 } Law;
 
 // ---------------------------------------------------------------- the force law (kernel.py)
@@ -83,8 +92,8 @@ static double spring_profile(double x) {
 // w and its gradient at x into out[0..3] (with the shear tilt); returns 1 outside the domain.
 static int evaluate(const Law* law, const double x[3], double out[4]) {
   const mjtNum* h = law->h;
-  const mjtNum *origin = h + 8, *inv_h = h + 11, *n_int = h + 14, *lo = h + 17, *hi = h + 20;
-  const mjtNum *stiffness = h + 23, *saturation = h + 26;
+  const mjtNum *origin = h + 9, *inv_h = h + 12, *n_int = h + 15, *lo = h + 18, *hi = h + 21;
+  const mjtNum *stiffness = h + 24, *saturation = h + 27;
   double p[3], d[3];
   int in_box = 1;
   for (int a = 0; a < 3; a++) {
@@ -159,7 +168,7 @@ static int evaluate(const Law* law, const double x[3], double out[4]) {
     out[2] = g1 * dphi[1] + spring[1];
     out[3] = g2 * dphi[2] + spring[2];
   }
-  double beta = h[43];
+  double beta = h[30];
   if (beta != 0.0) {  // the shear tilt -beta gamma (crawler/robot/scene.py shear_biased)
     out[0] -= beta * x[1];
     out[2] -= beta;
@@ -232,7 +241,7 @@ static void hysteretic_damping(const double hess[3][3], const mjtNum mass[3], co
     }
 }
 
-// ---------------------------------------------------------------- the plugin
+// ---------------------------------------------------------------- the model's law
 
 static const char* numeric_name(const mjModel* m, int instance) {
   const char* name = mj_getPluginConfig(m, instance, "numeric");
@@ -249,37 +258,206 @@ static int resolve(const mjModel* m, int instance, Law* law, char* error, int er
   }
   const mjtNum* h = m->numeric_data + m->numeric_adr[id];
   int size = m->numeric_size[id];
-  if (size < HEADER || (int)h[0] != LAYOUT_VERSION || (int)h[1] != m->nv) {
-    snprintf(error, error_sz, "crawler.lattice: numeric '%s' is not a layout-%d law for nv=%d",
-             name, LAYOUT_VERSION, (int)m->nv);
+  if (size < HEADER || (int)h[0] != LAYOUT_VERSION || (int)h[1] != m->nv || (int)h[2] != m->nu ||
+      (int)h[40] != K_COUNT || (int)h[41] != U_COUNT) {
+    snprintf(error, error_sz, "crawler.lattice: numeric '%s' is not a layout-%d law for nv=%d, nu=%d",
+             name, LAYOUT_VERSION, (int)m->nv, (int)m->nu);
     return 0;
   }
-  int nv = (int)h[1], n0 = (int)h[2], n1 = (int)h[3], n2 = (int)h[4];
-  int o0 = (int)h[5], o1 = (int)h[6], o2 = (int)h[7];
-  if (size != HEADER + 3 * nv + n0 * n1 * n2 + o0 * o1 * o2) {
-    snprintf(error, error_sz, "crawler.lattice: numeric '%s' has %d values, its header says %d",
-             name, size, HEADER + 3 * nv + n0 * n1 * n2 + o0 * o1 * o2);
+  int n0 = (int)h[3], n1 = (int)h[4], n2 = (int)h[5], o0 = (int)h[6], o1 = (int)h[7], o2 = (int)h[8];
+  int expected = HEADER + K_COUNT + U_COUNT + (int)h[32] + n0 * n1 * n2 + o0 * o1 * o2;
+  if (size != expected) {
+    snprintf(error, error_sz, "crawler.lattice: numeric '%s' has %d values, its header says %d", name, size, expected);
     return 0;
   }
   for (int a = 0; a < 3; a++) {
-    if ((int)h[14 + a] + 3 != (int)h[2 + a]) {
+    if ((int)h[15 + a] + 3 != (int)h[3 + a]) {
       snprintf(error, error_sz, "crawler.lattice: numeric '%s': %d intervals need %d coefficients on axis %d",
-               name, (int)h[14 + a], (int)h[14 + a] + 3, a);
+               name, (int)h[15 + a], (int)h[15 + a] + 3, a);
       return 0;
     }
   }
+  for (int i = 0; i < K_COUNT; i++) law->k[i] = (int)h[HEADER + i];
+  for (int i = 0; i < U_COUNT; i++) law->u[i] = (int)h[HEADER + K_COUNT + i];
   law->h = h;
-  law->a = h + HEADER;
-  law->coef = law->a + 3 * nv;
+  law->c = h + HEADER + K_COUNT + U_COUNT;
+  law->coef = law->c + (int)h[32];
   law->occ = law->coef + n0 * n1 * n2;
   law->n1 = n1;
   law->n2 = n2;
   law->o0 = o0;
   law->o1 = o1;
   law->o2 = o2;
-  law->nv = nv;
+  law->nvmax = (int)h[33];
   return 1;
 }
+
+// ---------------------------------------------------------------- the ledger (callback.py)
+
+// Add `weight` x the previous evaluation's forces (N) to the step's sums; joint damping at `dvel`.
+static void accumulate(const Law* L, mjtNum* ud, double weight, const mjtNum* dvel, const mjData* d, int nv, int nu) {
+  const int* u = L->u;
+  const mjtNum* c = L->c;
+  for (int j = 0; j < nv; j++) {
+    ud[u[S_EL] + j] += weight * ud[u[U_FEL] + j];
+    ud[u[S_LD] + j] += weight * ud[u[U_FLD] + j];
+    ud[u[S_JD] + j] -= weight * c[L->k[K_DOF_DAMPING] + j] * dvel[j];
+    ud[u[S_CON] + j] += weight * d->qfrc_constraint[j];
+    ud[u[S_BIAS] + j] -= weight * d->qfrc_bias[j];
+  }
+  for (int i = 0; i < nu; i++) ud[u[S_ACT] + i] += weight * d->actuator_force[i] * c[L->k[K_ACTUATOR_GEAR] + i];
+}
+
+// Book the step's force sums over the displacement h (v_k + v_{k+1}) / 2 (J) and clear them.
+static void book(const Law* L, mjtNum* ud, const mjtNum* qvel, int nv, int nu, double h) {
+  const int* u = L->u;
+  const mjtNum* c = L->c;
+  double el = 0.0, ld = 0.0, jd = 0.0, fr = 0.0, nrm = 0.0, grav = 0.0, oth = 0.0;
+  for (int j = 0; j < nv; j++) {
+    double dq = 0.5 * h * (ud[u[U_V0] + j] + qvel[j]);
+    el += ud[u[S_EL] + j] * dq;
+    ld += ud[u[S_LD] + j] * dq;
+    jd += ud[u[S_JD] + j] * dq;
+    grav += ud[u[S_BIAS] + j] * dq;
+    double work = ud[u[S_CON] + j] * dq;
+    double role = c[L->k[K_DOF_ROLE] + j];
+    if (role == L->h[34]) fr += work;
+    else if (role == L->h[35]) nrm += work;
+    else oth += work;
+  }
+  ud[u[U_EL]] += el;
+  ud[u[U_LD]] += ld;
+  ud[u[U_JD]] += jd;
+  ud[u[U_FR]] += fr;
+  ud[u[U_NRM]] += nrm;
+  ud[u[U_GRAV]] += grav;
+  ud[u[U_OTH]] += oth;
+  for (int i = 0; i < nu; i++) {
+    int j = (int)c[L->k[K_ACTUATOR_DOF] + i];
+    double work = ud[u[S_ACT] + i] * 0.5 * h * (ud[u[U_V0] + j] + qvel[j]);
+    ud[u[U_APOS] + i] += fmax(work, 0.0);
+    ud[u[U_ANET] + i] += work;
+  }
+  ud[u[U_STEPS]] += 1.0;
+  for (int k = u[S_START]; k < u[S_STOP]; k++) ud[k] = 0.0;
+}
+
+// Which force evaluation this is (make_core's docstring); books a finished step. Returns 1 if the
+// ledger restarts here.
+static int advance_ledger(const Law* L, mjtNum* ud, const mjData* d, int nv, int nu) {
+  const int* u = L->u;
+  double h = L->c[L->k[K_TIMESTEP]];
+  int running = ud[u[U_STATUS]] == 1.0;
+  int stage = (int)ud[u[U_STAGE]];
+  double dt = d->time - ud[u[U_TIME_PREV]];
+  int full = fabs(dt - h) <= 1e-6 * h, half = fabs(dt - 0.5 * h) <= 1e-6 * h, same = dt == 0.0;
+  int restart = 0, starts_step = 1;
+  if (running && stage == 1 && full) {
+    accumulate(L, ud, 1.0, d->qvel, d, nv, nu);
+    book(L, ud, d->qvel, nv, nu, h);
+  } else if (running && ((half && (stage == 1 || stage == 3)) || (same && (stage == 2 || stage == 4)))) {
+    accumulate(L, ud, L->h[36 + stage - 1], ud + u[U_VPREV], d, nv, nu);
+    if (stage == 4) {
+      book(L, ud, d->qvel, nv, nu, h);
+    } else {
+      ud[u[U_STAGE]] = stage + 1;
+      starts_step = 0;
+    }
+  } else if (!(running && same && stage == 1)) {
+    for (int k = u[ACC_START]; k < u[ACC_STOP]; k++) ud[k] = 0.0;
+    restart = 1;
+  }
+  if (starts_step) {
+    ud[u[U_STAGE]] = 1.0;
+    for (int j = 0; j < nv; j++) ud[u[U_V0] + j] = d->qvel[j];
+  }
+  return restart;
+}
+
+// ---------------------------------------------------------------- one evaluation
+
+static void lattice_passive(const Law* L, const mjModel* m, mjData* d) {
+  const mjtNum* c = L->c;
+  const int* k = L->k;
+  const int* u = L->u;
+  int nv = (int)c[k[K_NV]], nu = (int)c[k[K_NU]], nvm = L->nvmax;
+  int ledger = m->nuserdata >= (int)L->h[31];
+  mjtNum* ud = d->userdata;
+  double scratch[4] = {0.0, 0.0, 0.0, 0.0};
+  double* out = ledger ? ud + u[U_SCRATCH] : scratch;  // the callback's kernel writes into userdata
+  int restart = ledger ? advance_ledger(L, ud, d, nv, nu) : 0;
+
+  const mjtNum* A = c + k[K_JACOBIAN];
+  double r0 = c[k[K_OFFSET]], r1 = c[k[K_OFFSET] + 1], r2 = c[k[K_OFFSET] + 2];
+  double v0 = 0.0, v1 = 0.0, v2 = 0.0;
+  for (int j = 0; j < nv; j++) {
+    double a0 = A[j], a1 = A[nvm + j], a2 = A[2 * nvm + j];
+    r0 += a0 * d->qpos[j];
+    r1 += a1 * d->qpos[j];
+    r2 += a2 * d->qpos[j];
+    v0 += a0 * d->qvel[j];
+    v1 += a1 * d->qvel[j];
+    v2 += a2 * d->qvel[j];
+  }
+  double outside = 0.0;
+  int finite = isfinite(r0) && isfinite(r1) && isfinite(r2);
+  if (finite) {
+    double r[3] = {r0, r1, r2};
+    outside = evaluate(L, r, out) ? 1.0 : 0.0;
+    finite = isfinite(out[0]) && isfinite(out[1]) && isfinite(out[2]) && isfinite(out[3]);
+  }
+  double e = c[k[K_ENERGY_SCALE]];
+  const mjtNum *damping = c + k[K_DAMPING], *mm = c + k[K_MODAL_MASS];
+  double d0 = damping[0] * v0, d1 = damping[1] * v1, d2 = damping[2] * v2;
+  if (finite && ((mm[0] > 0.0 && v0 != 0.0) || (mm[1] > 0.0 && v1 != 0.0) || (mm[2] > 0.0 && v2 != 0.0))) {
+    // hysteretic damping (coupling.py): Hessian columns by forward differences of the gradient
+    double w = out[0], g0 = out[1], g1 = out[2], g2 = out[3], hess[3][3] = {{0}}, cb[3][3];
+    for (int j = 0; j < 3; j++) {
+      if (mm[j] > 0.0) {
+        double x[3] = {r0 + CURVATURE_STEP * (j == 0), r1 + CURVATURE_STEP * (j == 1), r2 + CURVATURE_STEP * (j == 2)};
+        evaluate(L, x, out);
+        hess[0][j] = (out[1] - g0) / CURVATURE_STEP;
+        hess[1][j] = (out[2] - g1) / CURVATURE_STEP;
+        hess[2][j] = (out[3] - g2) / CURVATURE_STEP;
+      }
+    }
+    out[0] = w;
+    out[1] = g0;
+    out[2] = g1;
+    out[3] = g2;
+    hysteretic_damping(hess, mm, c + k[K_SCALES], e, c[k[K_LOSS_FACTOR]], cb);
+    d0 += cb[0][0] * v0 + cb[0][1] * v1 + cb[0][2] * v2;
+    d1 += cb[1][0] * v0 + cb[1][1] * v1 + cb[1][2] * v2;
+    d2 += cb[2][0] * v0 + cb[2][1] * v1 + cb[2][2] * v2;
+  }
+  double ke = 0.0;
+  for (int j = 0; j < nv; j++) {
+    double a0 = A[j], a1 = A[nvm + j], a2 = A[2 * nvm + j];
+    double fel = finite ? -e * (a0 * out[1] + a1 * out[2] + a2 * out[3]) : 0.0;
+    double fld = -(a0 * d0 + a1 * d1 + a2 * d2);
+    d->qfrc_passive[j] += fel + fld;
+    if (ledger) {
+      ud[u[U_FEL] + j] = fel;
+      ud[u[U_FLD] + j] = fld;
+      ud[u[U_VPREV] + j] = d->qvel[j];
+      ke += 0.5 * c[k[K_MASS] + j] * d->qvel[j] * d->qvel[j];
+    }
+  }
+  if (!ledger) return;
+  if (finite) ud[u[U_W]] = e * out[0];
+  else ud[u[U_NONFINITE]] += 1.0;
+  ud[u[U_KE]] = ke;
+  if (restart) {
+    ud[u[U_W0]] = ud[u[U_W]];
+    ud[u[U_KE0]] = ke;
+    ud[u[U_STATUS]] = 1.0;
+  }
+  ud[u[U_TIME_PREV]] = d->time;
+  ud[u[U_OUTSIDE_NOW]] = outside;
+  ud[u[U_OUTSIDE]] += outside;
+}
+
+// ---------------------------------------------------------------- the plugin
 
 static int lattice_nstate(const mjModel* m, int instance) { return 0; }
 
@@ -295,53 +473,6 @@ static int lattice_init(const mjModel* m, mjData* d, int instance) {
 
 static void lattice_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data, int instance) {}
 
-// The lattice's generalized force at (qpos, qvel), added to `qfrc` (callback.py, make_core).
-static void lattice_force(const Law* law, const mjtNum* qpos, const mjtNum* qvel, mjtNum* qfrc) {
-  const mjtNum* h = law->h;
-  const mjtNum* A = law->a;
-  int nv = law->nv;
-  double r[3] = {h[30], h[31], h[32]}, v[3] = {0.0, 0.0, 0.0};
-  for (int j = 0; j < nv; j++) {
-    double a0 = A[j], a1 = A[nv + j], a2 = A[2 * nv + j];
-    r[0] += a0 * qpos[j];
-    r[1] += a1 * qpos[j];
-    r[2] += a2 * qpos[j];
-    v[0] += a0 * qvel[j];
-    v[1] += a1 * qvel[j];
-    v[2] += a2 * qvel[j];
-  }
-  double out[4] = {0.0, 0.0, 0.0, 0.0};
-  int finite = isfinite(r[0]) && isfinite(r[1]) && isfinite(r[2]);
-  if (finite) {
-    evaluate(law, r, out);
-    finite = isfinite(out[0]) && isfinite(out[1]) && isfinite(out[2]) && isfinite(out[3]);
-  }
-  double e = h[29];
-  const mjtNum *damping = h + 33, *mm = h + 36;
-  double d0 = damping[0] * v[0], d1 = damping[1] * v[1], d2 = damping[2] * v[2];
-  if (finite && ((mm[0] > 0.0 && v[0] != 0.0) || (mm[1] > 0.0 && v[1] != 0.0) || (mm[2] > 0.0 && v[2] != 0.0))) {
-    double hess[3][3] = {{0}}, cb[3][3], probe[4];
-    for (int j = 0; j < 3; j++) {
-      if (mm[j] > 0.0) {
-        double x[3] = {r[0] + CURVATURE_STEP * (j == 0), r[1] + CURVATURE_STEP * (j == 1),
-                       r[2] + CURVATURE_STEP * (j == 2)};
-        evaluate(law, x, probe);
-        for (int i = 0; i < 3; i++) hess[i][j] = (probe[i + 1] - out[i + 1]) / CURVATURE_STEP;
-      }
-    }
-    hysteretic_damping(hess, mm, h + 39, e, h[42], cb);
-    d0 += cb[0][0] * v[0] + cb[0][1] * v[1] + cb[0][2] * v[2];
-    d1 += cb[1][0] * v[0] + cb[1][1] * v[1] + cb[1][2] * v[2];
-    d2 += cb[2][0] * v[0] + cb[2][1] * v[1] + cb[2][2] * v[2];
-  }
-  for (int j = 0; j < nv; j++) {
-    double a0 = A[j], a1 = A[nv + j], a2 = A[2 * nv + j];
-    double fel = finite ? -e * (a0 * out[1] + a1 * out[2] + a2 * out[3]) : 0.0;
-    double fld = -(a0 * d0 + a1 * d1 + a2 * d2);
-    qfrc[j] += fel + fld;
-  }
-}
-
 static void lattice_compute(const mjModel* m, mjData* d, int instance, int capability_bit) {
   if (!(capability_bit & mjPLUGIN_PASSIVE)) return;
   Law law;
@@ -350,7 +481,7 @@ static void lattice_compute(const mjModel* m, mjData* d, int instance, int capab
     mju_error("%s", error);
     return;
   }
-  lattice_force(&law, d->qpos, d->qvel, d->qfrc_passive);
+  lattice_passive(&law, m, d);
 }
 
 mjPLUGIN_LIB_INIT(crawler_lattice) {

@@ -7,10 +7,12 @@
     <custom><numeric name="crawler_lattice" data="..."/></custom>
 
 where the numeric packs the law (a fitted bspline3 `ForceLaw`'s spline, domain and outside
-extension), the scene's shear tilt and its coupling (crawler.robot.coupling) in the layout
-`lattice_plugin.c` documents, written with 17 significant digits (exact round trip). Each
-model thus carries its own law: any MuJoCo host that has loaded the plugin
-(crawler.robot.plugin.build) applies the lattice, with no mjcb_passive installed.
+extension), the scene's shear tilt, its CONSTANTS row (coupling, masses, damping, dof roles,
+actuator transmissions: crawler.robot.callback.model_constants) and the ledger's field offsets
+(crawler.robot.ledger) in the layout `lattice_plugin.c` documents, each value written as the
+shortest decimal that reads back to the same double. Each model thus carries its own law: any
+MuJoCo host that has loaded the plugin (crawler.robot.plugin.build) applies the lattice and books
+the energy ledger into mjData.userdata, with no mjcb_passive installed.
 """
 
 from __future__ import annotations
@@ -21,16 +23,42 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from crawler.robot.coupling import LatticeCoupling
+from crawler.robot.callback import model_constants
 from crawler.robot.law import LatticeLaw
+from crawler.robot.ledger import (
+    ACCUMULATOR_SLICE,
+    ACCUMULATORS,
+    CONSTANTS,
+    CONSTANTS_SIZE,
+    NV_MAX,
+    RK4_WEIGHTS,
+    ROLE_NORMAL,
+    ROLE_TANGENTIAL,
+    STEP_ACTUATOR,
+    STEP_BIAS,
+    STEP_CONSTRAINT,
+    STEP_ELASTIC,
+    STEP_JOINT_DAMPING,
+    STEP_LATTICE_DAMPING,
+    STEP_ROWS,
+    USERDATA,
+    USERDATA_SIZE,
+)
 from crawler.robot.mjcf import ROBOT_FILE
 from crawler.robot.plugin.build import PLUGIN_NAME, load
 from crawler.robot.scene import CrawlerScene, base_law, shear_tilt
 from fe_surrogate.law.force_law import ForceLaw
 
-LAYOUT_VERSION = 1  # lattice_plugin.c LAYOUT_VERSION
+LAYOUT_VERSION = 2  # lattice_plugin.c LAYOUT_VERSION
 NUMERIC = "crawler_lattice"  # default numeric name (lattice_plugin.c DEFAULT_NUMERIC)
 INSTANCE = "lattice"
+# lattice_plugin.c enum Constant and enum Userdata, in order: the fields whose offsets the numeric carries
+CONSTANT_FIELDS = ("nv", "nu", "timestep", "energy_scale", "offset", "jacobian", "damping", "modal_mass", "scales",
+                   "loss_factor", "mass", "dof_damping", "dof_role", "actuator_dof", "actuator_gear")
+USERDATA_FIELDS = ("status", "time_prev", "stage", "outside_now", "elastic_energy", "kinetic_energy",
+                   "elastic_energy_start", "kinetic_energy_start", *ACCUMULATORS, "actuator_work_positive",
+                   "actuator_work_net", "qvel_start", "qvel_prev", "force_elastic_prev", "force_damping_prev", "scratch")
+_STEP_ROWS = (STEP_ELASTIC, STEP_LATTICE_DAMPING, STEP_JOINT_DAMPING, STEP_CONSTRAINT, STEP_BIAS, STEP_ACTUATOR)
 
 
 def fitted_law(law: LatticeLaw) -> ForceLaw:
@@ -45,17 +73,26 @@ def fitted_law(law: LatticeLaw) -> ForceLaw:
     return source
 
 
-def law_vector(law: ForceLaw, coupling: LatticeCoupling, tilt: float) -> np.ndarray:
-    """The packed numeric of `lattice_plugin.c` for `law` tilted by -tilt gamma, coupled by `coupling`."""
+def _offsets() -> np.ndarray:
+    """The CONSTANTS and USERDATA offsets (crawler.robot.ledger) in the plugin's field order."""
+    step = USERDATA["step_force"]
+    userdata = [USERDATA[name] for name in USERDATA_FIELDS]
+    userdata += [step + row * NV_MAX for row in _STEP_ROWS] + [step, step + STEP_ROWS * NV_MAX, *ACCUMULATOR_SLICE]
+    return np.array([CONSTANTS[name] for name in CONSTANT_FIELDS] + userdata, dtype=float)
+
+
+def law_vector(law: ForceLaw, constants: np.ndarray, tilt: float) -> np.ndarray:
+    """The packed numeric of `lattice_plugin.c`: `law` tilted by -tilt gamma, for a model whose
+    CONSTANTS row (crawler.robot.callback.model_constants) is `constants`."""
     data = law.kernel_data()
+    nv, nu = constants[CONSTANTS["nv"]], constants[CONSTANTS["nu"]]
     header = np.concatenate([
-        [LAYOUT_VERSION, coupling.jacobian.shape[1]],
-        data.coefficients.shape, data.occupancy.shape,
+        [LAYOUT_VERSION, nv, nu], data.coefficients.shape, data.occupancy.shape,
         data.origin, data.inv_spacing, data.n_intervals, data.lo, data.hi, data.outside_stiffness, data.saturation,
-        [coupling.energy_scale], coupling.offset, coupling.damping, coupling.modal_mass, coupling.scales,
-        [coupling.loss_factor, tilt],
+        [tilt, USERDATA_SIZE, CONSTANTS_SIZE, NV_MAX, ROLE_TANGENTIAL, ROLE_NORMAL], RK4_WEIGHTS,
+        [len(CONSTANT_FIELDS), len(USERDATA_FIELDS) + len(_STEP_ROWS) + 4],
     ]).astype(float)
-    parts = (header, coupling.jacobian.ravel(), data.coefficients.ravel(), data.occupancy.ravel().astype(float))
+    parts = (header, _offsets(), constants, data.coefficients.ravel(), data.occupancy.ravel().astype(float))
     return np.concatenate(parts)
 
 
@@ -83,7 +120,8 @@ def plugin_xml(scene: CrawlerScene) -> str:
     Raises:
         ValueError: the scene's law is not a fitted law.
     """
-    vector = law_vector(fitted_law(scene.law), scene.coupling, shear_tilt(scene.law))
+    constants = model_constants(scene.model, scene.coupling)
+    vector = law_vector(fitted_law(scene.law), constants, shear_tilt(scene.law))
     return with_plugin(scene.xml, vector)
 
 
