@@ -2,6 +2,8 @@
 the compiled callback, with no mjcb_passive installed, in `mujoco.rollout` threads; each model carries
 its own law."""
 
+import contextlib
+
 import mujoco
 import numpy as np
 import pytest
@@ -182,3 +184,28 @@ def test_the_global_gait_carries_its_shear_tilt_and_compression():
     scene = _env_scene(**GLOBAL_ENV_KWARGS)
     assert shear_tilt(scene.law) != 0.0 and "compress" in scene.joints
     _check_forces(scene, plugin_model(scene), np.random.default_rng(7), 30)
+
+
+@pytest.mark.parametrize("integrator", ["mjINT_RK4", "mjINT_IMPLICITFAST"])
+def test_ledger_and_trajectory_match_the_callback_for_other_integrators(scene, model, env_run, integrator):
+    """RK4 (four evaluations per step, the ledger's stage logic) and implicitfast: plugin == callback."""
+    _, controls, _, _, frame_skip = env_run
+    chosen = getattr(mujoco.mjtIntegrator, integrator)
+    saved = scene.model.opt.integrator
+    scene.model.opt.integrator = model.opt.integrator = chosen
+    try:
+        runs = []
+        for m, installed in ((scene.model, scene.lattice), (model, contextlib.nullcontext)):
+            data = mujoco.MjData(m)
+            mujoco.mj_resetDataKeyframe(m, data, m.key("home").id)
+            with installed():
+                for ctrl in controls[: 500 : frame_skip]:
+                    data.ctrl[:] = ctrl
+                    mujoco.mj_step(m, data, frame_skip)
+            runs.append(data)
+    finally:
+        scene.model.opt.integrator = model.opt.integrator = saved
+    callback, plugin = runs
+    assert callback.userdata[USERDATA["steps"]] == 500 - 1  # the last step is booked at the next evaluation
+    np.testing.assert_allclose(plugin.qpos, callback.qpos, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(plugin.userdata, callback.userdata, rtol=0, atol=1e-10 * np.abs(callback.userdata).max())
