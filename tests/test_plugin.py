@@ -2,7 +2,12 @@
 the compiled callback, with no mjcb_passive installed, in `mujoco.rollout` threads; each model carries
 its own law."""
 
+import ast
 import contextlib
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -12,7 +17,7 @@ from mujoco import rollout
 from crawler.robot.callback import model_constants
 from crawler.robot.plugin import build as plugin_build
 from crawler.robot.plugin.build import PluginBuildError, compiler, load
-from crawler.robot.plugin.model import NUMERIC, fitted_law, law_vector, plugin_model, plugin_xml, with_plugin
+from crawler.robot.plugin.model import NUMERIC, fitted_law, law_vector, plugin_model, plugin_xml, with_plugin, write_scene
 from crawler.robot.ledger import USERDATA
 from crawler.robot.scene import shear_tilt
 from crawler.robot.testing import AnalyticTestLaw
@@ -21,6 +26,7 @@ from envs.crawler_v0 import CrawlerEnv
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc, gcc, clang or $CC) to build the plugin")
 
+ROOT = Path(__file__).resolve().parents[1]
 ENV_STEPS = 100  # env steps of 20 ms: 2 s of random bellow and pad commands
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 pytestmark = [pytestmark, pytest.mark.filterwarnings("ignore::fe_surrogate.law.force_law.OutOfDomainWarning")]
@@ -170,6 +176,33 @@ def test_bad_plugin_models_are_refused(scene):
         fitted_law(AnalyticTestLaw().lattice_law())
     with pytest.raises(ValueError, match="already has a custom numeric"):
         with_plugin(xml, np.zeros(3))
+
+
+def test_the_entry_point_gives_any_host_the_lattice(scene, model, tmp_path):
+    """A fresh process that only imports mujoco (as `python -m mujoco.viewer` does) loads the plugin through
+    the `mujoco.plugins` entry point declared in pyproject.toml (here from a stand-in dist-info) and gets
+    the lattice force of a written scene."""
+    tomllib = pytest.importorskip("tomllib", reason="reading pyproject.toml needs Python >= 3.11")
+    path = write_scene(scene, tmp_path / "scene")
+    info = tmp_path / "site" / "crawler_lattice_probe-0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: crawler-lattice-probe\nVersion: 0\n")
+    entry = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["entry-points"]["mujoco.plugins"]
+    (info / "entry_points.txt").write_text("[mujoco.plugins]\n" + "".join(f"{k} = {v}\n" for k, v in entry.items()))
+    probe = (
+        "import mujoco; m = mujoco.MjModel.from_xml_path(%r); d = mujoco.MjData(m); "
+        "mujoco.mj_resetDataKeyframe(m, d, 0); d.qpos[m.joint('glide_top').qposadr[0]] += 2e-3; "
+        "mujoco.mj_forward(m, d); print(repr(d.qfrc_passive.tolist()))" % str(path)
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path / "site"), str(ROOT)])}
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    assert done.returncode == 0, done.stderr
+    q = scene.make_data().qpos.copy()
+    q[scene.joints["glide_top"].qpos] += 2e-3
+    bare = mujoco.MjModel.from_xml_string(scene.xml, scene.assets)
+    expected = _passive(model, mujoco.MjData(model), q, np.zeros(scene.model.nv))
+    assert np.abs(expected - _passive(bare, mujoco.MjData(bare), q, np.zeros(scene.model.nv))).max() > 1e-3
+    np.testing.assert_allclose(ast.literal_eval(done.stdout.strip()), expected, rtol=0, atol=1e-12)
 
 
 def test_no_compiler_is_a_clear_error(monkeypatch):

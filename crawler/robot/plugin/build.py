@@ -24,7 +24,6 @@ import os
 import shlex
 import shutil
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -128,11 +127,11 @@ def load() -> ctypes.CDLL:
 def register() -> None:
     """The `mujoco.plugins` entry point: load the plugin if it can be built, else do nothing.
 
-    MuJoCo calls it during `import mujoco` and turns an exception into a warning; without a
-    compiler a model naming the plugin then fails to compile with MuJoCo's own
-    "unknown plugin" error, and `load()` says why.
+    MuJoCo calls it during `import mujoco`. It stays silent (every process importing mujoco runs
+    it): without a compiler a model naming the plugin then fails to compile with MuJoCo's
+    "unknown plugin" error, and `load()` (or ``python -m crawler.robot.plugin``) says why.
     """
     try:
         load()
-    except (PluginBuildError, OSError) as error:
-        print(f"crawler-sim: the crawler.lattice MuJoCo plugin is not available: {error}", file=sys.stderr)
+    except (PluginBuildError, OSError):
+        pass
