@@ -90,8 +90,8 @@ def build(force: bool = False) -> Path:
     library = mujoco_library(directory)
     command = [*cc, *_FLAGS, f"-I{directory / 'include'}", str(SOURCE), str(library), f"-Wl,-rpath,{directory}", "-lm"]
     key = hashlib.sha256()
-    for part in (SOURCE.read_bytes(), str(library).encode(), str(library.stat().st_mtime_ns).encode(), " ".join(command).encode()):
-        key.update(part)
+    for part in (SOURCE.read_bytes(), str(library), str(library.stat().st_mtime_ns), " ".join(command)):
+        key.update(part if isinstance(part, bytes) else part.encode())
     target = cache_dir() / f"lattice_plugin-{key.hexdigest()[:16]}.so"
     if target.exists() and not force:
         return target

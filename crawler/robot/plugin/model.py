@@ -23,27 +23,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from crawler.robot import ledger
 from crawler.robot.callback import model_constants
 from crawler.robot.law import LatticeLaw
-from crawler.robot.ledger import (
-    ACCUMULATOR_SLICE,
-    ACCUMULATORS,
-    CONSTANTS,
-    CONSTANTS_SIZE,
-    NV_MAX,
-    RK4_WEIGHTS,
-    ROLE_NORMAL,
-    ROLE_TANGENTIAL,
-    STEP_ACTUATOR,
-    STEP_BIAS,
-    STEP_CONSTRAINT,
-    STEP_ELASTIC,
-    STEP_JOINT_DAMPING,
-    STEP_LATTICE_DAMPING,
-    STEP_ROWS,
-    USERDATA,
-    USERDATA_SIZE,
-)
 from crawler.robot.mjcf import ROBOT_FILE
 from crawler.robot.plugin.build import PLUGIN_NAME, load
 from crawler.robot.scene import CrawlerScene, base_law, shear_tilt
@@ -56,9 +38,10 @@ INSTANCE = "lattice"
 CONSTANT_FIELDS = ("nv", "nu", "timestep", "energy_scale", "offset", "jacobian", "damping", "modal_mass", "scales",
                    "loss_factor", "mass", "dof_damping", "dof_role", "actuator_dof", "actuator_gear")
 USERDATA_FIELDS = ("status", "time_prev", "stage", "outside_now", "elastic_energy", "kinetic_energy",
-                   "elastic_energy_start", "kinetic_energy_start", *ACCUMULATORS, "actuator_work_positive",
+                   "elastic_energy_start", "kinetic_energy_start", *ledger.ACCUMULATORS, "actuator_work_positive",
                    "actuator_work_net", "qvel_start", "qvel_prev", "force_elastic_prev", "force_damping_prev", "scratch")
-_STEP_ROWS = (STEP_ELASTIC, STEP_LATTICE_DAMPING, STEP_JOINT_DAMPING, STEP_CONSTRAINT, STEP_BIAS, STEP_ACTUATOR)
+_STEP_ROWS = (ledger.STEP_ELASTIC, ledger.STEP_LATTICE_DAMPING, ledger.STEP_JOINT_DAMPING, ledger.STEP_CONSTRAINT,
+              ledger.STEP_BIAS, ledger.STEP_ACTUATOR)
 
 
 def fitted_law(law: LatticeLaw) -> ForceLaw:
@@ -75,21 +58,23 @@ def fitted_law(law: LatticeLaw) -> ForceLaw:
 
 def _offsets() -> np.ndarray:
     """The CONSTANTS and USERDATA offsets (crawler.robot.ledger) in the plugin's field order."""
-    step = USERDATA["step_force"]
-    userdata = [USERDATA[name] for name in USERDATA_FIELDS]
-    userdata += [step + row * NV_MAX for row in _STEP_ROWS] + [step, step + STEP_ROWS * NV_MAX, *ACCUMULATOR_SLICE]
-    return np.array([CONSTANTS[name] for name in CONSTANT_FIELDS] + userdata, dtype=float)
+    step = ledger.USERDATA["step_force"]
+    userdata = [ledger.USERDATA[name] for name in USERDATA_FIELDS]
+    stop = step + ledger.STEP_ROWS * ledger.NV_MAX
+    userdata += [step + row * ledger.NV_MAX for row in _STEP_ROWS] + [step, stop, *ledger.ACCUMULATOR_SLICE]
+    return np.array([ledger.CONSTANTS[name] for name in CONSTANT_FIELDS] + userdata, dtype=float)
 
 
 def law_vector(law: ForceLaw, constants: np.ndarray, tilt: float) -> np.ndarray:
     """The packed numeric of `lattice_plugin.c`: `law` tilted by -tilt gamma, for a model whose
     CONSTANTS row (crawler.robot.callback.model_constants) is `constants`."""
     data = law.kernel_data()
-    nv, nu = constants[CONSTANTS["nv"]], constants[CONSTANTS["nu"]]
+    nv, nu = constants[ledger.CONSTANTS["nv"]], constants[ledger.CONSTANTS["nu"]]
     header = np.concatenate([
         [LAYOUT_VERSION, nv, nu], data.coefficients.shape, data.occupancy.shape,
         data.origin, data.inv_spacing, data.n_intervals, data.lo, data.hi, data.outside_stiffness, data.saturation,
-        [tilt, USERDATA_SIZE, CONSTANTS_SIZE, NV_MAX, ROLE_TANGENTIAL, ROLE_NORMAL], RK4_WEIGHTS,
+        [tilt, ledger.USERDATA_SIZE, ledger.CONSTANTS_SIZE, ledger.NV_MAX, ledger.ROLE_TANGENTIAL, ledger.ROLE_NORMAL],
+        ledger.RK4_WEIGHTS,
         [len(CONSTANT_FIELDS), len(USERDATA_FIELDS) + len(_STEP_ROWS) + 4],
     ]).astype(float)
     parts = (header, _offsets(), constants, data.coefficients.ravel(), data.occupancy.ravel().astype(float))
