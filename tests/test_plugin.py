@@ -24,12 +24,13 @@ from crawler.robot.testing import AnalyticTestLaw
 from envs import GLOBAL_ENV_KWARGS
 from envs.crawler_v0 import CrawlerEnv
 
-pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc, gcc, clang or $CC) to build the plugin")
-
 ROOT = Path(__file__).resolve().parents[1]
 ENV_STEPS = 100  # env steps of 20 ms: 2 s of random bellow and pad commands
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
-pytestmark = [pytestmark, pytest.mark.filterwarnings("ignore::fe_surrogate.law.force_law.OutOfDomainWarning")]
+pytestmark = [
+    pytest.mark.skipif(compiler() is None, reason="no C compiler (cc, gcc, clang or $CC) to build the plugin"),
+    pytest.mark.filterwarnings("ignore::fe_surrogate.law.force_law.OutOfDomainWarning"),  # the random states leave the domain
+]
 
 
 def _env_scene(**kwargs):
