@@ -73,8 +73,10 @@ def cache_dir() -> Path:
     return base / "crawler-sim" / "plugin"
 
 
-def build(force: bool = False) -> Path:
+def build(force: bool = False, compile_missing: bool = True) -> Path:
     """The compiled plugin's path, compiling it first if the cache has no current build.
+
+    With compile_missing False, a missing build raises PluginBuildError instead of compiling.
 
     Raises:
         PluginBuildError: no C compiler is available, or compiling failed (the message
@@ -95,6 +97,9 @@ def build(force: bool = False) -> Path:
     target = cache_dir() / f"lattice_plugin-{key.hexdigest()[:16]}.so"
     if target.exists() and not force:
         return target
+    if not compile_missing:
+        raise PluginBuildError(f"no current build of the {PLUGIN_NAME} plugin in {target.parent} "
+                               "(python -m crawler.robot.plugin builds it)")
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, partial = tempfile.mkstemp(suffix=".so", dir=target.parent)
     os.close(fd)
@@ -109,13 +114,13 @@ def build(force: bool = False) -> Path:
     return target
 
 
-def load() -> ctypes.CDLL:
-    """Build (if needed) and load the plugin once per process; returns its library handle.
+def load(compile_missing: bool = True) -> ctypes.CDLL:
+    """Build (if needed and compile_missing) and load the plugin once per process; returns its handle.
 
     Raises:
         PluginBuildError: as `build`.
     """
-    path = build()
+    path = build(compile_missing=compile_missing)
     if path not in _LOADED:
         if _LOADED:  # MuJoCo aborts the process on a second, different plugin of one name
             raise PluginBuildError(f"another build of the {PLUGIN_NAME} plugin is already loaded: {list(_LOADED)}")
@@ -125,13 +130,14 @@ def load() -> ctypes.CDLL:
 
 
 def register() -> None:
-    """The `mujoco.plugins` entry point: load the plugin if it can be built, else do nothing.
+    """The `mujoco.plugins` entry point: load the plugin if it is already built, else do nothing.
 
-    MuJoCo calls it during `import mujoco`. It stays silent (every process importing mujoco runs
-    it): without a compiler a model naming the plugin then fails to compile with MuJoCo's
-    "unknown plugin" error, and `load()` (or ``python -m crawler.robot.plugin``) says why.
+    MuJoCo calls it during `import mujoco`, in every process, so it never compiles (no compiler
+    runs inside an import, nor in every freshly started sweep worker): ``python -m
+    crawler.robot.plugin`` or `load()` builds it once. Without a build, a model naming the
+    plugin fails to compile with MuJoCo's "unknown plugin" error, and `load()` says why.
     """
     try:
-        load()
+        load(compile_missing=False)
     except (PluginBuildError, OSError):
         pass
