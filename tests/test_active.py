@@ -1,4 +1,7 @@
-"""Active modal nudging: named states, their order and stability, force vs delta control."""
+"""Active modal nudging: named states, their order and stability, force vs delta control.
+
+Default tests: options and the restrict/transfer round trip. Slow (CI runs them): the traced path.
+"""
 import numpy as np
 import pytest
 
@@ -43,6 +46,7 @@ def active_path():
     return trace_active(tracer, symmetric_state(tracer), "point", opts)
 
 
+@pytest.mark.slow  # the active path on the small mesh is traced (about 60 s on 2 cores)
 def test_named_states_order_and_stability(active_path):
     st = active_path.states
     assert tuple(st) == NAMED_STATES
@@ -66,6 +70,7 @@ def test_named_states_order_and_stability(active_path):
     assert active_path.states["NDLP1"].path in ("symmetric", "sheared")
 
 
+@pytest.mark.slow  # the active path on the small mesh is traced (about 60 s on 2 cores)
 def test_force_and_delta_control_agree(active_path):
     st, checks = active_path.states, active_path.checks
     # NB1 detected by force-controlled continuation = NB1 on the delta-controlled path

@@ -1,9 +1,9 @@
 """The cusp of passive nudging: B1 locus against the symmetric-mode nudge amplitude.
 
-Default tests on the order-3, level-1 mesh (2.4k DOFs; its symmetric branch
-folds just above eps = 0.0502, so the nudge mode is taken at eps = 0.06) and
-the Werner-Spence Jacobian on the order-2, level-1 mesh. Slow tests: mesh
-independence of the cusp as hole closure (order 3, levels 2 and 3) and the
+Default test: the Werner-Spence Jacobian on the order-2, level-1 mesh. Slow
+tests (CI runs them): the cusp on the order-3, level-1 mesh (2.4k DOFs; its
+symmetric branch folds just above eps = 0.0502, so the nudge mode is taken at
+eps = 0.06), mesh independence of the cusp as hole closure (order 3, levels 2 and 3) and the
 landscapes of nudged lattices just below and above the cusp.
 """
 
@@ -32,6 +32,7 @@ def small(tmp_path_factory):
     return result, out
 
 
+@pytest.mark.slow  # the small-mesh cusp locus is continued (about 50 s on 2 cores)
 def test_outputs(small):
     result, out = small
     for name in ("cusp.json", "cusp.png", "locus.npz", "locus.json", "nudge.npz", "nudge.json"):
@@ -45,6 +46,7 @@ def test_outputs(small):
     assert nudge.closure_mm == pytest.approx(result["hole_closure_mm"], rel=1e-12)
 
 
+@pytest.mark.slow  # the small-mesh cusp locus is continued (about 50 s on 2 cores)
 def test_locus_starts_at_the_baseline_b1_and_stays_symmetric(small):
     result, _ = small
     locus = result["locus"]
@@ -56,6 +58,7 @@ def test_locus_starts_at_the_baseline_b1_and_stays_symmetric(small):
     np.testing.assert_allclose(locus["nudge_closure_pct"], pct, rtol=1e-12)
 
 
+@pytest.mark.slow  # the small-mesh cusp locus is continued (about 50 s on 2 cores)
 def test_cusp_is_a_bracketed_turn_of_the_locus(small):
     result, _ = small
     eta, eps = np.array(result["locus"]["eta"]), np.array(result["locus"]["eps"])
@@ -72,6 +75,7 @@ def test_cusp_is_a_bracketed_turn_of_the_locus(small):
     assert result["hole_closure_pct"] == pytest.approx(100 * result["hole_closure_mm"] / HOLE_DIAMETER, rel=1e-12)
 
 
+@pytest.mark.slow  # the small-mesh cusp locus is continued (about 50 s on 2 cores)
 def test_golden_small_case(small):
     result, _ = small
     assert result["eta_cusp"] == pytest.approx(GOLDEN_SMALL["eta_cusp"], rel=2e-5)

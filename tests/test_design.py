@@ -1,9 +1,10 @@
 """The robot's lattice design: nudges relative to the bonded cusp, landscape checks, saved record.
 
-Default tests: one design on the order-3, level-1 mesh (2.4k DOFs; its
-symmetric branch folds just above eps = 0.0502, so the cusp's nudge mode is
-taken at eps = 0.06, as in test_cusp). Slow tests: the mirror design
-(shear_sign = -1) shears the other way; the default mesh.
+Default test: the options are checked. Slow tests (CI runs them): one design
+on the order-3, level-1 mesh (2.4k DOFs; its symmetric branch folds just above
+eps = 0.0502, so the cusp's nudge mode is taken at eps = 0.06, as in
+test_cusp); the mirror design (shear_sign = -1) shears the other way; the
+default mesh.
 """
 
 import json
@@ -32,6 +33,7 @@ def small(tmp_path_factory):
     return run_design(SMALL, options, out), out, options
 
 
+@pytest.mark.slow  # the small-mesh design (bonded cusp and nudged paths) runs (about 95 s on 2 cores)
 def test_cusp_is_the_bonded_one(small):
     record, _, _ = small
     cusp = record["cusp"]
@@ -41,6 +43,7 @@ def test_cusp_is_the_bonded_one(small):
     assert cusp["eps_cusp"] == pytest.approx(GOLDEN_SMALL_CUSP["eps_cusp"], abs=2e-6)
 
 
+@pytest.mark.slow  # the small-mesh design (bonded cusp and nudged paths) runs (about 95 s on 2 cores)
 def test_nudge_amplitudes_are_as_designed(small):
     record, out, options = small
     sym, bias = record["design"]["symmetric_nudge"], record["design"]["bias_nudge"]
@@ -58,6 +61,7 @@ def test_nudge_amplitudes_are_as_designed(small):
     assert not design.is_mirror_symmetric()
 
 
+@pytest.mark.slow  # the small-mesh design (bonded cusp and nudged paths) runs (about 95 s on 2 cores)
 def test_natural_path_is_symmetric_and_stable(small):
     nat = small[0]["checks"]["natural_path"]
     assert nat["passed"]
@@ -67,6 +71,7 @@ def test_natural_path_is_symmetric_and_stable(small):
     assert nat["hole_closure_end_mm"] < -0.3 * HOLE_DIAMETER  # the polarized mode: the hole squashed
 
 
+@pytest.mark.slow  # the small-mesh design (bonded cusp and nudged paths) runs (about 95 s on 2 cores)
 def test_rests_symmetric_at_eps_rest(small):
     rest = small[0]["checks"]["rest"]
     assert rest["passed"] and rest["n_negative"] == 0 and rest["F_n"] == 0.0
@@ -75,6 +80,7 @@ def test_rests_symmetric_at_eps_rest(small):
     assert rest["hole_closure_pct"] < -20
 
 
+@pytest.mark.slow  # the small-mesh design (bonded cusp and nudged paths) runs (about 95 s on 2 cores)
 def test_force_pair_switches_to_the_designed_shear_and_back(small):
     sw = small[0]["checks"]["switching"]
     assert sw["passed"] and small[0]["passed"]
@@ -92,6 +98,7 @@ def test_force_pair_switches_to_the_designed_shear_and_back(small):
     assert nb1["F_n_N_per_m"] / nb1["F_bar"] == pytest.approx(1e3 * 0.024 * 50.2, rel=1e-12)
 
 
+@pytest.mark.slow  # the small-mesh design (bonded cusp and nudged paths) runs (about 95 s on 2 cores)
 def test_outputs_and_round_trip(small):
     record, out, _ = small
     for name in ("robot_design.json", "robot_design.npz", "robot_design.png", "robot_design_shapes.png",
@@ -115,6 +122,7 @@ def test_outputs_and_round_trip(small):
         np.testing.assert_array_equal(a.field, b.field)
 
 
+@pytest.mark.slow  # the small-mesh design (bonded cusp and nudged paths) runs (about 95 s on 2 cores)
 def test_corrupt_or_foreign_files_are_refused(small, tmp_path):
     _, out, _ = small
     for suffix in (".json", ".npz"):
