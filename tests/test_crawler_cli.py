@@ -121,7 +121,7 @@ def test_crawler_console_script_is_declared_and_answers_help():
 
 def test_ctrl_c_keeps_the_rows_removes_the_lock_and_exits_130(tmp_path):
     out, log = tmp_path / "r.csv", tmp_path / "calls"
-    xs = [i / 10 for i in range(30)]
+    xs = [i / 10 for i in range(300)]  # 45 s of points: never all finished before the signal, even on a loaded machine
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")])}
     process = subprocess.Popen(
         [sys.executable, "-m", "crawler", "sweep", "--grid", "x=" + ",".join(map(str, xs)), "--fixed", f"log={log}",
