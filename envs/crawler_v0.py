@@ -75,6 +75,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     |-----|--------|-----|-----|----------|------|
     | 0 | local: central bellow force demand; + opens the hole, - closes it (vacuum). The applied force follows it with the pneumatic time constant (default 0.05 s). The range (RobotParams.bellow) must hold the law's switching forces (with a fitted law the env warns when it does not) | -close_force (-10) | open_force (10) | `bellow` | N |
     | 0 | global: target compression eps of the compression servo; the servo (stiffness 1e6 N/m) tracks the target through a first-order command filter, time constant `command_time_constant` (default 0.1 s), so a step in eps settles in ~0.5 s | min_compression (0.001) | max_compression (0.12) | `compress` | 1 |
+    | 0 | global, force-controlled servo (RobotParams.compression_drive.control = "force"): compressive load on the top fixture, through the same command filter | 0 | max_force (30) | `compress` | N |
     | 1 | top pad bellow inflation command: 0 deflated (pad lifted `stroke` = 3 mm, fixture free), 1 inflated (pad pressed with `press_force` = 10 N, fixture held by friction); in between, the bellow's free extension stroke (1 - 2c) moves linearly, so the pad touches down at c = 0.5 and the pressing force rises from 0 at c = 0.5 to press_force at c = 1 | 0 | 1 | `pad_top` | 1 |
     | 2 | bottom pad bellow inflation command, as action 1 | 0 | 1 | `pad_bottom` | 1 |
 
@@ -290,8 +291,9 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self._drive = "bellow" if gait == "local" else "compress"
         actuators = (self._drive, "pad_top", "pad_bottom")
         self._ctrl_index = [scene.actuators[name] for name in actuators]
-        self._ctrl_scale = [1.0 if gait == "local" else lattice.length, 1.0, 1.0]
-        self._ctrl_offset = [0.0 if gait == "local" else -lattice.compression * lattice.length, 0.0, 0.0]
+        by_compression = gait == "global" and self.options.scene.robot.compression_drive.control == "displacement"
+        self._ctrl_scale = [lattice.length if by_compression else 1.0, 1.0, 1.0]  # target eps -> servo ctrl (m)
+        self._ctrl_offset = [-lattice.compression * lattice.length if by_compression else 0.0, 0.0, 0.0]
         # views into mjData, valid for the life of self.data
         self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
         self._userdata, self._qfrc_passive = data.userdata, data.qfrc_passive
@@ -322,6 +324,8 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         scene, robot = self.options.scene, self.options.scene.robot
         if scene.gait == "local":
             drive = (-robot.bellow.close_force, robot.bellow.open_force)
+        elif robot.compression_drive.control == "force":
+            drive = (0.0, robot.compression_drive.max_force)
         else:
             drive = (robot.compression_drive.min_compression, robot.compression_drive.max_compression)
         self.action_space = spaces.Box(

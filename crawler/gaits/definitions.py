@@ -46,7 +46,7 @@ import numpy as np
 
 from crawler.robot.law import LatticeLaw
 from crawler.robot.states import StateSearch, local_switching
-from crawler.robot.params import BELLOW_CONTROLS, LatticeParams
+from crawler.robot.params import BELLOW_CONTROLS, SERVO_CONTROLS, LatticeParams
 
 ACTION_NAMES = ("drive", "pad_top", "pad_bottom")  # CrawlerEnv action order
 GAIT_FORMAT = "crawler-gait"
@@ -415,6 +415,13 @@ class GlobalGait(_GaitData):
     ramp_up + ramp_down + 2 hold + 4 pad_time. The env must start at
     compression_low (CrawlerEnv `compression`).
 
+    Force control (`servo_control` "force", a prescribed compressive load; the env's
+    RobotParams.compression_drive.control must match): the drive command is the load (N),
+    ramped the same way between load_low and load_high, the lattice's loads at
+    compression_low and compression_high (global_gait_for derives them from the law's path;
+    crawler.robot.load_control: the lattice reaches compression_high only if that load
+    exceeds every load on the path before it).
+
     Attributes:
         compression_low, compression_high: the two compression levels eps (1),
             0 < low < high < 0.5.
@@ -427,6 +434,9 @@ class GlobalGait(_GaitData):
             (crawler.gaits.run.global_gait_for writes it); run_gait refuses to run it on
             another law. "" (default): not derived from a law; then run_gait refuses the
             class-default compressions (made for the pitchfork TEST law) on a fitted law.
+        servo_control: "displacement" (default) or "force" (SERVO_CONTROLS).
+        load_low, load_high: force control only: the compressive loads (N, 0 < low < high) of
+            the two levels; None in displacement control.
     """
 
     kind: ClassVar[str] = "global"
@@ -441,9 +451,21 @@ class GlobalGait(_GaitData):
     direction: int = 1
     shear_sign: int = 1
     made_for: str = ""
+    servo_control: str = "displacement"
+    load_low: float | None = None
+    load_high: float | None = None
 
     def __post_init__(self) -> None:
         _check_made_for("GlobalGait", self.made_for)
+        if self.servo_control not in SERVO_CONTROLS:
+            raise ValueError(f"GlobalGait.servo_control must be one of {SERVO_CONTROLS}, got {self.servo_control!r}")
+        loads = (self.load_low, self.load_high)
+        if self.servo_control == "displacement" and loads != (None, None):
+            raise ValueError("GlobalGait.load_low and load_high are for servo_control='force'; leave them None")
+        if self.servo_control == "force":
+            finite = all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in loads)
+            if not finite or not 0.0 < self.load_low < self.load_high:
+                raise ValueError(f"GlobalGait in force control needs finite loads 0 < load_low < load_high (N), got {loads!r}")
         low, high = self.compression_low, self.compression_high
         _check_amounts("GlobalGait", self, ("compression_low", "compression_high"), "(compression eps)")
         if not 0.0 < low < high < 0.5:
@@ -453,12 +475,20 @@ class GlobalGait(_GaitData):
             raise ValueError("GlobalGait needs ramp_up + hold > 0 s and ramp_down + hold > 0 s")
 
     @property
+    def _levels(self) -> tuple[float, float]:
+        """The drive's (low, high) commands: compressions, or loads (N) in force control."""
+        if self.servo_control == "force":
+            return float(self.load_low), float(self.load_high)
+        return self.compression_low, self.compression_high
+
+    @property
     def _drive_rest(self) -> float:
-        return self.compression_low
+        return self._levels[0]
 
     def strokes(self) -> tuple[Stroke, Stroke]:
-        up = Phase(self.ramp_up + self.hold, (("drive", self.compression_high),), self.ramp_up)
-        down = Phase(self.ramp_down + self.hold, (("drive", self.compression_low),), self.ramp_down)
+        low, high = self._levels
+        up = Phase(self.ramp_up + self.hold, (("drive", high),), self.ramp_up)
+        down = Phase(self.ramp_down + self.hold, (("drive", low),), self.ramp_down)
         return self._strokes((up,), (down,), "unbuckled")
 
 

@@ -10,9 +10,12 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import numpy as np
+
 from crawler.gaits.definitions import GlobalGait, LocalGait
-from crawler.robot.params import LatticeParams
+from crawler.robot.params import CompressionParams, LatticeParams
 from crawler.robot.global_switching import global_switching
+from crawler.robot.load_control import cached_compression_path, reachable_windows
 from envs.laws import resolve_law
 from envs.options import is_fitted_law, law_switching
 
@@ -69,6 +72,63 @@ FITTED_GLOBAL = {"compression_low": 0.03, "compression_high": 0.0845, "ramp_up":
 MIN_GLOBAL_STRIDE_GAMMA = 0.01  # a law's quasi-static global stride (in H) below which global_gait_for refuses it
 
 
+#: Force control: the load at compression_high must exceed every load on the law's path before it by this
+#: fraction, or a load ramp does not hold the lattice there (crawler.robot.load_control).
+LOAD_MARGIN = 1e-4
+
+
+def robot_tilt(lattice: LatticeParams = LatticeParams(), drive: CompressionParams = CompressionParams()) -> float:
+    """The robot's shear bias as a tilt of the law, b = F_b H / E (crawler.robot.scene.shear_biased). On the flat
+    post-buckling plateau the tilt -b gamma shifts the load that holds a compression by b dgamma/deps (~5e-5 of
+    mu L depth for the baseline law, ~1e-3 in eps at a given load), so a force-controlled servo's loads are read
+    on the tilted law's path."""
+    return drive.shear_bias_force * lattice.length / lattice.energy_scale
+
+
+def servo_loads(law: Any, lattice: LatticeParams, low: float, high: float, shear_sign: int = 1) -> tuple[float, float]:
+    """(load_low, load_high) (N): the robot's compressive loads sigma (E / H) at compressions low and high on the
+    quasi-static path of the law with the default robot's shear bias (`robot_tilt`;
+    crawler.robot.load_control.compression_path), checked to hold the lattice at `high`.
+
+    Raises:
+        ValueError: a load ramp does not reach `high` (the load there does not exceed every load before it by
+            LOAD_MARGIN: the lattice stops short or snaps past it; the message names the reachable compressions).
+    """
+    resolved = resolve_law(law)
+    path, _ = cached_compression_path(resolved, float(low), float(high), int(shear_sign), robot_tilt(lattice))
+    before = float(path.sigma[:-1].max())
+    if not path.sigma[-1] >= (1.0 + LOAD_MARGIN) * before:
+        where = float(path.eps[int(path.sigma.argmax())])
+        windows = ", ".join(f"[{a:.4g}, {b:.4g}]" for a, b in reachable_windows(path))
+        raise ValueError(f"force law {resolved.name!r}: a compressive load ramped from eps = {low} cannot hold the lattice "
+                         f"at eps = {high}: the load there (sigma = {path.sigma[-1]:.6g}) does not exceed the load "
+                         f"{before:.6g} at eps = {where:.4g} before it, so the lattice stops short or snaps past it; "
+                         f"load control reaches eps in {windows}")
+    newtons = lattice.energy_scale / lattice.length  # N per unit sigma = dw/deps
+    return float(path.sigma[0]) * newtons, float(path.sigma[-1]) * newtons
+
+
+def load_reachable_compression(law: Any, target: float, low: float = FITTED_GLOBAL["compression_low"],
+                               end: float = FITTED_GLOBAL["compression_high"], shear_sign: int = 1) -> float:
+    """The compression nearest `target` a load ramp from `low` can hold the law's lattice at (with the robot's shear
+    bias, `robot_tilt`): in the reachable window (crawler.robot.load_control.reachable_windows of the path up
+    to `end`) nearest `target`, the state
+    whose load is midway between the window's end loads (the most margin both ways: against stopping short and
+    against snapping on past the window's limit load); windows whose loads span less than 4 LOAD_MARGIN are
+    skipped."""
+    path, _ = cached_compression_path(resolve_law(law), float(low), float(end), int(shear_sign), robot_tilt())
+    spans = []
+    for a, b in reachable_windows(path):
+        inside = (path.eps >= a) & (path.eps <= b)
+        lo, hi = float(path.sigma[inside].min()), float(path.sigma[inside].max())
+        if a > low and hi - lo > 4.0 * LOAD_MARGIN * hi:  # room for LOAD_MARGIN both ways at the middle
+            spans.append((a, b, inside, 0.5 * (lo + hi)))
+    if not spans:
+        raise ValueError(f"force law {resolve_law(law).name!r}: no compression in ({low}, {end}] a load ramp holds")
+    a, b, inside, mid = min(spans, key=lambda w: 0.0 if w[0] <= target <= w[1] else min(abs(target - w[0]), abs(target - w[1])))
+    return float(np.interp(mid, path.sigma[inside], path.eps[inside]))
+
+
 def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_sign: int = 1, **fields) -> GlobalGait:
     """The global gait a force law runs by default.
 
@@ -84,8 +144,22 @@ def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_si
     Raises:
         ValueError: the law does not switch between the compressions or hardly shears (naming
             the law and why), or invalid `fields`.
+
+    servo_control="force" in `fields`: the loads load_low, load_high (N) the law's path has at the two
+    compressions (`servo_loads`, also for a TEST fixture; either given in `fields` wins), `lattice` setting the
+    force scale E / H; ValueError when a load ramp does not hold the lattice at compression_high. A fitted law's
+    default compression_high is then the one nearest FITTED_GLOBAL's that a load ramp holds
+    (`load_reachable_compression`).
     """
-    del lattice  # the global gait starts from the env's compression = compression_low
+    if fields.get("servo_control") == "force" and not {"load_low", "load_high"} <= set(fields):
+        fitted = is_fitted_law(law)
+        low = fields.get("compression_low", FITTED_GLOBAL["compression_low"] if fitted else GlobalGait.compression_low)
+        if "compression_high" not in fields and fitted:  # FITTED_GLOBAL's, or the nearest a load ramp holds
+            fields["compression_high"] = load_reachable_compression(law, FITTED_GLOBAL["compression_high"], low,
+                                                                    shear_sign=shear_sign)
+        high = fields.get("compression_high", GlobalGait.compression_high)
+        loads = dict(zip(("load_low", "load_high"), servo_loads(law, lattice, low, high, shear_sign)))
+        fields = {**loads, **fields}
     if not is_fitted_law(law):
         return GlobalGait(shear_sign=shear_sign, **fields)
     fields = {**FITTED_GLOBAL, **fields}

@@ -267,10 +267,12 @@ def _make_env(gait: Gait, env: CrawlerEnv | dict | None) -> tuple[CrawlerEnv, bo
     kwargs = dict(env or {})
     if kwargs.setdefault("gait", gait.env_gait) != gait.env_gait:
         raise ValueError(f"a {gait.kind} gait runs on gait={gait.env_gait!r} envs, env kwargs say gait={kwargs['gait']!r}")
-    if isinstance(gait, GlobalGait):
+    robot = kwargs.get("robot", RobotParams())
+    if isinstance(gait, GlobalGait):  # the compression servo in the gait's control mode
         kwargs.setdefault("compression", gait.compression_low)
+        kwargs["robot"] = dataclasses.replace(robot, compression_drive=dataclasses.replace(
+            robot.compression_drive, control=gait.servo_control))
     else:  # the bellow in the gait's control mode
-        robot = kwargs.get("robot", RobotParams())
         kwargs["robot"] = dataclasses.replace(robot, bellow=dataclasses.replace(robot.bellow, control=gait.bellow_control))
     kwargs.setdefault("forward_direction", gait.direction)
     _check_law(gait, kwargs.get("law", "robot"))
@@ -299,6 +301,10 @@ def _check_env(gait: Gait, env: CrawlerEnv, table: np.ndarray) -> None:
     if isinstance(gait, LocalGait) and control != gait.bellow_control:
         raise ValueError(f"the gait's bellow_control is {gait.bellow_control!r}, the env's bellow is {control!r} "
                          "(RobotParams.bellow.control)")
+    servo = env.options.scene.robot.compression_drive.control
+    if isinstance(gait, GlobalGait) and servo != gait.servo_control:
+        raise ValueError(f"the gait's servo_control is {gait.servo_control!r}, the env's compression servo is {servo!r} "
+                         "(RobotParams.compression_drive.control)")
     if isinstance(gait, GlobalGait):
         eps = env.options.scene.robot.lattice.compression
         if not math.isclose(eps, gait.compression_low, rel_tol=1e-9):
@@ -457,6 +463,10 @@ def _switch_failure(gait: Gait, series: dict[str, np.ndarray], cycle: int, strok
 
 def _stroke_drive(gait: Gait, stroke: int) -> str:
     """What drove the stroke, in words, with the likely cause of a failed switch."""
+    if isinstance(gait, GlobalGait) and gait.servo_control == "force":
+        load = (gait.load_high, gait.load_low)[stroke]
+        return (f"compressive load to {load:.4g} N: the load must exceed every load on the law's path before "
+                "compression_high, or the lattice stops short (global_gait_for derives the loads from the law)")
     if isinstance(gait, GlobalGait):
         level = (gait.compression_high, gait.compression_low)[stroke]
         return (f"compression to {level:.4g}: the lattice's B1 must lie between compression_low and compression_high "

@@ -13,6 +13,11 @@ From the shipped FE records (read with json/numpy; the FE code is never imported
   (to EP0) at constant force; per phase push, release, pull, unpull. The FE path covers the sheared
   branch beyond ES0 up to its last point; the pull beyond NLP1 runs on the symmetric branch past EP0,
   which the FE path does not hold: it is taken linear through EP1 (F = 0) and EP0 (F = F_NLP1).
+* `global_force_rules`: the same global switching with the compressive load prescribed (a force-controlled
+  servo), from the FE load at eps_low to the FE load at a given eps_high and back, along the FE path (the
+  record's `path`: every continuation row of the fundamental piece and the sheared branch): the lattice snaps
+  at constant load wherever the FE load falls along the path (crawler.robot.load_control.load_cycle); with
+  none, the cycle is the displacement-controlled one (positive_per_step = per_phase = w_high - w_low, net 0).
 * `global_rules`: the baseline lattice's global switching with the compression prescribed (a position
   servo), from eps_low to a given eps_high and back; a reversible path (the record's `reversible`)
   gives positive_per_step = per_phase = w_high - w_low and net = 0, of which w_B1 - w_low is the one-off
@@ -31,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from crawler.gaits.accounting import check_order
+from crawler.robot.load_control import CompressionPath, load_cycle
 from crawler.robot.params import LatticeParams
 
 _SAMPLES = 20001  # points of the resampled FE path for the signed areas (piecewise linear, exact to ~1e-8)
@@ -176,3 +182,51 @@ def global_rules(record: Mapping[str, Any], lattice: LatticeParams, eps_high: fl
     return {"rules": _rules([up, -up], up), "below_B1_J": (w_b1 - w_low) * scale, "from_B1_J": (high["w"] - w_b1) * scale,
             "stride_mm": 1e3 * abs(high["gamma"] - states[0]["gamma"]) * lattice.length, "eps_high": eps_high,
             "eps_B1": record["eps_B1"]}
+
+
+def global_fe_path(record: Mapping[str, Any], eps_high: float) -> CompressionPath:
+    """The FE global path (the record's `path`: fundamental piece, then the sheared branch from B1) from eps_low up
+    to eps_high (the last row interpolated).
+
+    Raises:
+        ValueError: the record has no path (an asset written before it was recorded: rebuild it with the command
+            in docs/assets.md), or eps_high is not on it.
+    """
+    if "path" not in record:
+        raise ValueError("the FE global switching record has no `path` (rebuild assets/fe/global_switching with "
+                         "`python -m fe_surrogate global`, docs/assets.md)")
+    pieces = [record["path"][name] for name in ("fundamental", "sheared")]
+    cols = {k: np.concatenate([np.asarray(pieces[0][k], float), np.asarray(pieces[1][k], float)[1:]])
+            for k in ("eps", "sigma", "w", "gamma")}
+    eps = cols["eps"]
+    if not eps[0] < eps_high <= eps[-1]:
+        raise ValueError(f"eps_high {eps_high} is not on the FE global path ({eps[0]:.4g}, {eps[-1]:.4g}]")
+    keep = eps < eps_high
+    end = {k: float(np.interp(eps_high, eps, v)) for k, v in cols.items()}
+    return CompressionPath(*(np.append(cols[k][keep], end[k]) for k in ("eps", "sigma", "w", "gamma")))
+
+
+def global_force_rules(record: Mapping[str, Any], lattice: LatticeParams, eps_high: float) -> dict[str, Any]:
+    """FE force-controlled global cycle: the load ramped from the FE load at the record's eps_low to the FE load at
+    eps_high and back (`global_fe_path`, crawler.robot.load_control.load_cycle), at robot scale.
+
+    Returns {"rules": {rule: J}, "below_B1_J", "from_B1_J", "stride_mm", "eps_high", "eps_B1", "snaps":
+    [{"sigma", "eps_from", "eps_to", "dissipation_J"}] on the way up and down}.
+
+    Raises:
+        ValueError: no FE path (`global_fe_path`), or a load ramp does not hold the FE lattice at eps_high (it
+            stops short or snaps past).
+    """
+    path = global_fe_path(record, eps_high)
+    cycle = load_cycle(path, record["eps_B1"])
+    if not cycle.reaches_end:
+        raise ValueError(f"a load ramp does not hold the FE lattice at eps = {eps_high}: it stops at "
+                         f"{cycle.eps_reached:.5g} (the FE load falls on the way)")
+    scale = lattice.energy_scale
+    rules = {k: v * scale for k, v in cycle.rules.items()}
+    check_order(rules)
+    snaps = [{"sigma": s.sigma, "eps_from": s.eps_from, "eps_to": s.eps_to, "dissipation_J": s.dissipation * scale}
+             for s in (*cycle.loading_snaps, *cycle.unloading_snaps)]
+    return {"rules": rules, "below_B1_J": cycle.below * scale, "from_B1_J": (cycle.work_loading - cycle.below) * scale,
+            "stride_mm": 1e3 * abs(cycle.gamma_reached - float(path.gamma[0])) * lattice.length, "eps_high": eps_high,
+            "eps_B1": record["eps_B1"], "snaps": snaps}

@@ -33,14 +33,18 @@ class HomePose:
         delta_bar: hole opening delta/(2r) of the rest state (dimensionless).
         pad_top, pad_bottom: slide positions of the pressed pads (m, negative:
             the contact's static penetration; found by settling, crawler.robot.scene).
+        compression_load: the lattice's compressive force at rest (N, > 0 resists
+            compression), which a force-controlled compression servo holds at home.
     At home both pads are pressed, the central bellow is off (a displacement-controlled one
-    holds the rest opening) and everything is at rest.
+    holds the rest opening), a force-controlled compression servo balances the lattice's load,
+    and everything is at rest.
     """
 
     gamma: float
     delta_bar: float
     pad_top: float = 0.0
     pad_bottom: float = 0.0
+    compression_load: float = 0.0
 
 
 def _fmt(*values: float) -> str:
@@ -91,8 +95,14 @@ def robot_mjcf(robot: RobotParams, gait: str) -> str:
         central.set("biastype", "affine")
         central.set("biasprm", _fmt(0.0, -bellow.stiffness, -bellow.damping))
     compress = _one(root, ".//default[@class='compression']")
-    _one(compress, "position").set("kp", _fmt(drive.stiffness))
-    _one(compress, "position").set("timeconst", _fmt(drive.command_time_constant))
+    servo = _one(compress, "position")
+    if drive.control == "force":  # the load demand P (N, + compresses), filtered: F = p, dp/dt = (P - p)/timeconst
+        servo.tag = "general"
+        servo.attrib = {"dyntype": "filter", "dynprm": _fmt(drive.command_time_constant), "gainprm": "1",
+                        "biastype": "none"}
+    else:
+        servo.set("kp", _fmt(drive.stiffness))
+        servo.set("timeconst", _fmt(drive.command_time_constant))
     _one(compress, "joint").set("damping", _fmt(drive.damping))
 
     z = _fixture_height(robot)
@@ -121,14 +131,18 @@ def robot_mjcf(robot: RobotParams, gait: str) -> str:
     hole.set("pos", _fmt(0.0, 0.5 * height, z))
     _set_inertial(hole, lattice.delta_mass, (lattice.hole_radius,) * 3)
     eps0 = lattice.compression
-    _one(root, ".//actuator/position[@name='compress']").set(
-        "ctrlrange", _fmt((drive.min_compression - eps0) * lattice.length, (drive.max_compression - eps0) * lattice.length)
-    )
-
     actuators = _one(root, "actuator")
+    compress_actuator = _one(actuators, "position[@name='compress']")
+    if drive.control == "force":
+        compress_actuator.tag = "general"
+        compress_actuator.set("ctrlrange", _fmt(0.0, drive.max_force))
+    else:
+        compress_actuator.set("ctrlrange", _fmt((drive.min_compression - eps0) * lattice.length,
+                                                (drive.max_compression - eps0) * lattice.length))
+
     if gait == "local":  # the top fixture welded to its carriage
         top.remove(_one(top, "joint[@name='compress']"))
-        actuators.remove(_one(actuators, "position[@name='compress']"))
+        actuators.remove(compress_actuator)
     elif gait == "global":
         actuators.remove(_one(actuators, "general[@name='bellow']"))
     else:
@@ -155,6 +169,8 @@ def _home_key(robot_root: ET.Element, robot: RobotParams, home: HomePose) -> ET.
     ctrl_by_actuator = {"pad_top": 1.0, "pad_bottom": 1.0}
     if robot.bellow.control == "displacement":  # the servo holds the rest opening
         ctrl_by_actuator["bellow"] = qpos_by_joint["delta"]
+    if robot.compression_drive.control == "force":  # the load servo holds the lattice's load
+        ctrl_by_actuator["compress"] = home.compression_load
     qpos = [qpos_by_joint.get(name, 0.0) for name in joints]
     ctrl = [ctrl_by_actuator.get(a.get("name"), 0.0) for a in actuators]
     act = [ctrl_by_actuator.get(a.get("name"), 0.0) for a in actuators if a.get("class") in ("pad", "bellow", "compression")]

@@ -298,6 +298,9 @@ class BellowParams:
             raise ValueError(f"BellowParams.control must be one of {BELLOW_CONTROLS}, got {self.control!r}")
 
 
+SERVO_CONTROLS = ("displacement", "force")  # CompressionParams.control
+
+
 @dataclass(frozen=True)
 class CompressionParams:
     """The global gait's hardware: the compression servo and the shear bias.
@@ -306,7 +309,12 @@ class CompressionParams:
     fixture, so the top fixture moves along y relative to its carriage while the
     carriage, its glide and its pad do not (a pressed pad is never dragged across
     the worktop). Its coordinate q is the extra compressive displacement of the
-    top fixture (m, positive compresses, eps = eps0 + q/H). The servo is a
+    top fixture (m, positive compresses, eps = eps0 + q/H). Two control modes (`control`):
+    "displacement" (default; a prescribed compression) and "force" (a prescribed
+    compressive load, e.g. a pneumatic cylinder: the command is the load P in N, > 0
+    compresses, within [0, max_force]; the applied force follows
+    dF/dt = (P - F)/command_time_constant, MuJoCo dyntype="filter", and the slide keeps its
+    joint damping). In displacement control the servo is a
     position servo, force (N) = stiffness (q_target - q) - damping dq/dt; the
     damping is the slide's joint damping, which MuJoCo's Euler and implicitfast
     integrators treat implicitly, so a stiff servo stays stable at the default
@@ -341,6 +349,9 @@ class CompressionParams:
             Default 3e-3 N, 1e-5 of the lattice force scale mu L depth (301 N at
             scale 2.5): it sets the buckling direction while shifting rest shears
             by less than ~1e-5 / (d^2 w / d gamma^2).
+        control: "displacement" or "force" (SERVO_CONTROLS).
+        max_force: force control's largest load command (N, > 0); default 30 N, twice
+            the baseline lattice's load on its post-buckling plateau at scale 2.5 (~14 N).
     """
 
     rail_mass: float = 0.2
@@ -350,9 +361,13 @@ class CompressionParams:
     min_compression: float = 1e-3
     max_compression: float = 0.12
     shear_bias_force: float = 3e-3
+    control: str = "displacement"
+    max_force: float = 30.0
 
     def __post_init__(self) -> None:
         _require_positive(self, non_negative=("damping",), signed=("shear_bias_force",))
+        if self.control not in SERVO_CONTROLS:
+            raise ValueError(f"CompressionParams.control must be one of {SERVO_CONTROLS}, got {self.control!r}")
         if self.min_compression >= self.max_compression:
             raise ValueError("CompressionParams.min_compression must be below max_compression")
 
@@ -473,7 +488,7 @@ class SceneParams:
                 "SceneParams.timestep too large for the displacement-controlled bellow (explicit servo): need "
                 "timestep^2 stiffness / delta_mass < 4 and timestep damping / delta_mass < 1"
             )
-        if self.gait == "global":
+        if self.gait == "global" and self.robot.compression_drive.control == "displacement":
             drive, h = self.robot.compression_drive, self.timestep
             mass = self.robot.compression_slide_mass
             if h * h * drive.stiffness / mass >= 4.0 + 2.0 * h * drive.damping / mass:

@@ -137,10 +137,13 @@ class CrawlerScene:
             bias = params.robot.compression_drive.shear_bias_force * lattice.length / lattice.energy_scale
             law = shear_biased(law, bias)
         self.law = law
-        gamma, dbar = rest_state(law, params.robot.lattice.compression)
-        guess = HomePose(gamma=gamma, delta_bar=dbar)
+        lattice = params.robot.lattice
+        gamma, dbar = rest_state(law, lattice.compression)
+        # the compressive force at rest, dW/du_a = (E / H) dw/deps (N)
+        load = float(law.evaluate(lattice.compression, gamma, dbar)[1]) * lattice.energy_scale / lattice.length
+        guess = HomePose(gamma=gamma, delta_bar=dbar)  # settling moves only the pads
         top, bottom = _pressed_pad_heights(params, guess)
-        self.home = HomePose(gamma=gamma, delta_bar=dbar, pad_top=top, pad_bottom=bottom)
+        self.home = HomePose(gamma=gamma, delta_bar=dbar, pad_top=top, pad_bottom=bottom, compression_load=load)
         self.xml, self.assets = scene_mjcf(params, self.home, USERDATA_SIZE)
         if xml is not None:  # a user's edit of a generated scene (its includes resolve to the generated files)
             self.xml = xml

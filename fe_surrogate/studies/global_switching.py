@@ -18,7 +18,10 @@ the central hole free (F_n = 0). Procedure (`global_switching`):
    (`energy_mismatch`);
 4. the sheared rest states on the way, landed on at the strains ``rest_eps``
    between B1 and eps_high (the curve gamma(eps) that the baseline force law
-   must reproduce, `fit --report`).
+   must reproduce, `fit --report`);
+5. the path itself (`path`: eps, sigma = F_a/(mu L), w and gamma at every
+   continuation row of both pieces), from which a load-controlled servo's
+   quasi-static cycle is read (it snaps wherever sigma falls along the path).
 
 Reversible: u_a increases strictly along both pieces and every point on them
 (but B1 itself) is stable under compression control. Quasi-static unloading
@@ -140,12 +143,23 @@ def global_switching(model: LatticeModel, options: GlobalSwitchingOptions, log: 
         curve.append(_state(problem, x, point, opening, model, bool(np.all(sheared.n_negative[1:k + 2] == 0))))
     work = {name: path_work(seg) for name, seg in pieces.items()}
     work["total"] = work["fundamental"] + work["sheared"]
-    return {"eps_B1": b1.lam / H, "sigma_B1": at_b1[2]["sigma"],
+    path = {name: _path_rows(seg, branch, H, L, mu) for (name, seg), branch in zip(pieces.items(), (fundamental, sheared))}
+    return {"eps_B1": b1.lam / H, "sigma_B1": at_b1[2]["sigma"], "path": path,
             "states": {"low": _state(fproblem, x_low, low, opening, model, stable["fundamental"]),
                        "high": _state(problem, x_high, high, opening, model, stable["sheared"])},
             "sheared_curve": curve,
             "pieces": pieces, "work": work, "mismatch": energy_mismatch(pieces["fundamental"], pieces["sheared"]),
             "reversible": monotonic and all(stable.values()), "stable": stable, "monotonic_in_eps": monotonic}
+
+
+def _path_rows(seg, branch, H: float, L: float, mu: float) -> dict[str, list[float]]:
+    """The rows of a path piece (u_a increasing) as eps = u_a/H, sigma = F_a/(mu L), w = E/(mu L^2) and gamma
+    (the branch's readout, interpolated linearly in u_a between its rows): the load-displacement curve under
+    which a load-controlled servo's quasi-static path is read (crawler.report.fe_modes)."""
+    order = np.argsort(branch.lam)
+    gamma = np.interp(seg.u, branch.lam[order], branch.monitor["gamma"][order])
+    return {"eps": (seg.u / H).tolist(), "sigma": (seg.F / (mu * L)).tolist(), "w": (seg.energy / (mu * L ** 2)).tolist(),
+            "gamma": gamma.tolist()}
 
 
 def _state(problem, x: np.ndarray, point, opening, model: LatticeModel, stable: bool) -> dict:
@@ -185,6 +199,7 @@ def run_global_switching(spec: ModelSpec, options: GlobalSwitchingOptions = Glob
         "eps_B1": half["eps_B1"], "sigma_B1": half["sigma_B1"],
         "states": {"low": low, "high": high},
         "sheared_curve": half["sheared_curve"],
+        "path": half["path"],
         "stride_gamma": abs(high["gamma"] - low["gamma"]),
         "work_J_per_m": half["work"],
         "work_bar": {k: v / scale for k, v in half["work"].items()},
