@@ -22,7 +22,7 @@ from crawler.robot.testing import AnalyticTestLaw
 LAW = AnalyticTestLaw()
 SMALL = ReportOptions(n_cycles=1, sweep_compressions=(0.05, 0.06), sweep_force_factors=(1.5,), sweep_cycles=1,
                       timesteps=(5e-4, 1e-3), reference_timestep=2.5e-4, accuracy_hold=1.0, accuracy_ramp=0.5,
-                      convergence_ramps=(0.5, 1.0, 2.0), workers=1)
+                      convergence_ramps=(0.5, 1.0, 2.0), convergence_extra_ramps=(), workers=1)
 
 
 def _assets_without(root: Path, name: str) -> Path:
@@ -127,7 +127,7 @@ def test_gait_records_hold_the_issue_keys_consistently(built):
     their errors, the stride and steps outside the law's domain."""
     _, report = built
     gaits = report["gaits"]
-    assert set(gaits) == {"local", "local_force_control", "global"}
+    assert set(gaits) == {"local", "local_force_control", "global", "global_force_control"}
     for key, record in gaits.items():
         energy = record["energy_per_cycle_J"]
         assert set(energy) == set(RULES) and energy["net"] <= energy["per_phase"] <= energy["positive_per_step"]
@@ -210,6 +210,20 @@ def test_importing_the_report_does_not_import_the_fe_stack():
 
 
 @pytest.mark.slow
+def test_the_force_controlled_global_gait_holds_a_compression_its_load_ramp_reaches(built):
+    """The baseline law's load ripples on its post-buckling plateau: the force-controlled global gait is compressed to
+    a compression a load ramp holds (its law cycle reaches it), crawls there, and matches FE (same compressions) in
+    stride and in energy (the FE's load rises along its whole path up to there: its cycle is the displacement one)."""
+    _, report = built
+    rec = report["gaits"]["global_force_control"]
+    params = rec["gait"]["params"]
+    assert params["servo_control"] == "force" and 0 < params["load_low"] < params["load_high"]
+    assert rec["switches_ok"] and rec["steps_outside_domain"] == 0 and rec["stride_mm"] > 0
+    assert abs(rec["stride_rel_err_vs_fe"]) < 0.01 and abs(rec["energy_rel_err_vs_fe"]) < 0.03
+    assert rec["fe_same_mode_J_by_rule"]["net"] == pytest.approx(0.0, abs=1e-9)  # no FE snap below eps = 0.0836
+    assert rec["energy_law_qs_per_cycle_J"] == pytest.approx(rec["fe_same_mode_J"], rel=0.03)
+
+
 def test_cli_report_with_the_test_law(tmp_path):
     from crawler.cli import main
 

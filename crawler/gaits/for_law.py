@@ -69,6 +69,11 @@ def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields)
 FITTED_GLOBAL = {"compression_low": 0.03, "compression_high": 0.0845, "ramp_up": 4.0, "ramp_down": 4.0, "hold": 4.0}
 
 
+#: GlobalGait hold (s) of fitted laws in force control: under a load ramp the baseline law's lattice snaps along
+#: its flat post-buckling plateau (a ripple of the fit) at ~99 % of the ramp and creeps to rest in ~8 s; with the
+#: 4 s hold of displacement control the pads press mid-creep (stride and energy then grow with the ramp time).
+FITTED_GLOBAL_FORCE_HOLD = 12.0
+
 MIN_GLOBAL_STRIDE_GAMMA = 0.01  # a law's quasi-static global stride (in H) below which global_gait_for refuses it
 
 
@@ -149,7 +154,7 @@ def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_si
     compressions (`servo_loads`, also for a TEST fixture; either given in `fields` wins), `lattice` setting the
     force scale E / H; ValueError when a load ramp does not hold the lattice at compression_high. A fitted law's
     default compression_high is then the one nearest FITTED_GLOBAL's that a load ramp holds
-    (`load_reachable_compression`).
+    (`load_reachable_compression`), and its default hold FITTED_GLOBAL_FORCE_HOLD.
     """
     if fields.get("servo_control") == "force" and not {"load_low", "load_high"} <= set(fields):
         fitted = is_fitted_law(law)
@@ -162,7 +167,8 @@ def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_si
         fields = {**loads, **fields}
     if not is_fitted_law(law):
         return GlobalGait(shear_sign=shear_sign, **fields)
-    fields = {**FITTED_GLOBAL, **fields}
+    force = {"hold": FITTED_GLOBAL_FORCE_HOLD} if fields.get("servo_control") == "force" else {}
+    fields = {**FITTED_GLOBAL, **force, **fields}
     resolved = resolve_law(law)
     low, high = fields["compression_low"], fields["compression_high"]
     try:

@@ -9,6 +9,12 @@ Gaits (report.json "gaits"):
 * `global`: the global gait (displacement-controlled compression servo) on the baseline law, compressed just
   enough to give the local gait's stride (equal stride: the FE global path's compression whose sheared state
   has the FE local stride, crawler.report.fe_modes.equal_stride_compression).
+* `global_force_control`: the global gait with a force-controlled servo (a prescribed compressive load, the law's
+  loads at the gait's compressions, crawler.gaits.for_law.servo_loads). On the baseline law's flat post-buckling
+  plateau a load ramp cannot hold every compression (the law's load ripples there: it snaps at constant load past
+  the compressions where the load falls), so this gait is compressed to the compression nearest the equal-stride
+  one that a load ramp holds (crawler.gaits.for_law.load_reachable_compression): not at equal stride, and not in
+  the ratios.
 
 Each record carries the drive's energy per cycle at the default rate by the three accounting rules
 (`energy_per_cycle_J`), the quasi-static limit of the headline rule from the convergence study
@@ -27,19 +33,22 @@ import numpy as np
 
 from crawler.gaits.accounting import RULE_DEFINITIONS, RULES
 from crawler.gaits.definitions import ACTION_NAMES, Gait
-from crawler.gaits.for_law import FITTED_GLOBAL, global_gait_for, local_gait_for
+from crawler.gaits.for_law import FITTED_GLOBAL, global_gait_for, load_reachable_compression, local_gait_for
 from crawler.gaits.quasi_static import RAMP_FIELDS, Convergence, convergence_study
 from crawler.gaits.run import GaitResult, run_gait
 from crawler.report import figures as figs
 from crawler.report.fe import GLOBAL_SWITCHING, ROBOT_SWITCHING, MissingAsset, Provenance
-from crawler.report.fe_modes import equal_stride_compression, global_rules, local_displacement_rules, local_force_rules
-from crawler.report.laws import global_gait_law, law_global_cycle, law_label, law_local_cycle
+from crawler.report.fe_modes import (equal_stride_compression, global_force_rules, global_rules, local_displacement_rules,
+                                     local_force_rules)
+from crawler.report.laws import (global_gait_law, law_global_cycle, law_global_force_cycle, law_label, law_local_cycle,
+                                 law_local_stroke_cycle)
 from crawler.report.options import ReportOptions
 from crawler.report.section import Section, rel_err, rel_ratio
 from crawler.robot.params import LatticeParams
 
 HEADLINE_RULE = "per_phase"
-CONTROL = {"local": "displacement", "local_force_control": "force", "global": "displacement"}
+CONTROL = {"local": "displacement", "local_force_control": "force", "global": "displacement",
+           "global_force_control": "force"}
 RATIO_DEFINITION = (
     "energy_ratio_local_to_global = local drive energy per cycle / global drive energy per cycle, both at equal "
     "stride (the global gait compressed just enough to give the local gait's stride), drive work only (central "
@@ -82,6 +91,20 @@ def report_gaits(law: Any, lattice: LatticeParams, prov: Provenance) -> tuple[di
         fe["global"] = global_rules(global_record, lattice, high)
     gaits = {"local": (local, law), "local_force_control": (force, law),
              "global": (global_gait_for(global_law, compression_high=high), global_law)}
+    try:
+        force_high = load_reachable_compression(global_law, high)
+        gaits["global_force_control"] = (global_gait_for(global_law, servo_control="force", compression_high=force_high),
+                                         global_law)
+    except ValueError as error:
+        notes.append(f"global_force_control: no force-controlled global gait on this law: {error}")
+        return gaits, fe, notes
+    notes.append(f"global_force_control: compressed to eps = {force_high:.5g} (the equal-stride compression is "
+                 f"{high:.5g}): the compression nearest it that a load ramp holds on the law's path")
+    if global_record is not None:
+        try:
+            fe["global_force_control"] = global_force_rules(global_record, lattice, force_high)
+        except ValueError as error:
+            notes.append(f"global_force_control: no FE force-controlled cycle: {error}")
     return gaits, fe, notes
 
 
@@ -159,7 +182,11 @@ def _law_qs(key: str, gait: Gait, law: Any, lattice: LatticeParams) -> tuple[dic
     if key == "global":
         record, note = law_global_cycle(law, lattice, gait)
         return (None if record is None else {"work_J": record["work_J"]}), note, None if record is None else record["eps_critical"]
-    return None, "local (displacement-controlled): the law's own quasi-static cycle is not computed; compare with FE", None
+    if key == "global_force_control":
+        record, note = law_global_force_cycle(law, lattice, gait)
+        return record, note, None if record is None else record["eps_critical"]
+    record, note = law_local_stroke_cycle(law, lattice, gait)
+    return record, note, None
 
 
 def gait_sections(law: Any, out: Path, options: ReportOptions, prov: Provenance) -> tuple[list[Section], dict]:
@@ -171,7 +198,8 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, prov: Provenance)
         law_qs, note, b1 = _law_qs(key, gait, gait_law, lattice)
         law_notes.append(note)
         results[key] = run_gait(gait, n_cycles=options.n_cycles, env={"law": gait_law})
-        studies[key] = convergence_study(gait, gait_law, _ramps(gait, options.convergence_ramps), operating_eps=b1)
+        ramps = options.convergence_ramps + dict(options.convergence_extra_ramps).get(key, ())
+        studies[key] = convergence_study(gait, gait_law, _ramps(gait, ramps), operating_eps=b1)
         records[key] = gait_record(gait, results[key], studies[key], fe[key], law_qs, CONTROL[key])
     top = headline(records)
     crawl = _crawl_section(results, out, options, law, gaits)
@@ -272,7 +300,12 @@ def _compare_section(records: Mapping[str, Mapping[str, Any]], out: Path, notes:
                      "delta-controlled path (nothing snaps, the path is retraced); local force control pushed and "
                      "pulled to the gait's bellow forces (snaps at constant force); global with the compression "
                      "prescribed (a reversible path), from compression_low, the loading up to B1 "
-                     "(below_operating_point_J) included in the cycle and reported apart")
+                     "(below_operating_point_J) included in the cycle and reported apart; global in force control "
+                     "with the FE's own loads at the gait's compressions ramped along the FE load-compression path "
+                     "(fe_modes.global_force_rules: the FE load rises all the way from B1 to eps = 0.0836, so nothing "
+                     "snaps below there and the cycle is the displacement-controlled one; the FE and the law are "
+                     "compared at equal compressions, not equal loads: on the plateau a load error of 1e-4 of the "
+                     "load moves the compression by ~1e-3)")
     for key, rec in records.items():
         for name in ("quasi_static_limit_J", "fe_same_mode_J", "energy_rel_err_vs_fe", "quasi_static_stride_mm",
                      "fe_stride_mm", "stride_rel_err_vs_fe", "energy_law_qs_per_cycle_J", "energy_rel_err_vs_law"):

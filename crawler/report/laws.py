@@ -1,9 +1,10 @@
 """The force laws the report's simulated sections run, and the laws' own quasi-static cycles at robot scale.
 
 `law_cycle` (the local switching cycle: forces, stride), `law_local_cycle` (the force-controlled local cycle at
-a gait's bellow forces) and `law_global_cycle` (the global switch between a gait's compressions) come from
-crawler.robot.states; they show the error of the fit (law against FE) apart from that of the dynamics
-(simulated against the law).
+a gait's bellow forces), `law_local_stroke_cycle` (the displacement-controlled one, crawler.robot.stroke_cycle),
+`law_global_cycle` (the global switch between a gait's compressions) and `law_global_force_cycle` (the same under
+a load ramp, crawler.robot.load_control) come from the law alone; they show the error of the fit (law against
+FE) apart from that of the dynamics (simulated against the law).
 """
 
 from __future__ import annotations
@@ -15,6 +16,9 @@ from crawler.report.fe import ASSETS
 from crawler.robot.params import LatticeParams
 from crawler.robot.force_cycle import force_controlled_cycle
 from crawler.robot.global_switching import global_switching
+from crawler.robot.load_control import cached_compression_path, load_cycle
+from crawler.robot.stroke_cycle import displacement_controlled_cycle
+from crawler.gaits.for_law import robot_tilt
 from crawler.robot.testing import AnalyticTestLaw
 from envs.laws import resolve_law
 from envs.options import is_fitted_law, law_switching
@@ -69,6 +73,54 @@ def law_global_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[
     return record, (f"global gait, the law's own quasi-static switch (crawler.robot.global_switching.global_switching): natural "
                     f"path {critical}, stride {record['stride_mm']:.4g} mm, work w_high - w_low = "
                     f"{record['work_J']:.4g} J (the loading work where the path is reversible)")
+
+
+def law_global_force_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[str, Any] | None, str]:
+    """The law's own quasi-static global cycle under a load ramped between the loads at the gait's compressions
+    (crawler.robot.load_control.load_cycle on the path of the law with the robot's shear bias), at robot scale.
+
+    Returns ({"work_J": per_phase (J), "rules_J", "stride_mm", "snaps": [(eps_from, eps_to)], "eps_critical"},
+    note), or (None, note saying why).
+    """
+    try:
+        path, b1 = cached_compression_path(resolve_law(law), gait.compression_low, gait.compression_high,
+                                           gait.shear_sign, robot_tilt(lattice))
+    except ValueError as error:
+        return None, f"global gait in force control: the law has no compression path ({error})"
+    cycle = load_cycle(path, b1)
+    joules = lattice.energy_scale
+    snaps = [(s.eps_from, s.eps_to) for s in (*cycle.loading_snaps, *cycle.unloading_snaps)]
+    record = {"work_J": cycle.rules["per_phase"] * joules, "rules_J": {k: v * joules for k, v in cycle.rules.items()},
+              "stride_mm": 1e3 * abs(cycle.gamma_reached - path.gamma[0]) * lattice.length, "snaps": snaps,
+              "eps_critical": b1, "reaches_end": cycle.reaches_end}
+    where = ", ".join(f"{a:.4g} -> {b:.4g}" for a, b in snaps) or "none"
+    return record, (f"global gait in force control, the law's own quasi-static load cycle (crawler.robot.load_control."
+                    f"load_cycle, with the robot's shear bias): snaps at constant load (eps) {where}; stride "
+                    f"{record['stride_mm']:.4g} mm, per_phase {record['work_J']:.4g} J, net (the snaps' dissipation) "
+                    f"{record['rules_J']['net']:.3g} J")
+
+
+def law_local_stroke_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[str, Any] | None, str]:
+    """The law's own quasi-static local cycle with the hole opening prescribed between the displacement-controlled
+    gait's strokes (crawler.robot.stroke_cycle.displacement_controlled_cycle at lattice.compression), at robot scale.
+
+    Returns ({"work_J": per_phase (J), "rules_J", "stride_mm", "snaps"}, note), or (None, note saying why).
+    """
+    two_r, resolved = 2.0 * lattice.hole_radius, resolve_law(law)
+    try:
+        start = law_switching(resolved, lattice.compression).symmetric[0]
+        cycle = displacement_controlled_cycle(resolved, lattice.compression, start, gait.stroke_closed / two_r,
+                                              gait.stroke_open / two_r)
+    except ValueError as error:
+        return None, f"local gait (displacement control): the law has no quasi-static stroke cycle ({error})"
+    joules = lattice.energy_scale
+    record = {"work_J": cycle.rules["per_phase"] * joules, "rules_J": {k: v * joules for k, v in cycle.rules.items()},
+              "stride_mm": 1e3 * cycle.stride_gamma * lattice.length, "snaps": list(cycle.snaps)}
+    return record, (f"local gait (displacement control), energy_law_qs_per_cycle_J: the law's own quasi-static cycle "
+                    f"with the hole opening moved between the strokes (crawler.robot.stroke_cycle), shear free: "
+                    f"per_phase {record['work_J']:.4g} J, positive_per_step {record['rules_J']['positive_per_step']:.4g} J, "
+                    f"net {record['rules_J']['net']:.3g} J, stride {record['stride_mm']:.4g} mm, "
+                    f"{len(cycle.snaps)} shear snaps")
 
 
 def law_local_cycle(law: Any, lattice: LatticeParams, gait: Any) -> tuple[dict[str, Any] | None, str]:

@@ -26,6 +26,9 @@ class ReportOptions:
             ramps (local) or compression ramps (global) this long, holds unchanged; the gait's own
             ramp is added when absent. Geometric at the slow end (the limit is Aitken's
             extrapolation of the three slowest).
+        convergence_extra_ramps: (gait key, ramps) pairs: slower ramps (s) added to convergence_ramps for the
+            gaits that need them to come within 3 % of FE at the slowest: the force-controlled local gait, whose
+            late snap at the fold decays only like T^(-2/3) (+3.3 % at 128 s, +2.1 % at 256 s).
         render: draw the scene (EGL offscreen); False skips the picture.
         workers: sweep worker processes (None: the sweep engine's default).
     """
@@ -39,6 +42,7 @@ class ReportOptions:
     accuracy_hold: float | None = None
     accuracy_ramp: float | None = None
     convergence_ramps: tuple[float, ...] = (1.0, 4.0, 16.0, 32.0, 64.0, 128.0)
+    convergence_extra_ramps: tuple[tuple[str, tuple[float, ...]], ...] = (("local_force_control", (256.0,)),)
     render: bool = True
     workers: int | None = None
 
@@ -51,6 +55,10 @@ class ReportOptions:
             values = getattr(self, name)
             if not values or not all(isinstance(v, int | float) and math.isfinite(v) and v > 0 for v in values):
                 raise ValueError(f"ReportOptions.{name} must be a non-empty tuple of positive numbers, got {values!r}")
+        for pair in self.convergence_extra_ramps:
+            ok = isinstance(pair, tuple) and len(pair) == 2 and isinstance(pair[0], str) and isinstance(pair[1], tuple)
+            if not ok or not all(isinstance(v, int | float) and math.isfinite(v) and v > 0 for v in pair[1]):
+                raise ValueError(f"ReportOptions.convergence_extra_ramps must hold (gait key, (ramp s, ...)) pairs, got {pair!r}")
         if len(self.timesteps) < 2:
             raise ValueError("ReportOptions.timesteps needs at least two time steps")
 
