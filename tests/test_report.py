@@ -209,7 +209,6 @@ def test_importing_the_report_does_not_import_the_fe_stack():
                                 "fe_surrogate.law.kernel", "fe_surrogate.law.equilibrium"}
 
 
-@pytest.mark.slow
 def test_the_force_controlled_global_gait_holds_a_compression_its_load_ramp_reaches(built):
     """The baseline law's load ripples on its post-buckling plateau: the force-controlled global gait is compressed to
     a compression a load ramp holds (its law cycle reaches it), crawls there, and matches FE (same compressions) in
@@ -224,6 +223,7 @@ def test_the_force_controlled_global_gait_holds_a_compression_its_load_ramp_reac
     assert rec["energy_law_qs_per_cycle_J"] == pytest.approx(rec["fe_same_mode_J"], rel=0.03)
 
 
+@pytest.mark.slow
 def test_cli_report_with_the_test_law(tmp_path):
     from crawler.cli import main
 

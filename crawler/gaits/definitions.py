@@ -134,6 +134,22 @@ def _check_amounts(owner: str, obj, names: tuple[str, ...], unit: str, positive:
             raise ValueError(f"{owner}.{name} must be a finite number {bound} {unit}, got {value!r}")
 
 
+def _check_mode_fields(owner: str, control_field: str, control, choices: tuple[str, ...], needs: str,
+                       names: tuple[str, ...], values: tuple) -> bool:
+    """ValueError unless `control` is one of `choices` and the fields `names` (their `values`) are None unless
+    control == needs, and finite numbers when it is; True when they are used."""
+    if control not in choices:
+        raise ValueError(f"{owner}.{control_field} must be one of {choices}, got {control!r}")
+    listed = " and ".join(names)
+    if control != needs:
+        if any(v is not None for v in values):
+            raise ValueError(f"{owner}.{listed} are for {control_field}={needs!r}; leave them None")
+        return False
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+        raise ValueError(f"{owner} in {needs} control needs finite {listed}, got {values!r}")
+    return True
+
+
 def _check_made_for(owner: str, made_for) -> None:
     if not isinstance(made_for, str):
         raise ValueError(f"{owner}.made_for must be a force law name (str, '' for any law), got {made_for!r}")
@@ -315,16 +331,10 @@ class LocalGait(_GaitData):
         self._check_timing_and_signs()
         if self.bellow_ramp + self.bellow_hold <= 0.0:
             raise ValueError("LocalGait needs bellow_ramp + bellow_hold > 0 s")
-        if self.bellow_control not in BELLOW_CONTROLS:
-            raise ValueError(f"LocalGait.bellow_control must be one of {BELLOW_CONTROLS}, got {self.bellow_control!r}")
         strokes = (self.stroke_open, self.stroke_closed)
-        if self.bellow_control == "force" and strokes != (None, None):
-            raise ValueError("LocalGait.stroke_open and stroke_closed are for bellow_control='displacement'; leave them None")
-        if self.bellow_control == "displacement":
-            finite = all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in strokes)
-            if not finite or not self.stroke_open > self.stroke_closed:
-                raise ValueError(f"LocalGait in displacement control needs finite stroke_open > stroke_closed (m), "
-                                 f"got {strokes!r}")
+        if _check_mode_fields("LocalGait", "bellow_control", self.bellow_control, BELLOW_CONTROLS, "displacement",
+                              ("stroke_open", "stroke_closed"), strokes) and not self.stroke_open > self.stroke_closed:
+            raise ValueError(f"LocalGait in displacement control needs stroke_open > stroke_closed (m), got {strokes!r}")
         _check_made_for("LocalGait", self.made_for)
 
     @property
@@ -457,15 +467,10 @@ class GlobalGait(_GaitData):
 
     def __post_init__(self) -> None:
         _check_made_for("GlobalGait", self.made_for)
-        if self.servo_control not in SERVO_CONTROLS:
-            raise ValueError(f"GlobalGait.servo_control must be one of {SERVO_CONTROLS}, got {self.servo_control!r}")
         loads = (self.load_low, self.load_high)
-        if self.servo_control == "displacement" and loads != (None, None):
-            raise ValueError("GlobalGait.load_low and load_high are for servo_control='force'; leave them None")
-        if self.servo_control == "force":
-            finite = all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in loads)
-            if not finite or not 0.0 < self.load_low < self.load_high:
-                raise ValueError(f"GlobalGait in force control needs finite loads 0 < load_low < load_high (N), got {loads!r}")
+        if _check_mode_fields("GlobalGait", "servo_control", self.servo_control, SERVO_CONTROLS, "force",
+                              ("load_low", "load_high"), loads) and not 0.0 < self.load_low < self.load_high:
+            raise ValueError(f"GlobalGait in force control needs loads 0 < load_low < load_high (N), got {loads!r}")
         low, high = self.compression_low, self.compression_high
         _check_amounts("GlobalGait", self, ("compression_low", "compression_high"), "(compression eps)")
         if not 0.0 < low < high < 0.5:
