@@ -318,10 +318,15 @@ def _compare_section(records: Mapping[str, Mapping[str, Any]], out: Path, notes:
                                     for k, r in records.items()}),
          (f"drive energy per cycle, {HEADLINE_RULE} (J)", {k: {"simulated, default rate": r["energy_per_cycle_J"][HEADLINE_RULE],
                                                              "simulated, quasi-static": r["quasi_static_limit_J"],
-                                                             "FE": nan if r["fe_same_mode_J"] is None else r["fe_same_mode_J"]}
+                                                             "law alone, quasi-static": _or_nan(r["energy_law_qs_per_cycle_J"]),
+                                                             "FE": _or_nan(r["fe_same_mode_J"])}
                                                          for k, r in records.items()})],
         "simulated against FE in the same control mode (missing bars: no value, see notes)").name)
     return sec
+
+
+def _or_nan(value: Any) -> float:
+    return math.nan if value is None else value
 
 
 def _study_section(records: Mapping[str, Mapping[str, Any]], out: Path) -> Section:

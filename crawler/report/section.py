@@ -152,11 +152,15 @@ def energy_headline(report: Mapping[str, Any], figure: str | None = "sim_energy.
                 f"and {_x(force)} with a pressure-driven one (FE "
                 f"{_x(report.get('fe_energy_ratio_local_to_global_force_control'))}).")
     rows = [[name, g.get("control"), _mm(g.get("quasi_static_stride_mm")), _percent(g.get("stride_rel_err_vs_fe")),
-             _mj(g.get("quasi_static_limit_J")), _percent(g.get("energy_rel_err_vs_fe"))]
+             _mj(g.get("quasi_static_limit_J")), _percent(g.get("energy_rel_err_vs_fe")), _mj(g.get("fe_same_mode_J")),
+             _mj(g.get("energy_law_qs_per_cycle_J"))]
             for name, g in gaits.items()]
-    accuracy = {"columns": ["gait", "control", "stride", "vs FE", "energy per cycle", "vs FE"], "rows": rows}
+    accuracy = {"columns": ["gait", "control", "stride", "vs FE", "energy per cycle", "vs FE", "FE", "law alone"],
+                "rows": rows}
     notes = ("Accuracy against finite elements in the same control mode: stride against the FE rest states, "
-             "energy against the FE quasi-static drive work (per_phase: positive work summed per gait phase).",
+             "energy against the FE quasi-static drive work (per_phase: positive work summed per gait phase); "
+             "'law alone': the force law's own quasi-static cycle in that mode, without MuJoCo (the fit's error "
+             "apart from the dynamics').",
              f"Force law {report.get('law')}; the definitions are in the section 'Headline'.")
     return Headline(sentence, figure, accuracy, notes)
 
