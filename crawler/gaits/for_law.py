@@ -143,18 +143,18 @@ def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_si
     shears smoothly to the side shear_sign), by at least MIN_GLOBAL_STRIDE_GAMMA, and that
     compression_low is below its B1. shear_sign: the
     side the robot's shear bias (CompressionParams.shear_bias_force, > 0 by default) buckles it to. A
-    TEST fixture: `GlobalGait(**fields)` (defaults tuned to the pitchfork TEST law). `lattice` is
-    accepted for symmetry with local_gait_for (the global switch does not depend on its compression).
-
-    Raises:
-        ValueError: the law does not switch between the compressions or hardly shears (naming
-            the law and why), or invalid `fields`.
+    TEST fixture: `GlobalGait(**fields)` (defaults tuned to the pitchfork TEST law). The global switch
+    does not depend on `lattice`'s compression (the gait starts at compression_low).
 
     servo_control="force" in `fields`: the loads load_low, load_high (N) the law's path has at the two
     compressions (`servo_loads`, also for a TEST fixture; either given in `fields` wins), `lattice` setting the
-    force scale E / H; ValueError when a load ramp does not hold the lattice at compression_high. A fitted law's
-    default compression_high is then the one nearest FITTED_GLOBAL's that a load ramp holds
-    (`load_reachable_compression`), and its default hold FITTED_GLOBAL_FORCE_HOLD.
+    force scale E / H. A fitted law's default compression_high is then the one nearest FITTED_GLOBAL's that a
+    load ramp holds (`load_reachable_compression`), and its default hold FITTED_GLOBAL_FORCE_HOLD.
+
+    Raises:
+        ValueError: the law does not switch between the compressions or hardly shears (naming
+            the law and why), a load ramp does not hold the lattice at compression_high (force
+            control), or invalid `fields`.
     """
     if fields.get("servo_control") == "force" and not {"load_low", "load_high"} <= set(fields):
         fitted = is_fitted_law(law)
