@@ -33,18 +33,20 @@ import numpy as np
 
 from crawler.gaits.accounting import RULE_DEFINITIONS, RULES
 from crawler.gaits.definitions import ACTION_NAMES, Gait
-from crawler.gaits.for_law import FITTED_GLOBAL, global_gait_for, load_reachable_compression, local_gait_for
+from crawler.gaits.for_law import FITTED_GLOBAL, global_gait_for, load_reachable_compression, local_gait_for, robot_tilt
 from crawler.gaits.quasi_static import RAMP_FIELDS, Convergence, convergence_study
 from crawler.gaits.run import GaitResult, run_gait
 from crawler.report import figures as figs
 from crawler.report.fe import GLOBAL_SWITCHING, ROBOT_SWITCHING, MissingAsset, Provenance
-from crawler.report.fe_modes import (equal_stride_compression, global_force_rules, global_rules, local_displacement_rules,
-                                     local_force_rules)
+from crawler.report.fe_modes import (equal_stride_compression, global_fe_path, global_force_rules, global_rules,
+                                     local_displacement_rules, local_force_rules)
 from crawler.report.laws import (global_gait_law, law_global_cycle, law_global_force_cycle, law_label, law_local_cycle,
                                  law_local_stroke_cycle)
 from crawler.report.options import ReportOptions
 from crawler.report.section import Section, rel_err, rel_ratio
+from crawler.robot.load_control import cached_compression_path, reachable_windows
 from crawler.robot.params import LatticeParams
+from envs.laws import resolve_law
 
 HEADLINE_RULE = "per_phase"
 CONTROL = {"local": "displacement", "local_force_control": "force", "global": "displacement",
@@ -98,11 +100,21 @@ def report_gaits(law: Any, lattice: LatticeParams, prov: Provenance) -> tuple[di
     except ValueError as error:
         notes.append(f"global_force_control: no force-controlled global gait on this law: {error}")
         return gaits, fe, notes
+    windows = ", ".join(f"[{a:.4g}, {b:.4g}]" for a, b in reachable_windows(
+        cached_compression_path(resolve_law(global_law), FITTED_GLOBAL["compression_low"],
+                                FITTED_GLOBAL["compression_high"], 1, robot_tilt())[0]))
     notes.append(f"global_force_control: compressed to eps = {force_high:.5g} (the equal-stride compression is "
-                 f"{high:.5g}): the compression nearest it that a load ramp holds on the law's path")
+                 f"{high:.5g}): the compression nearest it that a load ramp holds on the law's path (with the "
+                 f"robot's shear bias a load ramp holds the law's lattice at eps in {windows} only)")
     if global_record is not None:
         try:
             fe["global_force_control"] = global_force_rules(global_record, lattice, force_high)
+            fe_path = global_fe_path(global_record, global_record["eps_high"])
+            peak = int(np.argmax(fe_path.sigma))
+            notes.append(f"FE under a load ramp: the FE load rises from B1 (eps = {global_record['eps_B1']:.4g}) to its "
+                         f"maximum at eps = {fe_path.eps[peak]:.4g} (+{fe_path.sigma[peak] / global_record['sigma_B1'] - 1:.2%}"
+                         f" over B1's) and falls beyond: no snap at B1, a limit load there; FE snaps below "
+                         f"eps = {force_high:.4g}: {len(fe['global_force_control']['snaps'])}")
         except ValueError as error:
             notes.append(f"global_force_control: no FE force-controlled cycle: {error}")
     return gaits, fe, notes
@@ -302,8 +314,7 @@ def _compare_section(records: Mapping[str, Mapping[str, Any]], out: Path, notes:
                      "prescribed (a reversible path), from compression_low, the loading up to B1 "
                      "(below_operating_point_J) included in the cycle and reported apart; global in force control "
                      "with the FE's own loads at the gait's compressions ramped along the FE load-compression path "
-                     "(fe_modes.global_force_rules: the FE load rises all the way from B1 to eps = 0.0836, so nothing "
-                     "snaps below there and the cycle is the displacement-controlled one; the FE and the law are "
+                     "(fe_modes.global_force_rules: it snaps wherever the FE load falls; the FE and the law are "
                      "compared at equal compressions, not equal loads: on the plateau a load error of 1e-4 of the "
                      "load moves the compression by ~1e-3)")
     for key, rec in records.items():
