@@ -46,7 +46,7 @@ import numpy as np
 
 from crawler.robot.law import LatticeLaw
 from crawler.robot.states import StateSearch, local_switching
-from crawler.robot.params import BELLOW_CONTROLS, LatticeParams
+from crawler.robot.params import BELLOW_CONTROLS, SERVO_CONTROLS, LatticeParams
 
 ACTION_NAMES = ("drive", "pad_top", "pad_bottom")  # CrawlerEnv action order
 GAIT_FORMAT = "crawler-gait"
@@ -132,6 +132,22 @@ def _check_amounts(owner: str, obj, names: tuple[str, ...], unit: str, positive:
         number = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
         if not number or value < 0.0 or (name in positive and value == 0.0):
             raise ValueError(f"{owner}.{name} must be a finite number {bound} {unit}, got {value!r}")
+
+
+def _check_mode_fields(owner: str, control_field: str, control, choices: tuple[str, ...], needs: str,
+                       names: tuple[str, ...], values: tuple) -> bool:
+    """ValueError unless `control` is one of `choices` and the fields `names` (their `values`) are None unless
+    control == needs, and finite numbers when it is; True when they are used."""
+    if control not in choices:
+        raise ValueError(f"{owner}.{control_field} must be one of {choices}, got {control!r}")
+    listed = " and ".join(names)
+    if control != needs:
+        if any(v is not None for v in values):
+            raise ValueError(f"{owner}.{listed} are for {control_field}={needs!r}; leave them None")
+        return False
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+        raise ValueError(f"{owner} in {needs} control needs finite {listed}, got {values!r}")
+    return True
 
 
 def _check_made_for(owner: str, made_for) -> None:
@@ -315,16 +331,10 @@ class LocalGait(_GaitData):
         self._check_timing_and_signs()
         if self.bellow_ramp + self.bellow_hold <= 0.0:
             raise ValueError("LocalGait needs bellow_ramp + bellow_hold > 0 s")
-        if self.bellow_control not in BELLOW_CONTROLS:
-            raise ValueError(f"LocalGait.bellow_control must be one of {BELLOW_CONTROLS}, got {self.bellow_control!r}")
         strokes = (self.stroke_open, self.stroke_closed)
-        if self.bellow_control == "force" and strokes != (None, None):
-            raise ValueError("LocalGait.stroke_open and stroke_closed are for bellow_control='displacement'; leave them None")
-        if self.bellow_control == "displacement":
-            finite = all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in strokes)
-            if not finite or not self.stroke_open > self.stroke_closed:
-                raise ValueError(f"LocalGait in displacement control needs finite stroke_open > stroke_closed (m), "
-                                 f"got {strokes!r}")
+        if _check_mode_fields("LocalGait", "bellow_control", self.bellow_control, BELLOW_CONTROLS, "displacement",
+                              ("stroke_open", "stroke_closed"), strokes) and not self.stroke_open > self.stroke_closed:
+            raise ValueError(f"LocalGait in displacement control needs stroke_open > stroke_closed (m), got {strokes!r}")
         _check_made_for("LocalGait", self.made_for)
 
     @property
@@ -415,6 +425,13 @@ class GlobalGait(_GaitData):
     ramp_up + ramp_down + 2 hold + 4 pad_time. The env must start at
     compression_low (CrawlerEnv `compression`).
 
+    Force control (`servo_control` "force", a prescribed compressive load; the env's
+    RobotParams.compression_drive.control must match): the drive command is the load (N),
+    ramped the same way between load_low and load_high, the lattice's loads at
+    compression_low and compression_high (global_gait_for derives them from the law's path;
+    crawler.robot.load_control: the lattice reaches compression_high only if that load
+    exceeds every load on the path before it).
+
     Attributes:
         compression_low, compression_high: the two compression levels eps (1),
             0 < low < high < 0.5.
@@ -427,6 +444,9 @@ class GlobalGait(_GaitData):
             (crawler.gaits.run.global_gait_for writes it); run_gait refuses to run it on
             another law. "" (default): not derived from a law; then run_gait refuses the
             class-default compressions (made for the pitchfork TEST law) on a fitted law.
+        servo_control: "displacement" (default) or "force" (SERVO_CONTROLS).
+        load_low, load_high: force control only: the compressive loads (N, 0 < low < high) of
+            the two levels; None in displacement control.
     """
 
     kind: ClassVar[str] = "global"
@@ -441,9 +461,16 @@ class GlobalGait(_GaitData):
     direction: int = 1
     shear_sign: int = 1
     made_for: str = ""
+    servo_control: str = "displacement"
+    load_low: float | None = None
+    load_high: float | None = None
 
     def __post_init__(self) -> None:
         _check_made_for("GlobalGait", self.made_for)
+        loads = (self.load_low, self.load_high)
+        if _check_mode_fields("GlobalGait", "servo_control", self.servo_control, SERVO_CONTROLS, "force",
+                              ("load_low", "load_high"), loads) and not 0.0 < self.load_low < self.load_high:
+            raise ValueError(f"GlobalGait in force control needs loads 0 < load_low < load_high (N), got {loads!r}")
         low, high = self.compression_low, self.compression_high
         _check_amounts("GlobalGait", self, ("compression_low", "compression_high"), "(compression eps)")
         if not 0.0 < low < high < 0.5:
@@ -453,12 +480,20 @@ class GlobalGait(_GaitData):
             raise ValueError("GlobalGait needs ramp_up + hold > 0 s and ramp_down + hold > 0 s")
 
     @property
+    def _levels(self) -> tuple[float, float]:
+        """The drive's (low, high) commands: compressions, or loads (N) in force control."""
+        if self.servo_control == "force":
+            return float(self.load_low), float(self.load_high)
+        return self.compression_low, self.compression_high
+
+    @property
     def _drive_rest(self) -> float:
-        return self.compression_low
+        return self._levels[0]
 
     def strokes(self) -> tuple[Stroke, Stroke]:
-        up = Phase(self.ramp_up + self.hold, (("drive", self.compression_high),), self.ramp_up)
-        down = Phase(self.ramp_down + self.hold, (("drive", self.compression_low),), self.ramp_down)
+        low, high = self._levels
+        up = Phase(self.ramp_up + self.hold, (("drive", high),), self.ramp_up)
+        down = Phase(self.ramp_down + self.hold, (("drive", low),), self.ramp_down)
         return self._strokes((up,), (down,), "unbuckled")
 
 
