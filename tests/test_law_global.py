@@ -162,18 +162,56 @@ def test_a_missing_global_record_is_reported_not_raised(pitchfork_law, tmp_path)
 
 
 def test_rest_states_are_compared_per_component():
-    """Every component FE has (gamma, delta_bar, sigma) of every compared rest state; none of a vanishing value."""
-    from fe_surrogate.law.validation_spec import VANISHING, component_errors
+    """Every component FE has (gamma, delta_bar, sigma) of every compared rest state, each against its own
+    size, except a vanishing one (the shear of the unbuckled state), which is against its range."""
+    from fe_surrogate.law.validation_spec import component_errors
 
-    rows, worst = component_errors([
+    rows, worst, by_state = component_errors([
         {"state": "unbuckled", "eps": 0.03, "fe": {"gamma": 0.0, "delta_bar": -0.05, "sigma": 0.04},
-         "law": {"gamma": 1e-9, "delta_bar": -0.051, "sigma": 0.04}},
+         "law": {"gamma": 1e-4, "delta_bar": -0.051, "sigma": 0.04}},
         {"state": "sheared", "eps": 0.06, "fe": {"gamma": 0.2, "delta_bar": -0.1, "sigma": None},
          "law": {"gamma": 0.19, "delta_bar": -0.1, "sigma": 0.05}},
         {"state": "sheared", "eps": 0.08, "fe": {"gamma": 0.25, "delta_bar": -0.12}, "law": None}])
     assert [(r["state"], r["component"]) for r in rows] == [
         ("unbuckled", "gamma"), ("unbuckled", "delta_bar"), ("unbuckled", "sigma"), ("sheared", "gamma"),
         ("sheared", "delta_bar"), ("sheared", "gamma"), ("sheared", "delta_bar")]
-    assert rows[0]["rel_err"] is None and rows[0]["abs_err"] == pytest.approx(1e-9) and abs(rows[0]["fe"]) < VANISHING
+    assert rows[0]["scale_kind"] == "range" and rows[0]["scale"] == pytest.approx(0.25)  # gamma: 0 .. 0.25
+    assert rows[0]["rel_err"] == pytest.approx(1e-4 / 0.25) and rows[0]["abs_err"] == pytest.approx(1e-4)
+    assert rows[1]["scale_kind"] == "|FE|" and rows[1]["rel_err"] == pytest.approx(0.02)
     assert rows[-1]["law"] is None and rows[-1]["rel_err"] is None
     assert worst == pytest.approx({"gamma": 0.05, "delta_bar": 0.02, "sigma": 0.0})
+    assert [(s["state"], s["eps"], s["rel_err"]) for s in by_state] == [
+        ("unbuckled", 0.03, pytest.approx(0.02)), ("sheared", 0.06, pytest.approx(0.05)), ("sheared", 0.08, None)]
+
+
+def test_one_component_off_fails_its_goal_and_all_goals(pitchfork_law, tmp_path):
+    """sigma of one sheared state 2 % off: the norm of the state's named coordinates does not see it,
+    the per-component goal does, names the state, and all goals are not met."""
+    from fe_surrogate.law.validation_global import global_record
+
+    ref = _reference()
+    ref["sheared_curve"][0] = {**ref["sheared_curve"][0], "sigma": 1.02 * ref["sheared_curve"][0]["sigma"]}
+    rec = global_record(pitchfork_law, ref, tmp_path / "ref.json", ReportOptions(repeats=1, eval_calls=10))
+    assert rec["rest_state_rel_err"] < 2e-3 and rec["passed"]["rest_state_rel_err"]
+    assert rec["rest_state_component_rel_err"] == pytest.approx(0.02, abs=2e-3)
+    assert not rec["passed"]["rest_state_component_rel_err"] and not rec["all_goals_met"]
+    worst_state = max(rec["compared"]["rest_state_errors_by_state"], key=lambda s: s["rel_err"])
+    assert (worst_state["state"], worst_state["eps"]) == ("sheared", REST_EPS[0])
+    assert max(worst_state["components"], key=worst_state["components"].get) == "sigma"
+
+
+def test_the_law_residual_at_an_fe_state_predicts_the_state_error(pitchfork_law):
+    """At a state off the law's rest state by (dg, dd), the law's shear and hole forces there are its
+    gradient in force units, and their Newton step on the law's Hessian is (-dg, -dd) to first order."""
+    from fe_surrogate.fem.geometry import LatticeGeometry
+    from fe_surrogate.law.validation_spec import law_residual
+
+    eps, (dg, dd) = 0.06, (2e-3, -3e-3)
+    gamma, dbar, _ = _rest(eps)
+    r = law_residual(pitchfork_law, eps, gamma + dg, dbar + dd)
+    assert r["shift_gamma"] == pytest.approx(-dg, rel=0.1) and r["shift_delta_bar"] == pytest.approx(-dd, rel=0.1)
+    geo = LatticeGeometry()
+    _, grad = _analytic(eps, gamma + dg, dbar + dd)
+    assert r["F_n_bar"] == pytest.approx(grad[2] * geo.width / (2 * geo.r), rel=0.02) and r["F_n_bar"] < 0
+    assert r["F_s_bar"] == pytest.approx(grad[1] * geo.width / geo.height, rel=0.05) and r["F_s_bar"] > 0
+    assert r["k_delta_delta"] == pytest.approx(K_D, rel=0.02)

@@ -39,17 +39,25 @@ def test_choose_weighs_the_switching_errors_against_fe_where_compared():
     without a switching cycle (None) never does."""
     records = [_record("bspline3", 12, 0.004, 0.025, 14.0), _record("bspline3", 14, 0.003, 0.02, 14.0),
                _record("bspline3", 10, 0.002, 0.01, 14.0)]
-    switching = {("bspline3", "12"): {"rest_state_rel_err": 0.002, "switch_force_rel_err": 0.012, "switch_work_rel_err": 0.016},
-                 ("bspline3", "14"): {"rest_state_rel_err": 0.006, "switch_force_rel_err": 0.18, "switch_work_rel_err": 0.13},
-                 ("bspline3", "10"): {"rest_state_rel_err": None, "switch_force_rel_err": 0.001, "switch_work_rel_err": 0.001}}
+    def errors(rest, component, force, work):
+        return {"rest_state_rel_err": rest, "rest_state_component_rel_err": component, "switch_force_rel_err": force,
+                "switch_work_rel_err": work}
+
+    switching = {("bspline3", "12"): errors(0.002, 0.004, 0.012, 0.016),
+                 ("bspline3", "14"): errors(0.006, 0.009, 0.18, 0.13),
+                 ("bspline3", "10"): errors(None, None, 0.001, 0.001)}
     assert choose(records, 0.01, 0.03)[0].size == "10"
     best, meets = choose(records, 0.01, 0.03, switching)
     assert best.size == "12" and meets
     assert goal_ratio(records[2], 0.01, 0.03, switching[("bspline3", "10")]) == math.inf
     # when every candidate misses a state, the rest decide (and none meets)
-    all_missing = {k: {**v, "rest_state_rel_err": None} for k, v in switching.items()}
+    all_missing = {k: {**v, "rest_state_rel_err": None, "rest_state_component_rel_err": None} for k, v in switching.items()}
     best, meets = choose(records, 0.01, 0.03, all_missing)
     assert best.size == "10" and not meets
+    # a rest-state component 2 % off fails a candidate that meets every other goal
+    one_off = {**switching, ("bspline3", "12"): errors(0.002, 0.02, 0.012, 0.016)}
+    assert goal_ratio(records[0], 0.01, 0.03, one_off[("bspline3", "12")]) == pytest.approx(2.0)
+    assert not choose(records, 0.01, 0.03, one_off)[1]
 
 
 def test_candidate_sizes_per_axis_parse_and_label():

@@ -41,7 +41,7 @@ from fe_surrogate.law.force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION
 from fe_surrogate.law.sampling import SamplingOptions, branch_checks, sample
 from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference
 from fe_surrogate.law.validation_local import compare, load_fe_reference
-from fe_surrogate.law.validation_spec import GOALS, SWITCHING_KEYS, VALIDATION, design_by_name
+from fe_surrogate.law.validation_spec import GOALS, SWITCHING_KEYS, VALIDATION, design_by_name, shipped_local_reference
 from fe_surrogate.fem.model import ModelSpec
 from fe_surrogate.studies.design import Design
 
@@ -169,22 +169,28 @@ def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
     `fit --report` makes them (VALIDATION): local, the direct-FE reference of
     `fe_surrogate.law.validation_local.fe_reference` (assets/fe/<name>_switching/<name>_fe_reference.json)
     and `fe_surrogate.law.validation_local.compare`; global, the record of
-    `fe_surrogate.studies.global_switching` (checked against the samples' FE ``model``) and
-    `fe_surrogate.law.validation_global.compare_global`. None (logged) when there is none or it
-    was computed for another design or mesh."""
+    `fe_surrogate.studies.global_switching` (checked against the samples' FE ``model``) with, as
+    "rest_reference", the design's shipped local record where there is one (its symmetric rest
+    states), and `fe_surrogate.law.validation_global.compare_global`. None (logged) when there is
+    none or it was computed for another design or mesh."""
+    local = shipped_local_reference(name)
     if VALIDATION.get(name) == "global":
         path, kind = REFERENCE, "global"
     else:
-        path, kind = ASSETS_DIR / "fe" / f"{name}_switching" / f"{name}_fe_reference.json", "local"
+        path, kind = local, "local"
     if not path.is_file():
         log(f"no FE switching reference of {name} ({path}): the choice uses the held-out errors alone")
         return None
     if kind == "global":
         try:
-            return compare_global, load_global_reference(path, model)
+            ref = load_global_reference(path, model)
         except ValueError as exc:
             log(f"ignoring the FE global-switching record: {exc}")
             return None
+        rest = load_fe_reference(local, design, spec, log) if local.is_file() else None
+        if rest is None:
+            log(f"no direct-FE record of {name}'s local switching ({local}): its symmetric rest states are not compared")
+        return compare_global, {**ref, "rest_reference": rest}
     fe = load_fe_reference(path, design, spec, log)
     return None if fe is None else (compare, fe)
 
@@ -278,7 +284,7 @@ def _switching_errors(samples, candidates, fit_base: FitOptions, law_meta: dict,
         cmp = compare(law, fe)
         errors[(family, size_label(size))] = {k: cmp[k] for k in SWITCHING_KEYS}
         if cmp["missing"]:  # a state FE has and the law does not reproduce fails the rest states (as in fit --report)
-            errors[(family, size_label(size))]["rest_state_rel_err"] = None
+            errors[(family, size_label(size))].update(rest_state_rel_err=None, rest_state_component_rel_err=None)
         notes = cmp["law_errors"] + ([f"missing: {', '.join(cmp['missing'])}"] if cmp["missing"] else [])
         log(f"[switching] {family} {size_label(size)}: " + ", ".join(f"{k} {_pct(cmp[k])}" for k in SWITCHING_KEYS)
             + "".join(f" ({note})" for note in notes))

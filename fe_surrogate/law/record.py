@@ -15,11 +15,11 @@ import warnings
 import numpy as np
 
 from fe_surrogate.law.force_law import ForceLaw, OutOfDomainWarning
-from fe_surrogate.law.validation_spec import GOALS, ReportOptions
+from fe_surrogate.law.validation_spec import GOALS, SWITCHING_KEYS, ReportOptions
 
 # The measured keys of each design's record (relative errors, then µs).
-REPORT_KEYS = ("force_rms_rel", "force_max_rel", "rest_state_rel_err", "switch_force_rel_err",
-               "switch_work_rel_err", "eval_us")
+REPORT_KEYS = ("force_rms_rel", "force_max_rel", "rest_state_rel_err", "rest_state_component_rel_err",
+               "switch_force_rel_err", "switch_work_rel_err", "eval_us")
 STEP_COMPARISON = ("law evaluation against a bare MuJoCo step: `python -m crawler bench` "
                    "(law_eval_us beside bare_step_us, measured in the same run)")
 
@@ -79,12 +79,11 @@ def design_record(law: ForceLaw, cmp: dict, fe: dict, curves: dict, options: Rep
     numpy_us = eval_us(law, np.array(pts), options.eval_calls, options.repeats)
     compiled_us = compiled_eval_us(law, np.array(pts), repeats=options.repeats)
     e_us = numpy_us if compiled_us is None else compiled_us  # what the simulator calls per physics step
-    values = {"force_rms_rel": rms, "force_max_rel": mx, "rest_state_rel_err": cmp["rest_state_rel_err"],
-              "switch_force_rel_err": cmp["switch_force_rel_err"], "switch_work_rel_err": cmp["switch_work_rel_err"],
-              "eval_us": e_us}
+    values = {"force_rms_rel": rms, "force_max_rel": mx, **{k: cmp[k] for k in SWITCHING_KEYS}, "eval_us": e_us}
     passed = {k: (None if values[k] is None else bool(values[k] <= g)) for k, g in GOALS.items()}
-    if cmp["missing"] and passed["rest_state_rel_err"]:
-        passed["rest_state_rel_err"] = False  # a state FE has and the law does not
+    for k in ("rest_state_rel_err", "rest_state_component_rel_err"):
+        if cmp["missing"] and passed[k]:
+            passed[k] = False  # a state FE has and the law does not
     missing = [k for k in GOALS if values[k] is None]
     passed_all = bool(all(v for k, v in passed.items() if k in GOALS) and not missing)
     return {**values, "goals": dict(GOALS), "passed": passed, "all_goals_met": passed_all,

@@ -13,9 +13,13 @@ Errors (relative; keys of ``fit_report.json``): ``rest_state_rel_err``,
 metadata; ``k_fold``: the out-of-fold errors, every sample held out once,
 informative), ``eval_us`` (one state's w and gradient by the compiled kernel the
 simulator calls each physics step, median; ``eval_numpy_us``: the scalar numpy
-`ForceLaw.evaluate`); ``rest_state_rel_err_by_component`` (informative: the worst relative error
-of each component, gamma, delta_bar and where FE has it the compressive force sigma, over the
-compared rest states; the rows per state under ``compared.rest_state_components``). The law's
+`ForceLaw.evaluate`); ``rest_state_component_rel_err`` (a goal: the worst relative error over
+every component, gamma, delta_bar and where FE has it the compressive force sigma, of every compared
+rest state; `fe_surrogate.law.validation_spec.component_errors` defines it, against the component's
+own size except where that vanishes; ``rest_state_rel_err_by_component``: the worst of each
+component; ``compared.rest_state_errors_by_state``: per state, with the law's shear and hole forces
+at FE's state and the shift of the state they cause; ``compared.rest_state_components``: the rows
+per state and component). The law's
 evaluation against a bare MuJoCo step is measured where the robot lives: `python -m crawler bench`
 (``law_eval_us`` beside ``bare_step_us``).
 
@@ -36,8 +40,8 @@ from fe_surrogate.law.record import REPORT_KEYS, STEP_COMPARISON
 from fe_surrogate.law.validation_global import REFERENCE, global_figure, global_record, load_global_reference
 from fe_surrogate.law.validation_local import (_cached_fe_reference, local_record, paths_figure,
                                                resolve_eps_active)
-from fe_surrogate.law.validation_spec import (GOALS, VALIDATION, ReportOptions, design_by_name, law_half_angle,
-                                               law_model_spec)
+from fe_surrogate.law.validation_spec import (GOALS, VALIDATION, VANISHING_FRACTION, ReportOptions, design_by_name,
+                                               law_half_angle, law_model_spec, shipped_local_reference)
 from fe_surrogate.numerics.jsonio import write_json
 
 Log = Callable[[str], None]
@@ -70,15 +74,17 @@ def markdown(records: dict[str, dict]) -> str:
         lines.append("| out-of-fold forces, RMS / max (samples above the max goal) | informative | " + " | ".join(
             "n/a" if v is None else f"{_fmt(v['force_rms_rel'])} / {_fmt(v['force_max_rel'])} ({v['n_above']} of {v['n']}, "
             f"{v['k']} folds)" for v in kf.values()) + " |")
-    lines.append("| rest_state_rel_err_by_component | informative | " + " | ".join(
+    lines.append("| rest_state_component_rel_err by component | worst of each | " + " | ".join(
         ", ".join(f"{k} {_fmt(v)}" for k, v in (records[n].get("rest_state_rel_err_by_component") or {}).items())
         or "n/a" for n in names) + " |")
     lines += ["", f"The {STEP_COMPARISON}."]
     for n in names:
         c, fe = records[n]["compared"], records[n]["fe"]
         if fe.get("validation") == "global switching":
+            rest = fe.get("rest_reference")
             head = (f"## {n}: global switching (FE record {fe['file']}, {fe['dofs']} DOFs, "
-                    f"eps {fe['eps_low']:g} -> {fe['eps_high']:g})")
+                    f"eps {fe['eps_low']:g} -> {fe['eps_high']:g}"
+                    + ("" if not rest else f"; symmetric rest states from direct FE, {rest['dofs']} DOFs") + ")")
         else:
             head = f"## {n}: local switching (FE: {fe['dofs']} DOFs, eps_active = {fe['eps_active']:g}, {fe['wall_time_s']:.0f} s)"
         lines += ["", head, "", "| compared | eps | FE | law | rel. error |", "|---|---|---|---|---|"]
@@ -91,17 +97,40 @@ def markdown(records: dict[str, dict]) -> str:
         for r in c["switch_work"]:
             lines.append(f"| switch work {r['way']} W/(mu L^2) | | {r['fe_W_bar']:.5g} | {_fmt(r['law_W_bar'], False)} | "
                          f"{_fmt(r['rel_err'])} |")
-        if c.get("rest_state_components"):
-            lines += ["", "| rest state by component | eps | FE | law | abs. error | rel. error |", "|---|---|---|---|---|---|"]
-            for r in c["rest_state_components"]:
-                lines.append(f"| {r['state']} {r['component']} | {r['eps']:.4g} | {r['fe']:.5g} | {_fmt(r['law'], False)} | "
-                             f"{_fmt(r['abs_err'], False)} | {_fmt(r['rel_err'])} |")
+        lines += _by_state_lines(c)
         for e in c["missing"]:
             lines.append(f"\nno stable law state where FE has one: {e}")
         for e in c["law_errors"]:
             lines.append(f"\nlaw side not computed: {e}")
     return "\n".join(lines) + "\n"
 
+
+
+def _by_state_lines(c: dict) -> list[str]:
+    """The rest states per state (worst component, each component's error, the law's residual forces at
+    the FE state and the shift of the state they cause) and per component (with the error's scale)."""
+    if not c.get("rest_state_components"):
+        return []
+    lines = ["", "Rest states, per state: the error of each component (goal <= "
+             f"{_fmt(GOALS['rest_state_component_rel_err'])} each); the law's shear and hole forces at FE's state "
+             "(zero in FE) and the first-order shift of the law's state they cause (Newton step on the law's Hessian).",
+             "", "| state | eps | worst | gamma | delta_bar | sigma | law F_s/(mu L) | law F_n/(mu L) | shift gamma | "
+             "shift delta_bar |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in c.get("rest_state_errors_by_state") or []:
+        res = r.get("law_residual") or {}
+        lines.append(f"| {r['state']} | {r['eps']:.4g} | {_fmt(r['rel_err'])} | "
+                     + " | ".join(_fmt(r["components"].get(k)) for k in ("gamma", "delta_bar", "sigma")) + " | "
+                     + " | ".join(_fmt(res.get(k), False) for k in ("F_s_bar", "F_n_bar", "shift_gamma", "shift_delta_bar"))
+                     + " |")
+    lines += ["", "Per component: error / scale, scale = |FE| except where FE's value vanishes (below "
+              f"{VANISHING_FRACTION:g} of the component's range over these states, e.g. the shear of a symmetric "
+              "state): there the range.", "",
+              "| rest state by component | eps | FE | law | abs. error | scale | rel. error |",
+              "|---|---|---|---|---|---|---|"]
+    for r in c["rest_state_components"]:
+        lines.append(f"| {r['state']} {r['component']} | {r['eps']:.4g} | {r['fe']:.5g} | {_fmt(r['law'], False)} | "
+                     f"{_fmt(r['abs_err'], False)} | {r['scale']:.3g} ({r['scale_kind']}) | {_fmt(r['rel_err'])} |")
+    return lines
 
 
 def _other_designs(path: Path, designs: Sequence[str], log: Log) -> dict:
@@ -120,8 +149,9 @@ def _other_designs(path: Path, designs: Sequence[str], log: Log) -> dict:
     return kept
 
 
-def _local_validation(name: str, law: ForceLaw, out: Path, options: ReportOptions, log: Log) -> tuple:
-    """The direct-FE local-switching reference of a law (cached), the record and figure makers."""
+def _local_reference(name: str, law: ForceLaw, out: Path, options: ReportOptions, log: Log) -> dict:
+    """The direct-FE record of a law's local switching (`fe_reference`), cached in out/<name>_fe_reference.json
+    (seeded from the shipped copy, `shipped_local_reference`, when that is of the same comparison)."""
     spec = law_model_spec(law)
     design = design_by_name(law.metadata.get("design", name), spec)
     dofs = law.metadata.get("fe_mesh", {}).get("dofs")
@@ -133,15 +163,24 @@ def _local_validation(name: str, law: ForceLaw, out: Path, options: ReportOption
     log(f"[{name}] local switching: FE reference on the law's mesh ({dofs} DOFs), eps_active = {eps0:g}, "
         f"eps samples {eps_values}")
     fe = _cached_fe_reference(out / f"{name}_fe_reference.json", design, spec, eps0, eps_values,
-                              law_half_angle(law), options, log)
+                              law_half_angle(law), options, log,
+                              shipped=shipped_local_reference(law.metadata.get("design", name)))
     if dofs is not None and fe["dofs"] != dofs:
         raise ValueError(f"{name}: rebuilt FE model has {fe['dofs']} DOFs, the law's metadata says {dofs}")
-    return fe, local_record, paths_figure
+    return fe
 
 
-def _global_validation(law: ForceLaw, path: str | Path | None, log: Log) -> tuple:
-    """The FE global-switching record of a law (`fe_surrogate.law.validation_global`), the record and
-    figure makers. FileNotFoundError when the record is missing."""
+def _local_validation(name: str, law: ForceLaw, out: Path, options: ReportOptions, log: Log) -> tuple:
+    """The direct-FE local-switching reference of a law (cached), the record and figure makers."""
+    return _local_reference(name, law, out, options, log), local_record, paths_figure
+
+
+def _global_validation(name: str, law: ForceLaw, path: str | Path | None, out: Path, options: ReportOptions,
+                       log: Log) -> tuple:
+    """The FE global-switching record of a law (`fe_surrogate.law.validation_global`) with, as its
+    "rest_reference", the direct-FE record of the law's local switching (its symmetric rest states,
+    `_local_reference`; None for a law whose metadata names no FE model), the record and figure makers.
+    FileNotFoundError when the record is missing."""
     path = Path(path) if path is not None else REFERENCE
     if not path.exists():
         raise FileNotFoundError(f"no FE global-switching record at {path}: write it with "
@@ -149,6 +188,12 @@ def _global_validation(law: ForceLaw, path: str | Path | None, log: Log) -> tupl
     ref = load_global_reference(path, law.metadata.get("model", {}))
     log(f"[{law.metadata.get('design')}] global switching: FE record {path} ({ref['model']['mesh']['dofs']} DOFs), "
         f"eps {ref['eps_low']:g} -> {ref['eps_high']:g}")
+    try:
+        rest = _local_reference(name, law, out, options, log)
+    except ValueError as exc:  # a law that names no FE model (an analytic test law): nothing to compute it on
+        rest = None
+        log(f"[{name}] symmetric rest states not compared: {exc}")
+    ref = {**ref, "rest_reference": rest}
 
     def make_record(law, fe, options):
         return global_record(law, fe, path, options)
@@ -189,7 +234,7 @@ def run_report(designs: Sequence[str], out: str | Path, options: ReportOptions =
         design_name = law.metadata.get("design", name)
         try:
             if how.get(design_name) == "global":
-                fe, make_record, figure = _global_validation(law, global_reference, log)
+                fe, make_record, figure = _global_validation(name, law, global_reference, out, options, log)
             else:
                 fe, make_record, figure = _local_validation(name, law, out, options, log)
         except (RuntimeError, FileNotFoundError) as exc:  # one design's failure must not lose the others

@@ -18,8 +18,15 @@ where it is used, against the FE record of `fe_surrogate.studies.global_switchin
    (> 0 resisting compression);
 3. per state and component (`validation_spec.component_errors`): gamma, delta_bar and the
    compressive force sigma = F_a/(mu L) of the unbuckled state at eps_low and of the sheared
-   states (``rest_state_rel_err_by_component``, informative beside ``rest_state_rel_err``);
-4. the work of the compressive force from eps_low to eps_high, w_high - w_low
+   states: ``rest_state_component_rel_err`` (the worst, a goal beside ``rest_state_rel_err``),
+   ``rest_state_rel_err_by_component``, ``rest_state_errors_by_state``;
+4. with ``ref["rest_reference"]`` (the baseline's direct-FE record of local switching at its
+   eps_active, `fe_surrogate.law.validation_local.fe_reference`, shipped as
+   ``assets/fe/baseline_switching/baseline_fe_reference.json``): the symmetric rest states (EP1, the
+   squashed-hole state of the isolated branch, gamma = 0 by the mirror symmetry) at its strains,
+   in the rows and per component (`fe_surrogate.law.validation_local.compare_rest_curve`): the
+   global gait never visits them, a local gait on the baseline rests in EP1;
+5. the work of the compressive force from eps_low to eps_high, w_high - w_low
    (= W/(mu L^2) per unit depth; the path is reversible, so the return gives it
    back and there is no second way to compare).
 
@@ -50,7 +57,8 @@ from fe_surrogate.law import equilibrium as eq
 from fe_surrogate.law.equilibrium import LawPoint
 from fe_surrogate.law.record import design_record
 from fe_surrogate.law.switching_law import MAX_JUMP, root_tol, law_eps_curve, law_state
-from fe_surrogate.law.validation_spec import REST_COMPONENTS, ReportOptions, component_errors, rel_err, worst
+from fe_surrogate.law.validation_local import compare_rest_curve
+from fe_surrogate.law.validation_spec import ReportOptions, component_errors, rel_err, rest_state_entry, worst
 
 REFERENCE = ASSETS_DIR / "fe" / "global_switching" / "global_switching.json"
 _MODEL_KEYS = (("mesh", "options"), ("material", "mu_MPa"), ("material", "nu"), ("geometry",))
@@ -165,20 +173,21 @@ def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOpti
                                            for p in c]}
                           for name, c in (("unbuckled", unbuckled), ("sheared", curve))}
     out["_law_points"] = [(p.eps, p.gamma, p.delta_bar) for p in unbuckled + curve]
-    out["missing"] = [f"{r['state']} {r['compared']} at eps = {r['eps']:g}" for r in out["rest_states"]
-                      if r["rel_err"] is None]
-    out["rest_state_rel_err"] = worst([r["rel_err"] for r in out["rest_states"]])
-
-    def components(p):
-        return None if p is None else {"gamma": p.gamma, "delta_bar": p.delta_bar,
-                                       "sigma": float(law.evaluate(p.eps, p.gamma, p.delta_bar).dw_deps) * sigma_scale}
-
     fe_states = ([("unbuckled", eps_low, st["low"], low)]
                  + [("sheared", float(c["eps"]), c, by_eps.get(round(float(c["eps"]), 9))) for c in ref["sheared_curve"]]
                  + [("sheared", eps_high, st["high"], high)])
-    out["rest_state_components"], out["rest_state_rel_err_by_component"] = component_errors(
-        [{"state": name, "eps": eps, "fe": {k: s.get(k) for k in REST_COMPONENTS}, "law": components(p)}
-         for name, eps, s, p in fe_states])
+    entries = [rest_state_entry(law, name, eps, s, None if p is None else (p.gamma, p.delta_bar))
+               for name, eps, s, p in fe_states]
+    if ref.get("rest_reference") is not None:  # the symmetric rest states (EP1) of direct FE (module docstring)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OutOfDomainWarning)  # flagged in the rows
+            compare_rest_curve(law, ref["rest_reference"], "symmetric", options, out, entries)
+    out["missing"] = [f"{r['state']} {r['compared']} at eps = {r['eps']:g}" for r in out["rest_states"]
+                      if r["rel_err"] is None]
+    out["rest_state_rel_err"] = worst([r["rel_err"] for r in out["rest_states"]])
+    (out["rest_state_components"], out["rest_state_rel_err_by_component"],
+     out["rest_state_errors_by_state"]) = component_errors(entries)
+    out["rest_state_component_rel_err"] = worst(list(out["rest_state_rel_err_by_component"].values()))
     out["switch_force_rel_err"] = worst([r["rel_err"] for r in out["switch_forces"]])
     out["switch_work_rel_err"] = worst([r["rel_err"] for r in out["switch_work"]])
     return out
@@ -190,7 +199,9 @@ def fe_summary(ref: dict, path: Path) -> dict:
             "eps_low": ref["eps_low"], "eps_high": ref["eps_high"], "eps_B1": ref["eps_B1"],
             "sigma_B1": ref["sigma_B1"], "states": ref["states"], "sheared_curve": ref["sheared_curve"],
             "work_bar": ref["work_bar"], "reversible": ref.get("reversible"),
-            "command": "python -m fe_surrogate global --out DIR"}
+            "command": "python -m fe_surrogate global --out DIR",
+            "rest_reference": None if ref.get("rest_reference") is None else {
+                k: ref["rest_reference"][k] for k in ("eps_active", "dofs", "half_angle_deg", "symmetric_samples")}}
 
 
 def global_record(law: ForceLaw, ref: dict, path: Path, options: ReportOptions = ReportOptions()) -> dict:

@@ -27,10 +27,12 @@ of the sampling's half angle), at fixed compression eps:
 `compare` gives the rows and the errors ``rest_state_rel_err`` (max over the
 compared rest states of |gamma_law - gamma_FE| / |gamma_FE| for sheared states,
 |delta_bar_law - delta_bar_FE| / |delta_bar_FE| for symmetric ones),
-``switch_force_rel_err`` (NB1, NLP1) and ``switch_work_rel_err`` (both ways); per state and
-component (gamma and delta_bar of every compared rest state; the FE reference records no
-compressive force at them, and the hole and shear forces vanish at rest on both sides),
-``rest_state_rel_err_by_component`` (informative).
+``rest_state_component_rel_err`` (every component of every compared rest state: gamma,
+delta_bar and the compressive force sigma = F_a/(mu L), `validation_spec.component_errors`;
+the worst per component in ``rest_state_rel_err_by_component``, per state in
+``rest_state_errors_by_state`` with the law's shear and hole forces at FE's state,
+`validation_spec.law_residual`), ``switch_force_rel_err`` (NB1, NLP1) and
+``switch_work_rel_err`` (both ways).
 
 Units: forces F_bar = F_n / (mu L) (F_n per unit depth, N/mm; positive opens
 the hole), works W_bar = W / (mu L^2) (W per unit depth, N = J/m), gamma = u_s/H,
@@ -55,7 +57,8 @@ from fe_surrogate.fem.model import ModelSpec
 from fe_surrogate.law.force_law import ForceLaw, OutOfDomainWarning
 from fe_surrogate.law.record import design_record
 from fe_surrogate.law.switching_law import law_eps_curve, law_state, law_switching, positive_work
-from fe_surrogate.law.validation_spec import ReportOptions, component_errors, law_half_angle, rel_err, worst
+from fe_surrogate.law.validation_spec import (ReportOptions, component_errors, law_half_angle, rel_err,
+                                               rest_state_entry, worst)
 from fe_surrogate.numerics.jsonio import json_default, write_json
 from fe_surrogate.studies.active import ActiveOptions, restrict, symmetric_state, trace_active
 from fe_surrogate.studies.design import Design, DesignOptions, _natural_path, _rest_state, _switching
@@ -94,12 +97,13 @@ def _fe_rest_curve(tracer: Tracer, load_bc, u: np.ndarray, eps0: float, eps_valu
             e = round(p.lam / H, 9)
             if e not in hits:
                 hits[e] = {"eps": float(p.lam / H), "gamma": float(m["gamma"][p.index]),
-                           "delta_bar": float(m["delta"][p.index] / two_r),
+                           "delta_bar": float(m["delta"][p.index] / two_r), "sigma": float(m["sigma"][p.index]),
                            "stable": bool(b.n_negative[p.index] == 0)}
     rows.sort(key=lambda r: r[0])
     e, g, d, st = (np.array(c) for c in zip(*rows))
     r = problem.readouts(q, eps0 * H)
-    at_eps0 = {"gamma": float(r["gamma"]), "delta_bar": float(r["delta"] / two_r), "energy": float(r["energy"])}
+    at_eps0 = {"gamma": float(r["gamma"]), "delta_bar": float(r["delta"] / two_r), "sigma": float(r["sigma"]),
+               "energy": float(r["energy"])}
     return {"eps": e, "gamma": g, "delta_bar": d, "stable": st.astype(bool), "samples": hits, "at_eps0": at_eps0}
 
 
@@ -176,7 +180,7 @@ def fe_reference(design: Design, spec: ModelSpec, eps_active: float, eps_values:
     rest = {k: _fe_rest_curve(tracer, load_bc, seeds[k], eps_active, eps_values) for k in ("EP1", "ES1")}
     for k in ("EP1", "ES1"):  # the rest states exactly at F_n = 0 (the landed states)
         named[k] = {**named[k], "gamma": rest[k]["at_eps0"]["gamma"],
-                    "delta_bar": rest[k]["at_eps0"]["delta_bar"], "F_bar": 0.0}
+                    "delta_bar": rest[k]["at_eps0"]["delta_bar"], "sigma": rest[k]["at_eps0"]["sigma"], "F_bar": 0.0}
     fwd, ret = positive_work(d, f)
     work_scale = two_r / L  # int F_bar d delta_bar -> W / (mu L^2)
     return {"eps_active": eps_active, "dofs": int(model.mesh.n_dofs), "half_angle_deg": half_angle,
@@ -191,12 +195,51 @@ def fe_reference(design: Design, spec: ModelSpec, eps_active: float, eps_values:
 
 
 
+REST_CURVES = {"sheared": ("ES1", "gamma"), "symmetric": ("EP1", "delta_bar")}  # kind: (named state, compared)
+
+
+def compare_rest_curve(law: ForceLaw, fe: dict, kind: str, options: ReportOptions, out: dict, by_state: list) -> None:
+    """The law's rest states of ``kind`` ("sheared" or "symmetric", REST_CURVES) against FE's samples of
+    them in the FE record ``fe`` of `fe_reference`: the law's state at eps_active from FE's named state,
+    continued in eps over the samples' strains (stable samples inside the law's eps range). Appends the
+    curve (``out[kind + "_curve"]``), one row per sample (``out["rest_states"]``, its named coordinate)
+    and one entry per sample to ``by_state`` (`validation_spec.rest_state_entry`); a law-side failure to
+    ``out["law_errors"]``. Call with `OutOfDomainWarning` silenced (the rows flag it)."""
+    name, key = REST_CURVES[kind]
+    eps0, st, samples = fe["eps_active"], fe["states"], fe[f"{kind}_samples"]
+    lo, hi = law.domain.lo[0], law.domain.hi[0]
+    try:
+        seed = law_state(law, eps0, (st[name]["gamma"], st[name]["delta_bar"]))
+        eps_list = [s["eps"] for s in samples.values() if s["stable"] and lo <= s["eps"] <= hi]
+        curve = law_eps_curve(law, seed, max(lo, min(eps_list + [eps0]) - 0.01),
+                              min(hi, max(eps_list + [eps0]) + 0.01), options.law_eps_step,
+                              include=eps_list) if seed.force_stable else []
+    except RuntimeError as exc:
+        curve = []
+        out["law_errors"].append(f"{kind} rest state: {exc}")
+    out[f"{kind}_curve"] = {"eps": [p.eps for p in curve], "gamma": [p.gamma for p in curve],
+                            "delta_bar": [p.delta_bar for p in curve]}
+    by_eps = {round(p.eps, 9): p for p in curve}
+    other = "delta_bar" if key == "gamma" else "gamma"
+    for s in sorted(samples.values(), key=lambda s: s["eps"]):
+        if not (s["stable"] and lo <= s["eps"] <= hi):
+            continue
+        p = by_eps.get(round(s["eps"], 9))
+        by_state.append(rest_state_entry(law, kind, s["eps"], s, None if p is None else (p.gamma, p.delta_bar)))
+        out["rest_states"].append({
+            "state": kind, "eps": s["eps"], "compared": key, "fe": s[key],
+            "law": None if p is None else getattr(p, key), "fe_other": s[other],
+            "law_other": None if p is None else getattr(p, other),
+            "rel_err": None if p is None else rel_err(getattr(p, key), s[key]),
+            "law_path_outside_domain": None if p is None else any(q.outside for q in curve if
+                                                                   min(eps0, p.eps) <= q.eps <= max(eps0, p.eps))})
+
+
 def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -> dict:
-    """Law against the FE record of `fe_reference`: compared values and the three FE errors."""
+    """Law against the FE record of `fe_reference`: compared values and the FE errors (module docstring)."""
     geo = LatticeGeometry(**law.metadata["geometry"])
     f_to_F = geo.width / (2 * geo.r)  # dw/ddelta_bar -> F_n / (mu L)
     eps0, st = fe["eps_active"], fe["states"]
-    lo, hi = law.domain.lo[0], law.domain.hi[0]
     out: dict = {"rest_states": [], "switch_forces": [], "switch_work": [], "law_errors": []}
     by_state = []  # every compared rest state, all its components (`component_errors`)
     with warnings.catch_warnings():
@@ -207,41 +250,14 @@ def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -
         except RuntimeError as exc:
             sw = None
             out["law_errors"].append(f"active path: {exc}")
-        for kind, name, key, samples in (("sheared", "ES1", "gamma", fe["sheared_samples"]),
-                                         ("symmetric", "EP1", "delta_bar", fe["symmetric_samples"])):
-            try:
-                seed = law_state(law, eps0, (st[name]["gamma"], st[name]["delta_bar"]))
-                eps_list = [s["eps"] for s in samples.values() if s["stable"] and lo <= s["eps"] <= hi]
-                curve = law_eps_curve(law, seed, max(lo, min(eps_list + [eps0]) - 0.01),
-                                      min(hi, max(eps_list + [eps0]) + 0.01), options.law_eps_step,
-                                      include=eps_list) if seed.force_stable else []
-            except RuntimeError as exc:
-                curve = []
-                out["law_errors"].append(f"{kind} rest state: {exc}")
-            out[f"{kind}_curve"] = {"eps": [p.eps for p in curve], "gamma": [p.gamma for p in curve],
-                                    "delta_bar": [p.delta_bar for p in curve]}
-            by_eps = {round(p.eps, 9): p for p in curve}
-            for s in sorted(samples.values(), key=lambda s: s["eps"]):
-                if not (s["stable"] and lo <= s["eps"] <= hi):
-                    continue
-                p = by_eps.get(round(s["eps"], 9))
-                by_state.append({"state": kind, "eps": s["eps"], "fe": {k: s[k] for k in ("gamma", "delta_bar")},
-                                 "law": None if p is None else {"gamma": p.gamma, "delta_bar": p.delta_bar}})
-                out["rest_states"].append({
-                    "state": kind, "eps": s["eps"], "compared": key, "fe": s[key],
-                    "law": None if p is None else getattr(p, key),
-                    "fe_other": s["delta_bar" if key == "gamma" else "gamma"],
-                    "law_other": None if p is None else getattr(p, "delta_bar" if key == "gamma" else "gamma"),
-                    "rel_err": None if p is None else rel_err(getattr(p, key), s[key]),
-                    "law_path_outside_domain": None if p is None else any(q.outside for q in curve if
-                                                                           min(eps0, p.eps) <= q.eps <= max(eps0, p.eps))})
+        for kind in ("sheared", "symmetric"):
+            compare_rest_curve(law, fe, kind, options, out, by_state)
     if sw is not None:
         ls = sw["states"]
         for name, key in (("EP1", "delta_bar"), ("ES1", "gamma")):
             out["rest_states"].append({"state": name, "eps": eps0, "compared": key, "fe": st[name][key],
                                        "law": ls[name][key], "rel_err": rel_err(ls[name][key], st[name][key])})
-            by_state.append({"state": name, "eps": eps0, "fe": {k: st[name][k] for k in ("gamma", "delta_bar")},
-                             "law": {k: ls[name][k] for k in ("gamma", "delta_bar")}})
+            by_state.append(rest_state_entry(law, name, eps0, st[name], (ls[name]["gamma"], ls[name]["delta_bar"])))
         for name in ("NB1", "NLP1"):
             F = ls[name]["f"] * f_to_F
             out["switch_forces"].append({"state": name, "fe_F_bar": st[name]["F_bar"], "law_F_bar": F,
@@ -257,7 +273,9 @@ def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -
         out["_law_points"] = [(eps0, g, d) for c in sw["paths"].values() for g, d in zip(c["gamma"], c["delta_bar"])]
     out["missing"] = [f"{r['state']} at eps = {r['eps']:g}" for r in out["rest_states"] if r["rel_err"] is None]
     out["rest_state_rel_err"] = worst([r["rel_err"] for r in out["rest_states"]])
-    out["rest_state_components"], out["rest_state_rel_err_by_component"] = component_errors(by_state)
+    (out["rest_state_components"], out["rest_state_rel_err_by_component"],
+     out["rest_state_errors_by_state"]) = component_errors(by_state)
+    out["rest_state_component_rel_err"] = worst(list(out["rest_state_rel_err_by_component"].values()))
     out["switch_force_rel_err"] = worst([r["rel_err"] for r in out["switch_forces"]])
     out["switch_work_rel_err"] = worst([r["rel_err"] for r in out["switch_work"]])
     return out
@@ -359,16 +377,20 @@ def load_fe_reference(path: Path, design: Design, spec: ModelSpec, log: Log, key
 
 
 def _cached_fe_reference(path: Path, design: Design, spec: ModelSpec, eps0: float, eps_values, half_angle: float,
-                         options: ReportOptions, log: Log) -> dict:
-    """`fe_reference`, reused from ``path`` when that file holds the same comparison (design, mesh,
-    strains, pair, options): refitting a law then costs no FE."""
+                         options: ReportOptions, log: Log, shipped: Path | None = None) -> dict:
+    """`fe_reference`, reused from ``path``, else from ``shipped`` (copied to ``path``), when that file
+    holds the same comparison (design, mesh, strains, pair, options): refitting a law then costs no FE."""
     key = _reference_key(design, spec, eps_active=eps0, eps_values=list(eps_values), half_angle_deg=half_angle,
                          options=asdict(options))
-    if path.exists():
-        fe = load_fe_reference(path, design, spec, log, key)
-        if fe is not None:
-            log(f"FE reference reused from {path}")
-            return fe
+    for source in (path, shipped):
+        if source is not None and Path(source).exists():
+            fe = load_fe_reference(Path(source), design, spec, log, key)
+            if fe is not None:
+                log(f"FE reference reused from {source}")
+                if Path(source) != path:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    path.write_text(Path(source).read_text())
+                return fe
     fe = fe_reference(design, spec, eps0, eps_values, half_angle, options, log)
     write_json(path, {"key": key, "fe": fe})
     return fe

@@ -8,26 +8,40 @@ and the report (`fe_surrogate.law.report`, `fe_surrogate.law.validation_local`,
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
+
+import numpy as np
 
 from fe_surrogate.fem.geometry import LatticeGeometry
 from fe_surrogate.fem.material import NeoHookean
 from fe_surrogate.fem.mesh import MeshOptions
 from fe_surrogate.fem.model import ModelSpec
-from fe_surrogate.law.force_law import ASSETS_DIR, ForceLaw
+from fe_surrogate.law.force_law import ASSETS_DIR, ForceLaw, OutOfDomainWarning
 from fe_surrogate.studies.design import Design, baseline_design, load_design
 from fe_surrogate.studies.landscape import check_path_resolution
 
 # The law's goals (relative errors): held-out forces (of the force scale) and, against direct FE,
 # resting states, switching forces and the work of one switch each way.
+# ``rest_state_component_rel_err``: the worst over every compared rest state and every component of
+# it (gamma, delta_bar, sigma; `component_errors`), so that no coordinate of a state the gaits rest
+# in hides behind a norm or behind the one coordinate a state is known by.
 GOALS = {"force_rms_rel": 0.01, "force_max_rel": 0.03, "rest_state_rel_err": 0.01,
-         "switch_force_rel_err": 0.03, "switch_work_rel_err": 0.03}
-SWITCHING_KEYS = ("rest_state_rel_err", "switch_force_rel_err", "switch_work_rel_err")
+         "rest_state_component_rel_err": 0.01, "switch_force_rel_err": 0.03, "switch_work_rel_err": 0.03}
+SWITCHING_KEYS = ("rest_state_rel_err", "rest_state_component_rel_err", "switch_force_rel_err",
+                  "switch_work_rel_err")
 # How each design is validated against FE: where the robot uses it. The robot's design drives the
 # local gait (bellow switching, `fe_surrogate.law.validation_local`); the baseline the global gait
 # (compression switching, `fe_surrogate.law.validation_global`).
 VALIDATION = {"robot": "local", "baseline": "global"}
 ROBOT_DESIGN = ASSETS_DIR / "robot_design"
+
+
+def shipped_local_reference(name: str):
+    """Where a design's direct-FE record of local switching is shipped (`fe_surrogate.law.validation_local.fe_reference`,
+    written by ``fit --design NAME --report DIR`` as DIR/<name>_fe_reference.json): the robot's validation, and
+    the baseline's symmetric rest states (`fe_surrogate.law.validation_global`)."""
+    return ASSETS_DIR / "fe" / f"{name}_switching" / f"{name}_fe_reference.json"
 
 
 @dataclass(frozen=True)
@@ -83,32 +97,98 @@ def worst(errors: list[float | None]) -> float | None:
     return float(max(errors)) if errors else None
 
 
-# Components of a rest state compared per state (`component_errors`): the shear, the opening and
-# the compressive force sigma = F_a/(mu L) (where the FE record has it); the hole and shear forces
-# vanish at a rest state on both sides.
+# Components of a rest state compared per state (`component_errors`): the shear gamma, the opening
+# delta_bar and the compressive force sigma = F_a/(mu L), the rest state's one non-zero force (where
+# the FE record has it). The shear and hole forces vanish at a rest state on both sides (the law's
+# rest state is a root of dw/dgamma = dw/ddelta_bar = 0), and eps is the compression both are held
+# at: those have no error of their own. What the law's shear and hole forces are AT the FE state
+# is the cause of its state errors, given beside them (`law_residual`).
 REST_COMPONENTS = ("gamma", "delta_bar", "sigma")
-# |FE value| below which a component's relative error is not formed (it vanishes, as the shear
-# of an unbuckled state, or nearly: its absolute error is given).
-VANISHING = 1e-2
+# A component vanishes at a state when its FE value is below this fraction of the component's range
+# over the compared states (the shear of a symmetric state: zero by the mirror symmetry, or about 1e-3
+# for a biased design against sheared states at 0.1-0.25). Its relative error is then ill-posed and
+# is formed against that range instead (`component_errors`).
+VANISHING_FRACTION = 0.1
 
 
-def component_errors(states: list[dict]) -> tuple[list[dict], dict]:
-    """Per state and component, the law against FE. ``states``: {"state", "eps", "fe": {component:
-    value}, "law": {component: value} or None} (None: the law has no such state). Returns the rows
-    ({"state", "eps", "component", "fe", "law", "abs_err", "rel_err"}; rel_err None where the FE
-    value is below VANISHING or the law has no state) and the worst rel_err per component of
-    REST_COMPONENTS (None where none was formed)."""
-    rows = []
+def component_errors(states: list[dict]) -> tuple[list[dict], dict, list[dict]]:
+    """Per state and component, the law against FE.
+
+    ``states``: {"state", "eps", "fe": {component: value or None}, "law": {component: value} or None
+    (the law has no such state), optional "law_residual" (`law_residual`)}. The error of a component
+    c at a state is |law - FE| / scale with scale = |FE| (the plain relative error), except where the
+    FE value vanishes (below VANISHING_FRACTION of c's range over the states, max - min of its FE
+    values): there scale = that range. Physically: a component that is zero by symmetry (the shear of
+    the symmetric state) has no size of its own; what a gait sees of its error is against how far the
+    component moves between the states the gait uses (the stride is gamma(ES1) - gamma(EP1)). The
+    floor applies only to vanishing values; every other component is held to its own size.
+
+    Returns (rows, worst, by_state): rows {"state", "eps", "component", "fe", "law", "abs_err", "scale",
+    "scale_kind" ("|FE|" or "range"), "rel_err"} (rel_err None where the law has no state or the scale
+    is 0); the worst rel_err per component of REST_COMPONENTS (None where none was formed); per state
+    {"state", "eps", "rel_err" (its worst component), "components" {component: rel_err},
+    "law_residual"}.
+    """
+    ranges = {}
+    for key in REST_COMPONENTS:
+        values = [s["fe"][key] for s in states if s["fe"].get(key) is not None]
+        ranges[key] = float(max(values) - min(values)) if values else 0.0
+    rows, by_state = [], []
     for s in states:
+        per = {}
         for key in REST_COMPONENTS:
             fe = s["fe"].get(key)
             if fe is None:
                 continue
             law = None if s["law"] is None else s["law"][key]
+            own = abs(fe) >= VANISHING_FRACTION * ranges[key] and fe != 0.0
+            scale = float(abs(fe)) if own else ranges[key]
+            abs_err = None if law is None else float(abs(law - fe))
+            rel = None if abs_err is None or scale == 0.0 else abs_err / scale
             rows.append({"state": s["state"], "eps": s["eps"], "component": key, "fe": fe, "law": law,
-                         "abs_err": None if law is None else float(abs(law - fe)),
-                         "rel_err": rel_err(law, fe) if abs(fe) >= VANISHING else None})
-    return rows, {key: worst([r["rel_err"] for r in rows if r["component"] == key]) for key in REST_COMPONENTS}
+                         "abs_err": abs_err, "scale": scale, "scale_kind": "|FE|" if own else "range",
+                         "rel_err": rel})
+            per[key] = rel
+        by_state.append({"state": s["state"], "eps": s["eps"], "rel_err": worst(list(per.values())),
+                         "components": per, "law_residual": s.get("law_residual")})
+    worst_by = {key: worst([r["rel_err"] for r in rows if r["component"] == key]) for key in REST_COMPONENTS}
+    return rows, worst_by, by_state
+
+
+def rest_state_entry(law: ForceLaw, state: str, eps: float, fe: dict, law_state: tuple[float, float] | None) -> dict:
+    """One state of `component_errors`: FE's components (those of REST_COMPONENTS it has), the law's
+    rest state ``law_state`` = (gamma, delta_bar) at eps (None: the law has none) with its compressive
+    force sigma = (dw/deps) L/H, and the law's residual forces at FE's state (`law_residual`)."""
+    geo = LatticeGeometry(**law.metadata["geometry"])
+    comps = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OutOfDomainWarning)  # the validations flag the law's paths outside
+        if law_state is not None:
+            g, d = (float(x) for x in law_state)
+            comps = {"gamma": g, "delta_bar": d,
+                     "sigma": float(law.evaluate(eps, g, d).dw_deps) * geo.width / geo.height}
+        residual = law_residual(law, eps, fe["gamma"], fe["delta_bar"])
+    return {"state": state, "eps": float(eps), "fe": {k: fe.get(k) for k in REST_COMPONENTS}, "law": comps,
+            "law_residual": residual}
+
+
+def law_residual(law: ForceLaw, eps: float, gamma: float, delta_bar: float) -> dict:
+    """The law's shear and hole forces at an FE rest state, where FE has none, and the shift of the
+    state they cause: F_s/(mu L) = dw/dgamma L/H and F_n/(mu L) = dw/ddelta_bar L/(2r) (per unit depth,
+    positive shears forward / opens the hole), and the Newton step -K^-1 (dw/dgamma, dw/ddelta_bar)
+    with K the law's Hessian in (gamma, delta_bar): to first order the law's rest state minus FE's
+    (None where K is singular).
+    A soft opening mode (small d2w/ddelta_bar^2) turns a small force error into a large delta_bar one."""
+    geo = LatticeGeometry(**law.metadata["geometry"])
+    v = law.evaluate(eps, gamma, delta_bar)
+    r = np.array([float(v.dw_dgamma), float(v.dw_ddelta_bar)])
+    k = np.asarray(law.hessian(eps, gamma, delta_bar), dtype=float)[1:, 1:]
+    try:
+        shift = [float(x) for x in -np.linalg.solve(k, r)]
+    except np.linalg.LinAlgError:  # a singular Hessian (a fold at the FE state): no first-order shift
+        shift = [None, None]
+    return {"F_s_bar": float(r[0] * geo.width / geo.height), "F_n_bar": float(r[1] * geo.width / (2 * geo.r)),
+            "k_delta_delta": float(k[1, 1]), "shift_gamma": shift[0], "shift_delta_bar": shift[1]}
 
 
 def design_by_name(name: str, spec: ModelSpec) -> Design:
