@@ -143,8 +143,11 @@ def test_report_files_keys_and_loose_agreement(coarse_report):
     states = {r["state"] for r in rec["compared"]["rest_states"]}
     assert {"sheared", "symmetric", "EP1", "ES1"} <= states
     by_component = rec["rest_state_rel_err_by_component"]  # the norm's compared components among them
-    assert by_component["sigma"] is None and max(by_component["gamma"], by_component["delta_bar"]) >= rec["rest_state_rel_err"]
+    assert by_component["sigma"] is not None  # the FE rest samples carry the compressive force
+    assert max(by_component["gamma"], by_component["delta_bar"]) >= rec["rest_state_rel_err"]
+    assert rec["rest_state_component_rel_err"] == max(by_component.values())
     assert {r["state"] for r in rec["compared"]["rest_state_components"]} == states
+    assert {r["state"] for r in rec["compared"]["rest_state_errors_by_state"]} == states
     # a tiny grid: loose, but a sign or scale error of the law or the comparison would fail these.
     # NB1 (where d2w/dgamma2 = 0 at gamma = 0) is not resolved by a 0.05-spaced gamma grid (measured:
     # ~70 % off, as is the small forward work), so only the return (NLP1, its work) is asserted here.
@@ -166,6 +169,31 @@ def test_a_scaled_law_fails_the_force_and_work_comparison(coarse_report):
     by = {r["state"]: r["rel_err"] for r in cmp["switch_forces"]}
     work = {r["way"]: r["rel_err"] for r in cmp["switch_work"]}
     assert by["NLP1"] > 0.6 and work["return"] > 0.6  # ...but doubles forces and work
+
+
+@pytest.mark.slow
+def test_the_symmetric_rest_record_is_the_local_records_symmetric_state(coarse_report):
+    """`fe_symmetric_rest` (the baseline's EP1 without the switching study) lands on the state of the
+    full local record and continues it to the same rest states; the baseline law's comparison with it
+    gives per-component rows of the symmetric states."""
+    from fe_surrogate.law.validation_local import compare_rest_curve, fe_symmetric_rest
+    from fe_surrogate.studies.design import baseline_design
+
+    law, _, result, opts = coarse_report
+    full = result["designs"]["baseline"]["fe"]
+    rest = fe_symmetric_rest(baseline_design(SPEC), SPEC, opts.eps_active, opts.eps_samples, full["half_angle_deg"], opts)
+    for key in ("gamma", "delta_bar"):
+        assert rest["states"]["EP1"][key] == pytest.approx(full["states"]["EP1"][key], abs=1e-7)
+    assert rest["states"]["EP1"]["sigma"] > 0 and abs(rest["states"]["EP1"]["gamma"]) < 1e-8
+    assert set(rest["symmetric_samples"]) == set(full["symmetric_samples"])
+    for e, s in full["symmetric_samples"].items():
+        assert rest["symmetric_samples"][e]["delta_bar"] == pytest.approx(s["delta_bar"], abs=1e-7)
+    out, entries = {"rest_states": [], "law_errors": []}, []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OutOfDomainWarning)
+        compare_rest_curve(law, rest, "symmetric", opts, out, entries)
+    stable = [s for s in rest["symmetric_samples"].values() if s["stable"]]
+    assert len(entries) == len(stable) > 0 and all(e["fe"]["sigma"] is not None for e in entries)
 
 
 def test_a_report_of_one_design_keeps_the_earlier_records_of_the_others(tmp_path):
@@ -202,6 +230,14 @@ def test_the_fe_reference_is_reused_only_for_the_same_comparison(tmp_path, monke
     np.testing.assert_array_equal(again["_curves"]["path"]["F_bar"], first["_curves"]["path"]["F_bar"])
     lr._cached_fe_reference(path, design, spec, 0.07, (0.05, 0.08), 15.0, opts, lambda s: None)
     assert calls == [0.06, 0.07]
+    # a shipped record of the same comparison seeds an empty report folder (copied there, no FE) ...
+    fresh = tmp_path / "fresh" / "baseline_fe_reference.json"
+    seeded = lr._cached_fe_reference(fresh, design, spec, 0.07, (0.05, 0.08), 15.0, opts, lambda s: None, shipped=path)
+    assert calls == [0.06, 0.07] and fresh.read_text() == path.read_text() and seeded["eps_active"] == 0.07
+    # ... one of another comparison does not
+    other = tmp_path / "other" / "baseline_fe_reference.json"
+    lr._cached_fe_reference(other, design, spec, 0.06, (0.05, 0.08), 15.0, opts, lambda s: None, shipped=path)
+    assert calls == [0.06, 0.07, 0.06]
 
 
 def test_a_failing_fe_reference_is_reported_and_loses_no_other_design(tmp_path, monkeypatch):

@@ -170,14 +170,13 @@ def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
     `fe_surrogate.law.validation_local.fe_reference` (assets/fe/<name>_switching/<name>_fe_reference.json)
     and `fe_surrogate.law.validation_local.compare`; global, the record of
     `fe_surrogate.studies.global_switching` (checked against the samples' FE ``model``) with, as
-    "rest_reference", the design's shipped local record where there is one (its symmetric rest
-    states), and `fe_surrogate.law.validation_global.compare_global`. None (logged) when there is
+    "rest_reference", the design's shipped record of its symmetric rest states where there is one,
+    and `fe_surrogate.law.validation_global.compare_global`. None (logged) when there is
     none or it was computed for another design or mesh."""
-    local = shipped_local_reference(name)
     if VALIDATION.get(name) == "global":
         path, kind = REFERENCE, "global"
     else:
-        path, kind = local, "local"
+        path, kind = shipped_local_reference(name), "local"
     if not path.is_file():
         log(f"no FE switching reference of {name} ({path}): the choice uses the held-out errors alone")
         return None
@@ -187,9 +186,10 @@ def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
         except ValueError as exc:
             log(f"ignoring the FE global-switching record: {exc}")
             return None
+        local = shipped_local_reference(name, symmetric_only=True)
         rest = load_fe_reference(local, design, spec, log) if local.is_file() else None
         if rest is None:
-            log(f"no direct-FE record of {name}'s local switching ({local}): its symmetric rest states are not compared")
+            log(f"no direct-FE record of {name}'s symmetric rest states ({local}): they are not compared")
         return compare_global, {**ref, "rest_reference": rest}
     fe = load_fe_reference(path, design, spec, log)
     return None if fe is None else (compare, fe)

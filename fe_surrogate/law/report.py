@@ -100,6 +100,8 @@ def markdown(records: dict[str, dict]) -> str:
         lines += _by_state_lines(c)
         for e in c["missing"]:
             lines.append(f"\nno stable law state where FE has one: {e}")
+        for e in c.get("fe_states_outside_domain", []):
+            lines.append(f"\nFE rest state outside the law's validity domain (no samples there; not compared): {e}")
         for e in c["law_errors"]:
             lines.append(f"\nlaw side not computed: {e}")
     return "\n".join(lines) + "\n"
@@ -149,8 +151,10 @@ def _other_designs(path: Path, designs: Sequence[str], log: Log) -> dict:
     return kept
 
 
-def _local_reference(name: str, law: ForceLaw, out: Path, options: ReportOptions, log: Log) -> dict:
-    """The direct-FE record of a law's local switching (`fe_reference`), cached in out/<name>_fe_reference.json
+def _local_reference(name: str, law: ForceLaw, out: Path, options: ReportOptions, log: Log,
+                     symmetric_only: bool = False) -> dict:
+    """The direct-FE record of a law's local switching (`fe_reference`; with symmetric_only of its
+    symmetric rest states alone, `fe_symmetric_rest`), cached in out/ under the shipped file's name
     (seeded from the shipped copy, `shipped_local_reference`, when that is of the same comparison)."""
     spec = law_model_spec(law)
     design = design_by_name(law.metadata.get("design", name), spec)
@@ -162,9 +166,10 @@ def _local_reference(name: str, law: ForceLaw, out: Path, options: ReportOptions
         raise ValueError(f"{name}: eps_active = {eps0:g} lies outside the law's eps range [{lo:g}, {hi:g}]")
     log(f"[{name}] local switching: FE reference on the law's mesh ({dofs} DOFs), eps_active = {eps0:g}, "
         f"eps samples {eps_values}")
-    fe = _cached_fe_reference(out / f"{name}_fe_reference.json", design, spec, eps0, eps_values,
-                              law_half_angle(law), options, log,
-                              shipped=shipped_local_reference(law.metadata.get("design", name)))
+    shipped = shipped_local_reference(law.metadata.get("design", name), symmetric_only)
+    fe = _cached_fe_reference(out / (f"{name}_rest_reference.json" if symmetric_only else f"{name}_fe_reference.json"),
+                              design, spec, eps0, eps_values, law_half_angle(law), options, log, shipped=shipped,
+                              symmetric_only=symmetric_only)
     if dofs is not None and fe["dofs"] != dofs:
         raise ValueError(f"{name}: rebuilt FE model has {fe['dofs']} DOFs, the law's metadata says {dofs}")
     return fe
@@ -178,8 +183,8 @@ def _local_validation(name: str, law: ForceLaw, out: Path, options: ReportOption
 def _global_validation(name: str, law: ForceLaw, path: str | Path | None, out: Path, options: ReportOptions,
                        log: Log) -> tuple:
     """The FE global-switching record of a law (`fe_surrogate.law.validation_global`) with, as its
-    "rest_reference", the direct-FE record of the law's local switching (its symmetric rest states,
-    `_local_reference`; None for a law whose metadata names no FE model), the record and figure makers.
+    "rest_reference", the direct-FE record of the law's symmetric rest states (`_local_reference`;
+    None for a law whose metadata names no FE model), the record and figure makers.
     FileNotFoundError when the record is missing."""
     path = Path(path) if path is not None else REFERENCE
     if not path.exists():
@@ -189,7 +194,7 @@ def _global_validation(name: str, law: ForceLaw, path: str | Path | None, out: P
     log(f"[{law.metadata.get('design')}] global switching: FE record {path} ({ref['model']['mesh']['dofs']} DOFs), "
         f"eps {ref['eps_low']:g} -> {ref['eps_high']:g}")
     try:
-        rest = _local_reference(name, law, out, options, log)
+        rest = _local_reference(name, law, out, options, log, symmetric_only=True)
     except ValueError as exc:  # a law that names no FE model (an analytic test law): nothing to compute it on
         rest = None
         log(f"[{name}] symmetric rest states not compared: {exc}")

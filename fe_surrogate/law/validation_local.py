@@ -154,6 +154,39 @@ def _fe_switching_biased(tracer: Tracer, eps: float, half_angle: float, options:
     return named, path, {"EP1": states["EP1"], "ES1": states["ES1"]}, {"up": c}
 
 
+def _tracer(design: Design, spec: ModelSpec, eps_active: float, options: ReportOptions, log: Log) -> Tracer:
+    """The tracer of the comparison on the design's model: the active study's settings for a
+    mirror-symmetric design, the design check's for a biased one."""
+    if design.is_mirror_symmetric():
+        lopts = ActiveOptions(eps=eps_active, newton_rtol=options.newton_rtol,
+                              max_steps=options.max_steps).landscape_options()
+    else:
+        lopts = DesignOptions(eps_rest=eps_active, eps_max=eps_active + 0.005, newton_rtol=options.newton_rtol,
+                              max_steps=options.max_steps).landscape_options()
+    return Tracer(design.model(spec), lopts, log)
+
+
+def fe_symmetric_rest(design: Design, spec: ModelSpec, eps_active: float, eps_values: Sequence[float],
+                      half_angle: float, options: ReportOptions = ReportOptions(), log: Log = lambda s: None) -> dict:
+    """Direct FE of a mirror-symmetric design's symmetric rest states alone: EP1 at eps_active
+    (`fe_surrogate.studies.active.symmetric_state`) with F_n = 0 and free shear, continued in eps over
+    eps_values (`_fe_rest_curve`). The record has the keys of `fe_reference` that
+    `compare_rest_curve` reads for the symmetric states (no switching: the baseline's sheared state
+    is its natural one, and the return from it has no limit point in delta)."""
+    if not design.is_mirror_symmetric():
+        raise ValueError(f"design {design.name!r} is biased: its symmetric rest state is part of `fe_reference`")
+    t0 = time.perf_counter()
+    tracer = _tracer(design, spec, eps_active, options, log)
+    problem, q, lam = symmetric_state(tracer)
+    load_bc = tracer.model.boundary(opening="spread", opening_mode="load", half_angle_deg=half_angle)
+    eps_values = tuple(sorted(set(float(e) for e in eps_values)))
+    rest = _fe_rest_curve(tracer, load_bc, problem.displacement(q, lam), eps_active, eps_values)
+    return {"eps_active": eps_active, "dofs": int(tracer.model.mesh.n_dofs), "half_angle_deg": half_angle,
+            "mirror_symmetric": True, "states": {"EP1": {**rest["at_eps0"], "F_bar": 0.0}},
+            "symmetric_samples": rest["samples"], "wall_time_s": time.perf_counter() - t0,
+            "_curves": {"symmetric": rest}}
+
+
 def fe_reference(design: Design, spec: ModelSpec, eps_active: float, eps_values: Sequence[float],
                  half_angle: float, options: ReportOptions = ReportOptions(), log: Log = lambda s: None) -> dict:
     """Direct FE of the comparison (module docstring) on the design's model with spec (bonded).
@@ -163,17 +196,10 @@ def fe_reference(design: Design, spec: ModelSpec, eps_active: float, eps_values:
     mu L^2; arrays for the figure under "_curves".
     """
     t0 = time.perf_counter()
-    model = design.model(spec)
+    tracer = _tracer(design, spec, eps_active, options, log)
+    model = tracer.model
     mu_L, L, two_r = spec.material.mu * model.width, model.width, 2 * spec.geometry.r
-    if design.is_mirror_symmetric():
-        lopts = ActiveOptions(eps=eps_active, newton_rtol=options.newton_rtol,
-                              max_steps=options.max_steps).landscape_options()
-        switching = _fe_switching_symmetric
-    else:
-        lopts = DesignOptions(eps_rest=eps_active, eps_max=eps_active + 0.005, newton_rtol=options.newton_rtol,
-                              max_steps=options.max_steps).landscape_options()
-        switching = _fe_switching_biased
-    tracer = Tracer(model, lopts, log)
+    switching = _fe_switching_symmetric if design.is_mirror_symmetric() else _fe_switching_biased
     named, (d, f), seeds, curves = switching(tracer, eps_active, half_angle, options)
     load_bc = model.boundary(opening="spread", opening_mode="load", half_angle_deg=half_angle)
     eps_values = tuple(sorted(set(float(e) for e in eps_values)))
@@ -204,7 +230,9 @@ def compare_rest_curve(law: ForceLaw, fe: dict, kind: str, options: ReportOption
     continued in eps over the samples' strains (stable samples inside the law's eps range). Appends the
     curve (``out[kind + "_curve"]``), one row per sample (``out["rest_states"]``, its named coordinate)
     and one entry per sample to ``by_state`` (`validation_spec.rest_state_entry`); a law-side failure to
-    ``out["law_errors"]``. Call with `OutOfDomainWarning` silenced (the rows flag it)."""
+    ``out["law_errors"]``; an FE state outside the law's validity domain (box and occupancy: no
+    stable sample near it, the law claims nothing there) is not compared but named in
+    ``out["fe_states_outside_domain"]``. Call with `OutOfDomainWarning` silenced (the rows flag it)."""
     name, key = REST_CURVES[kind]
     eps0, st, samples = fe["eps_active"], fe["states"], fe[f"{kind}_samples"]
     lo, hi = law.domain.lo[0], law.domain.hi[0]
@@ -224,6 +252,9 @@ def compare_rest_curve(law: ForceLaw, fe: dict, kind: str, options: ReportOption
     for s in sorted(samples.values(), key=lambda s: s["eps"]):
         if not (s["stable"] and lo <= s["eps"] <= hi):
             continue
+        if not law.domain.contains(np.array([[s["eps"], s["gamma"], s["delta_bar"]]]))[0]:
+            out.setdefault("fe_states_outside_domain", []).append(f"{kind} at eps = {s['eps']:g}")
+            continue  # where the law has no samples it claims nothing (its paths there are flagged)
         p = by_eps.get(round(s["eps"], 9))
         by_state.append(rest_state_entry(law, kind, s["eps"], s, None if p is None else (p.gamma, p.delta_bar)))
         out["rest_states"].append({
@@ -377,20 +408,23 @@ def load_fe_reference(path: Path, design: Design, spec: ModelSpec, log: Log, key
 
 
 def _cached_fe_reference(path: Path, design: Design, spec: ModelSpec, eps0: float, eps_values, half_angle: float,
-                         options: ReportOptions, log: Log, shipped: Path | None = None) -> dict:
-    """`fe_reference`, reused from ``path``, else from ``shipped`` (copied to ``path``), when that file
-    holds the same comparison (design, mesh, strains, pair, options): refitting a law then costs no FE."""
+                         options: ReportOptions, log: Log, shipped: Path | None = None,
+                         symmetric_only: bool = False) -> dict:
+    """`fe_reference` (`fe_symmetric_rest` with symmetric_only), reused from ``path``, else from
+    ``shipped`` (copied to ``path``), when that file holds the same comparison (design, mesh, strains,
+    pair, options, what is computed): refitting a law then costs no FE."""
     key = _reference_key(design, spec, eps_active=eps0, eps_values=list(eps_values), half_angle_deg=half_angle,
-                         options=asdict(options))
+                         options=asdict(options), **({"symmetric_only": True} if symmetric_only else {}))
+    path.parent.mkdir(parents=True, exist_ok=True)
     for source in (path, shipped):
         if source is not None and Path(source).exists():
             fe = load_fe_reference(Path(source), design, spec, log, key)
             if fe is not None:
                 log(f"FE reference reused from {source}")
                 if Path(source) != path:
-                    path.parent.mkdir(parents=True, exist_ok=True)
                     path.write_text(Path(source).read_text())
                 return fe
-    fe = fe_reference(design, spec, eps0, eps_values, half_angle, options, log)
+    compute = fe_symmetric_rest if symmetric_only else fe_reference
+    fe = compute(design, spec, eps0, eps_values, half_angle, options, log)
     write_json(path, {"key": key, "fe": fe})
     return fe

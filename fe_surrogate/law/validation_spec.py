@@ -37,10 +37,14 @@ VALIDATION = {"robot": "local", "baseline": "global"}
 ROBOT_DESIGN = ASSETS_DIR / "robot_design"
 
 
-def shipped_local_reference(name: str):
-    """Where a design's direct-FE record of local switching is shipped (`fe_surrogate.law.validation_local.fe_reference`,
-    written by ``fit --design NAME --report DIR`` as DIR/<name>_fe_reference.json): the robot's validation, and
-    the baseline's symmetric rest states (`fe_surrogate.law.validation_global`)."""
+def shipped_local_reference(name: str, symmetric_only: bool = False):
+    """Where a design's direct-FE record is shipped, written by ``fit --design NAME --report DIR`` into DIR
+    under the same file name: of its local switching (`fe_surrogate.law.validation_local.fe_reference`,
+    <name>_switching/<name>_fe_reference.json; the robot's validation) or, with symmetric_only, of its
+    symmetric rest states alone (`fe_surrogate.law.validation_local.fe_symmetric_rest`,
+    <name>_rest/<name>_rest_reference.json; the baseline's, `fe_surrogate.law.validation_global`)."""
+    if symmetric_only:
+        return ASSETS_DIR / "fe" / f"{name}_rest" / f"{name}_rest_reference.json"
     return ASSETS_DIR / "fe" / f"{name}_switching" / f"{name}_fe_reference.json"
 
 
