@@ -109,10 +109,12 @@ def worst(errors: list[float | None]) -> float | None:
 # is the cause of its state errors, given beside them (`law_residual`).
 REST_COMPONENTS = ("gamma", "delta_bar", "sigma")
 # A component vanishes at a state when its FE value is below this fraction of the component's range
-# over the compared states (the shear of a symmetric state: zero by the mirror symmetry, or about 1e-3
-# for a biased design against sheared states at 0.1-0.25). Its relative error is then ill-posed and
-# is formed against that range instead (`component_errors`).
-VANISHING_FRACTION = 0.1
+# over the compared states: the shear of a symmetric state, zero by the mirror symmetry or, for the
+# biased robot design, 3e-4 to 2e-3 against a range of 0.24 (0.1-0.8 %). Its relative error is then
+# ill-posed and is formed against that range instead (`component_errors`). Every component with a
+# size of its own is well above it (the smallest, the baseline's unbuckled delta_bar, is 8 % of its
+# range) and is held to its own size.
+VANISHING_FRACTION = 0.01
 
 
 def component_errors(states: list[dict]) -> tuple[list[dict], dict, list[dict]]:
