@@ -193,7 +193,9 @@ def test_the_symmetric_rest_record_is_the_local_records_symmetric_state(coarse_r
         warnings.simplefilter("ignore", OutOfDomainWarning)
         compare_rest_curve(law, rest, "symmetric", opts, out, entries)
     stable = [s for s in rest["symmetric_samples"].values() if s["stable"]]
-    assert len(entries) == len(stable) > 0 and all(e["fe"]["sigma"] is not None for e in entries)
+    outside = out.get("fe_states_outside_domain", [])  # named, not compared: the small law has no samples there
+    assert len(entries) + len(outside) == len(stable) and entries
+    assert all(e["fe"]["sigma"] is not None and e["law"] is not None for e in entries)
 
 
 def test_a_report_of_one_design_keeps_the_earlier_records_of_the_others(tmp_path):
