@@ -56,7 +56,7 @@ def test_simulated_damping_ratios_within_tolerance_of_the_loss_model(table):
 def test_callback_applies_the_hysteretic_damping_of_the_reference_path():
     """At a moving, sheared state the compiled callback's lattice force equals the coupling's reference
     (law gradient + the hysteretic damping matrix), and every mode of the linearization there has the
-    loss model's damping ratio eta / 2 (the matrix is built for that; forward-difference Hessian)."""
+    loss model's damping ratio eta / 2 (the matrix is built for that; the exact Hessian)."""
     import mujoco
     import numpy as np
 
@@ -75,9 +75,9 @@ def test_callback_applies_the_hysteretic_damping_of_the_reference_path():
     r = scene.reduced(data)
     _, *grad, _ = scene.law.evaluate(*r)
     grad = np.array(grad, dtype=float)
-    hessian = scene.coupling.hessian(scene.law.evaluate, r, grad)
+    hessian = np.asarray(scene.law.hessian(*r), dtype=float)
     elastic, damping = scene.coupling.generalized_force(grad, data.qvel, hessian)
-    np.testing.assert_allclose(data.qfrc_passive, elastic + damping, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(data.qfrc_passive, elastic + damping, rtol=1e-12, atol=1e-12)
     assert np.all(scene.coupling.modal_mass[1:] > 0) and scene.coupling.modal_mass[0] == 0  # no u_a joint (local)
     data.qvel[:] = 0.0
     M, C, K = linearize(scene, data)

@@ -44,6 +44,24 @@ def test_kernel_equals_numpy_evaluate_and_flags_outside(law):
     assert outside[:5].all() and not outside[5:].any()
 
 
+@BOTH
+def test_kernel_jet_adds_the_exact_hessian(law):
+    """With JET_SIZE outputs the kernel also writes the Hessian (w_ee, w_eg, w_ed, w_gg, w_gd, w_dd),
+    equal to the numpy hessian; the first four entries are the gradient call's."""
+    from fe_surrogate.law.kernel import JET_SIZE
+
+    kernel = law.lattice_law().kernel
+    eps, gamma, dbar = _points()
+    hess = law.hessian(eps, gamma, dbar)
+    jet, four = np.zeros(JET_SIZE), np.zeros(4)
+    for i in range(eps.size):
+        kernel(eps[i], gamma[i], dbar[i], jet)
+        kernel(eps[i], gamma[i], dbar[i], four)
+        assert np.array_equal(jet[:4], four)
+        expected = [hess[i, a, b] for a, b in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))]
+        np.testing.assert_allclose(jet[4:], expected, rtol=1e-14, atol=1e-16)
+
+
 def test_rest_states_are_the_analytic_wells():
     law = LAW.lattice_law()
     gamma_s = LAW.sheared_gamma(EPS)

@@ -366,7 +366,9 @@ def test_force_law_imports_and_evaluates_without_scipy(spline_law, tmp_path):
 
 @pytest.mark.parametrize("name", ["spline_law", "asym_law"])
 def test_numba_kernel_matches_evaluate(request, name):
-    from fe_surrogate.law.kernel import make_kernel
+    """The compiled kernel: w and gradient as `evaluate`, and with JET_SIZE outputs the Hessian as
+    `hessian` (inside, outside and across the box's faces and corners)."""
+    from fe_surrogate.law.kernel import JET_SIZE, make_kernel
     law = request.getfixturevalue(name)
     occupancy = np.ones((3, 4, 5), bool)
     occupancy[1, 2, 3] = occupancy[2, 0, 0] = False
@@ -377,11 +379,16 @@ def test_numba_kernel_matches_evaluate(request, name):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OutOfDomainWarning)
         v = law.evaluate(*x.T)
+        hess = law.hessian(*x.T)[:, [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]]
     ref = np.stack(v[:4], axis=1)
     got, flags = np.empty_like(ref), np.empty(len(x), bool)
+    jet = np.empty((len(x), JET_SIZE))
     for n, state in enumerate(x):
         flags[n] = kernel(state[0], state[1], state[2], got[n])
+        assert kernel(state[0], state[1], state[2], jet[n]) == flags[n]
     assert np.max(np.abs(got - ref)) < 1e-12 * np.abs(ref).max()
+    assert np.array_equal(jet[:, :4], got)  # the fused pass adds the Hessian, the gradient unchanged
+    assert np.max(np.abs(jet[:, 4:] - hess)) < 1e-12 * np.abs(hess).max()
     assert np.array_equal(flags, v.outside) and 0 < flags.mean() < 1
     with pytest.raises(ValueError, match="non-finite"):
         kernel(np.nan, 0.0, 0.0, got[0])

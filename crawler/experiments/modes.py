@@ -70,7 +70,7 @@ def _lattice_force(scene: CrawlerScene, qpos: np.ndarray, qvel: np.ndarray) -> n
     r = scene.coupling.reduced(qpos)
     _, w_eps, w_gamma, w_dbar, _ = scene.law.evaluate(r[0], r[1], r[2])
     gradient = np.array([w_eps, w_gamma, w_dbar], dtype=float)
-    hessian = scene.coupling.hessian(scene.law.evaluate, r, gradient)
+    hessian = np.asarray(scene.law.hessian(r[0], r[1], r[2]), dtype=float)
     elastic, damping = scene.coupling.generalized_force(gradient, qvel, hessian)
     return elastic + damping
 

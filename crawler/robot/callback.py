@@ -42,7 +42,7 @@ from numba import types
 from numba.core import cgutils
 from numba.core.extending import intrinsic
 
-from crawler.robot.coupling import CURVATURE_STEP, LatticeCoupling, hysteretic_damping
+from crawler.robot.coupling import LatticeCoupling, hysteretic_damping_into
 from crawler.robot.ledger import (
     ACCUMULATOR_SLICE,
     ACCUMULATORS,
@@ -64,6 +64,7 @@ from crawler.robot.ledger import (
     USERDATA,
     USERDATA_SIZE,
 )
+from fe_surrogate.law.kernel import JET_SIZE, stack_pointer
 
 MAX_MODELS = 64  # models one callback can serve at a time
 _POINTER_FIELDS = ("qpos", "qvel", "qfrc_passive", "actuator_force", "qfrc_constraint", "qfrc_bias", "userdata")
@@ -229,14 +230,14 @@ def make_core(kernel):
     c_nv, c_nu, c_h, c_e = CONSTANTS["nv"], CONSTANTS["nu"], CONSTANTS["timestep"], CONSTANTS["energy_scale"]
     c_r0, c_a, c_damp, c_mass = CONSTANTS["offset"], CONSTANTS["jacobian"], CONSTANTS["damping"], CONSTANTS["mass"]
     c_dd, c_role, c_adof, c_gear = (CONSTANTS[k] for k in ("dof_damping", "dof_role", "actuator_dof", "actuator_gear"))
-    c_mm, c_sc, c_eta, fd = CONSTANTS["modal_mass"], CONSTANTS["scales"], CONSTANTS["loss_factor"], CURVATURE_STEP
+    c_mm, c_sc, c_eta = CONSTANTS["modal_mass"], CONSTANTS["scales"], CONSTANTS["loss_factor"]
     u = USERDATA
     u_status, u_tprev, u_stage, u_out_now = u["status"], u["time_prev"], u["stage"], u["outside_now"]
     u_w, u_ke, u_w0, u_ke0 = u["elastic_energy"], u["kinetic_energy"], u["elastic_energy_start"], u["kinetic_energy_start"]
     u_steps, u_out, u_nonfin = u["steps"], u["outside_evaluations"], u["nonfinite_evaluations"]
     # the work accumulators, in the ledger's order (after steps and the two evaluation counts)
     u_el, u_ld, u_jd, u_fr, u_nrm, u_grav, u_oth = (u[k] for k in ACCUMULATORS[3:])
-    u_apos, u_anet, u_v0, u_vprev, u_fel, u_fld, u_scr = (
+    u_apos, u_anet, u_v0, u_vprev, u_fel, u_fld = (
         u[k]
         for k in (
             "actuator_work_positive",
@@ -245,7 +246,6 @@ def make_core(kernel):
             "qvel_prev",
             "force_elastic_prev",
             "force_damping_prev",
-            "scratch",
         )
     )
     s_el, s_ld, s_jd, s_con, s_bias, s_act = (
@@ -345,7 +345,7 @@ def make_core(kernel):
             v0 += a0 * qvel[j]
             v1 += a1 * qvel[j]
             v2 += a2 * qvel[j]
-        out = ud[u_scr : u_scr + 4]
+        out = numba.carray(stack_pointer(JET_SIZE), (JET_SIZE,), np.float64)  # w, gradient, Hessian: one pass
         outside = 0.0
         finite = np.isfinite(r0) and np.isfinite(r1) and np.isfinite(r2)
         if finite:  # kernels may raise on non-finite input, which a cfunc cannot propagate
@@ -355,15 +355,9 @@ def make_core(kernel):
         d0, d1, d2 = c[c_damp] * v0, c[c_damp + 1] * v1, c[c_damp + 2] * v2
         mm = c[c_mm : c_mm + 3]
         if finite and ((mm[0] > 0.0 and v0 != 0.0) or (mm[1] > 0.0 and v1 != 0.0) or (mm[2] > 0.0 and v2 != 0.0)):
-            # hysteretic damping (crawler.robot.coupling): Hessian columns by forward differences
-            w, g0, g1, g2 = out[0], out[1], out[2], out[3]
-            hess = np.zeros((3, 3))
-            for j in range(3):
-                if mm[j] > 0.0:
-                    kernel(r0 + fd * (j == 0), r1 + fd * (j == 1), r2 + fd * (j == 2), out)
-                    hess[0, j], hess[1, j], hess[2, j] = (out[1] - g0) / fd, (out[2] - g1) / fd, (out[3] - g2) / fd
-            out[0], out[1], out[2], out[3] = w, g0, g1, g2
-            cb = hysteretic_damping(hess, mm, c[c_sc : c_sc + 3], e, c[c_eta])
+            # hysteretic damping (crawler.robot.coupling) from the kernel's Hessian
+            cb = numba.carray(stack_pointer(9), (3, 3), np.float64)
+            hysteretic_damping_into(out[4:JET_SIZE], mm, c[c_sc : c_sc + 3], e, c[c_eta], cb)
             d0 += cb[0, 0] * v0 + cb[0, 1] * v1 + cb[0, 2] * v2
             d1 += cb[1, 0] * v0 + cb[1, 1] * v1 + cb[1, 2] * v2
             d2 += cb[2, 0] * v0 + cb[2, 1] * v1 + cb[2, 2] * v2

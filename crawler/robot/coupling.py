@@ -24,11 +24,12 @@ damping ratio eta / 2,
     C(r) = eta M^(1/2) |M^(-1/2) K(r) M^(-1/2)|^(1/2) M^(1/2),   K_ij = E w_ij(r) / (s_i s_j),
 
 (|.|^(1/2): the square root of the eigenvalues' magnitudes, so it stays dissipative where the
-lattice is unstable; for one coordinate c = eta sqrt(|k| m)). w_ij is the law's Hessian, by
-forward differences of its gradient with step CURVATURE_STEP, the same in the compiled
-callback (`hysteretic_damping`). A LatticeParams damping given as a number is a constant
-viscous one on its coordinate instead (c_bar_i = c_i s_i^2; that coordinate then has no mass
-in the hysteretic matrix).
+lattice is unstable; for one coordinate c = eta sqrt(|k| m)). w_ij is the law's exact Hessian
+(`LatticeLaw.hessian`; in the compiled callback the kernel's, from the same pass as the
+gradient), and one compiled function builds the matrix for both paths
+(`hysteretic_damping_into`: a cyclic Jacobi eigensolver on the 3 x 3 matrix, no allocation). A
+LatticeParams damping given as a number is a constant viscous one on its coordinate instead
+(c_bar_i = c_i s_i^2; that coordinate then has no mass in the hysteretic matrix).
 """
 
 from __future__ import annotations
@@ -41,9 +42,11 @@ import numba
 import numpy as np
 
 from crawler.robot.params import LatticeParams
+from fe_surrogate.law.kernel import stack_pointer
 
 LATTICE_JOINTS = ("compress", "glide_top", "glide_bottom", "delta")
-CURVATURE_STEP = 1e-6  # forward-difference step of the law's gradient in r (dimensionless)
+HESSIAN_ENTRIES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # the kernel's out[4:10], in order
+_JACOBI_SWEEPS = 32  # cyclic Jacobi sweeps at most (a 3 x 3 converges in about 5)
 _MASSLESS = 0.0  # modal_mass of a coordinate outside the hysteretic matrix
 _COORDINATE_JOINTS = ("compress", "glide_top", "delta")  # the joint whose mass moves with each of u_a, u_s, delta
 
@@ -108,51 +111,78 @@ class LatticeCoupling:
         """r = (eps, gamma, delta_bar) at qpos."""
         return self.offset + self.jacobian @ qpos
 
-    def hessian(self, evaluate, r: np.ndarray, gradient: np.ndarray) -> np.ndarray:
-        """The law's Hessian w_ij(r) in the columns j of the hysteretic coordinates (others 0), by forward
-        differences of its gradient (evaluate: the law's numpy evaluate), as the compiled callback does."""
-        out = np.zeros((3, 3))
-        for j in range(3):
-            if self.modal_mass[j] > 0.0:
-                x = np.array(r, dtype=float)
-                x[j] += CURVATURE_STEP
-                out[:, j] = (np.array(evaluate(x[0], x[1], x[2])[1:4], dtype=float) - gradient) / CURVATURE_STEP
-        return out
-
     def generalized_force(self, gradient: np.ndarray, qvel: np.ndarray, hessian: np.ndarray | None = None
                           ) -> tuple[np.ndarray, np.ndarray]:
-        """(elastic, damping) generalized forces (N) for grad w = gradient at velocity qvel; hessian: w_ij
-        (`hessian`), needed when a hysteretic coordinate moves."""
+        """(elastic, damping) generalized forces (N) for grad w = gradient at velocity qvel; hessian: w_ij,
+        (3, 3) (`LatticeLaw.hessian` at the state), needed when a hysteretic coordinate moves."""
         elastic = -self.energy_scale * (self.jacobian.T @ gradient)
         rate = self.jacobian @ qvel
         c_bar = np.diag(self.damping)
         if np.any((self.modal_mass > 0.0) & (rate != 0.0)):
             if hessian is None:
                 raise ValueError("generalized_force: the hysteretic damping of a moving lattice needs the law's Hessian")
-            c_bar = c_bar + hysteretic_damping(hessian, self.modal_mass, self.scales, self.energy_scale, self.loss_factor)
+            entries = np.array([hessian[i, j] for i, j in HESSIAN_ENTRIES], dtype=float)
+            hysteretic = np.zeros((3, 3))
+            hysteretic_damping_into(entries, self.modal_mass, self.scales, self.energy_scale, self.loss_factor,
+                                    hysteretic)
+            c_bar = c_bar + hysteretic
         damping = -self.jacobian.T @ (c_bar @ rate)
         return elastic, damping
 
 
+@numba.njit(cache=True, inline="always")
+def _rotate(a, v, p, q):
+    """One Jacobi rotation zeroing a[p, q] of the symmetric a (3, 3), in place; v collects the rotations."""
+    apq = a[p, q]
+    if apq == 0.0:
+        return
+    theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+    if abs(theta) > 1e150:  # theta^2 would overflow: t ~ 1 / (2 theta)
+        t = 0.5 / theta
+    else:
+        t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+    c = 1.0 / math.sqrt(t * t + 1.0)
+    s = t * c
+    for k in range(3):
+        akp, akq = a[k, p], a[k, q]
+        a[k, p], a[k, q] = c * akp - s * akq, s * akp + c * akq
+    for k in range(3):
+        apk, aqk = a[p, k], a[q, k]
+        a[p, k], a[q, k] = c * apk - s * aqk, s * apk + c * aqk
+    for k in range(3):
+        vkp, vkq = v[k, p], v[k, q]
+        v[k, p], v[k, q] = c * vkp - s * vkq, s * vkp + c * vkq
+
+
 @numba.njit(cache=True)
-def hysteretic_damping(hessian, mass, scales, energy_scale, loss_factor):
-    """c_bar (3, 3), N s m: the module docstring's C(r) in r-space, s_i C_ij s_j, over the coordinates
-    with mass > 0 (the rest 0); hessian: w_ij (only those columns are read)."""
-    idx = np.flatnonzero(mass > 0.0)
-    n = idx.size
-    out = np.zeros((3, 3))
-    if n == 0:
-        return out
-    a = np.empty((n, n))
-    for p in range(n):
-        for q in range(n):
-            i, j = idx[p], idx[q]
-            w = 0.5 * (hessian[i, j] + hessian[j, i])
-            a[p, q] = energy_scale * w / (scales[i] * scales[j] * math.sqrt(mass[i] * mass[j]))
-    lam, vec = np.linalg.eigh(a)
-    root = (vec * np.sqrt(np.abs(lam))) @ vec.T
-    for p in range(n):
-        for q in range(n):
-            i, j = idx[p], idx[q]
-            out[i, j] = loss_factor * math.sqrt(mass[i] * mass[j]) * root[p, q] * scales[i] * scales[j]
-    return out
+def hysteretic_damping_into(hessian, mass, scales, energy_scale, loss_factor, out):
+    """out (3, 3) = c_bar (N s m), the module docstring's C(r) in r-space, s_i C_ij s_j, over the
+    coordinates with mass > 0 (the rest 0). hessian: the 6 entries of w_ij in `HESSIAN_ENTRIES` order
+    (a kernel's out[4:10]). Allocates nothing: |A|^(1/2) of the 3 x 3 A by cyclic Jacobi rotations."""
+    a = numba.carray(stack_pointer(9), (3, 3), np.float64)
+    v = numba.carray(stack_pointer(9), (3, 3), np.float64)
+    weight = numba.carray(stack_pointer(3), (3,), np.float64)  # sqrt(m_i) s_i (kg^1/2 m), 0 outside the matrix
+    for i in range(3):
+        weight[i] = math.sqrt(mass[i]) * scales[i] if mass[i] > 0.0 else 0.0
+    for n in range(6):
+        i, j = HESSIAN_ENTRIES[n]
+        value = 0.0
+        if weight[i] > 0.0 and weight[j] > 0.0:  # A_ij = E w_ij / (s_i s_j sqrt(m_i m_j))
+            value = energy_scale * hessian[n] / (weight[i] * weight[j])
+        a[i, j] = a[j, i] = value
+    for i in range(3):
+        for j in range(3):
+            v[i, j] = 1.0 if i == j else 0.0
+    for _ in range(_JACOBI_SWEEPS):
+        off = a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]
+        if off <= 1e-32 * (a[0, 0] * a[0, 0] + a[1, 1] * a[1, 1] + a[2, 2] * a[2, 2]):
+            break
+        _rotate(a, v, 0, 1)
+        _rotate(a, v, 0, 2)
+        _rotate(a, v, 1, 2)
+    for k in range(3):  # a is now diag(L), v the eigenvectors: |A|^(1/2) = V |L|^(1/2) V^T
+        a[k, k] = math.sqrt(abs(a[k, k]))
+    for i in range(3):  # C_ij s_i s_j = eta sqrt(m_i m_j) s_i s_j (|A|^(1/2))_ij
+        for j in range(3):
+            root = v[i, 0] * a[0, 0] * v[j, 0] + v[i, 1] * a[1, 1] * v[j, 1] + v[i, 2] * a[2, 2] * v[j, 2]
+            out[i, j] = loss_factor * weight[i] * weight[j] * root

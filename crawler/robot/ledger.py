@@ -124,7 +124,6 @@ USERDATA, USERDATA_SIZE = _offsets(
         ("qvel_prev", NV_MAX),  # velocity at the last evaluation (m/s)
         ("force_elastic_prev", NV_MAX),  # lattice elastic force at the last evaluation (N)
         ("force_damping_prev", NV_MAX),  # lattice damping force at the last evaluation (N)
-        ("scratch", 4),  # kernel output (w, dw/deps, dw/dgamma, dw/ddbar)
     )
 )
 ACCUMULATOR_SLICE = (USERDATA[ACCUMULATORS[0]], USERDATA["qvel_start"])  # [start, stop) cleared on restart

@@ -201,7 +201,7 @@ class CrawlerScene:
             gradient = np.array([w_eps, w_gamma, w_dbar], dtype=float)
             if not np.all(np.isfinite(gradient)):
                 raise FloatingPointError(f"force law {self.law.name!r} returned non-finite values at r={r}")
-            hessian = self.coupling.hessian(self.law.evaluate, r, gradient)
+            hessian = np.asarray(self.law.hessian(r[0], r[1], r[2]), dtype=float)
             elastic, damping = self.coupling.generalized_force(gradient, data.qvel, hessian)
             data.qfrc_applied[:] = elastic + damping
             mujoco.mj_step(self.model, data)

@@ -37,6 +37,7 @@ import numba
 import numpy as np
 
 from crawler.robot.law import LatticeLaw
+from fe_surrogate.law.kernel import JET_SIZE
 
 
 def _energy(eps, gamma, dbar, k_a, k_g, g_1, k_d, m, c_a):
@@ -55,14 +56,16 @@ _energy_jit = numba.njit(cache=True)(_energy)
 
 
 def _energy_hessian(eps, gamma, dbar, k_a, k_g, g_1, k_d, m, c_a):
-    """The exact Hessian of `_energy`, (w_ee, w_eg, w_ed, w_gg, w_gd, w_dd): the shear well
-    k_g gamma^2 s^2 (s = gamma - g_1 eps) plus 1/2 k_d e^2 with e linear, grad e = (c_a, -m, 1)."""
+    """The exact Hessian of `_energy`, (w_ee, w_eg, w_ed, w_gg, w_gd, w_dd) (constants as scalars): the
+    shear well k_g gamma^2 s^2 (s = gamma - g_1 eps) plus 1/2 k_d e^2 with e linear, grad e = (c_a, -m, 1)."""
     g = g_1 * eps
     w_ee = k_a + 2.0 * g_1 * g_1 * k_g * gamma * gamma + k_d * c_a * c_a
     w_eg = -2.0 * g_1 * k_g * gamma * (3.0 * gamma - 2.0 * g) - k_d * c_a * m
     w_gg = 2.0 * k_g * (6.0 * gamma * gamma - 6.0 * gamma * g + g * g) + k_d * m * m
-    one = np.ones_like(w_ee)
-    return w_ee, w_eg, k_d * c_a * one, w_gg, -k_d * m * one, k_d * one
+    return w_ee, w_eg, k_d * c_a, w_gg, -k_d * m, k_d
+
+
+_energy_hessian_jit = numba.njit(cache=True)(_energy_hessian)
 
 
 @dataclass(frozen=True)
@@ -116,7 +119,7 @@ class AnalyticTestLaw:
 
     def lattice_law(self) -> LatticeLaw:
         """This test law in the form the scene uses (numpy evaluate + numba kernel)."""
-        return LatticeLaw(name="analytic test law", evaluate=self.evaluate, kernel=_kernel(_energy_jit, self),
+        return LatticeLaw(name="analytic test law", evaluate=self.evaluate, kernel=_kernel(_energy_jit, _energy_hessian_jit, self),
                           hessian=self.hessian)
 
 
@@ -133,10 +136,11 @@ _pitchfork_energy_jit = numba.njit(cache=True)(_pitchfork_energy)
 
 
 def _pitchfork_hessian(eps, gamma, dbar, k_a, k_2, k_4, eps_c, k_d, c_a, bias):
-    """The exact Hessian of `_pitchfork_energy`, (w_ee, w_eg, w_ed, w_gg, w_gd, w_dd)."""
-    one = np.ones_like(eps + gamma + dbar)
-    return ((k_a + k_d * c_a * c_a) * one, -k_2 * gamma * one, k_d * c_a * one,
-            3.0 * k_4 * gamma * gamma - k_2 * (eps - eps_c), 0.0 * one, k_d * one)
+    """The exact Hessian of `_pitchfork_energy`, (w_ee, w_eg, w_ed, w_gg, w_gd, w_dd) (constants as scalars)."""
+    return (k_a + k_d * c_a * c_a, -k_2 * gamma, k_d * c_a, 3.0 * k_4 * gamma * gamma - k_2 * (eps - eps_c), 0.0, k_d)
+
+
+_pitchfork_hessian_jit = numba.njit(cache=True)(_pitchfork_hessian)
 
 
 @dataclass(frozen=True)
@@ -187,7 +191,7 @@ class PitchforkTestLaw:
     def lattice_law(self) -> LatticeLaw:
         """This test law in the form the scene uses (numpy evaluate + numba kernel)."""
         name = "pitchfork test law" + (f" (bias {self.bias:.3g})" if self.bias else " (even)")
-        return LatticeLaw(name=name, evaluate=self.evaluate, kernel=_kernel(_pitchfork_energy_jit, self),
+        return LatticeLaw(name=name, evaluate=self.evaluate, kernel=_kernel(_pitchfork_energy_jit, _pitchfork_hessian_jit, self),
                           hessian=self.hessian)
 
 
@@ -223,15 +227,17 @@ def _evaluate(energy, law, eps, gamma, dbar):
 def _hessian(second, law, eps, gamma, dbar):
     """A test law's Hessian, shape broadcast(inputs) + (3, 3), from its `second` derivatives function."""
     eps, gamma, dbar = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (eps, gamma, dbar)))
-    w_ee, w_eg, w_ed, w_gg, w_gd, w_dd = second(eps, gamma, dbar, *law._coefficients)
+    w_ee, w_eg, w_ed, w_gg, w_gd, w_dd = (np.broadcast_to(np.asarray(v, dtype=float), eps.shape)
+                                          for v in second(eps, gamma, dbar, *law._coefficients))
     rows = ((w_ee, w_eg, w_ed), (w_eg, w_gg, w_gd), (w_ed, w_gd, w_dd))
-    return np.stack([np.stack(np.broadcast_arrays(*row), axis=-1) for row in rows], axis=-2)
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
 
 
 @lru_cache(maxsize=16)
-def _kernel(energy_jit, law):
-    """numba kernel(eps, gamma, dbar, out) -> int with the force_law_kernel signature, of a test
-    law's jitted energy function and its coefficients and validity box."""
+def _kernel(energy_jit, hessian_jit, law):
+    """numba kernel(eps, gamma, dbar, out) -> int with the kernel contract of fe_surrogate.law.kernel
+    (the Hessian too when out has JET_SIZE entries), of a test law's jitted energy and Hessian
+    functions and its coefficients and validity box."""
     coefficients = law._coefficients
     (e_lo, e_hi), (g_lo, g_hi), (d_lo, d_hi) = law.eps_range, law.gamma_range, law.dbar_range
 
@@ -242,6 +248,8 @@ def _kernel(energy_jit, law):
         out[1] = w_eps
         out[2] = w_gamma
         out[3] = w_dbar
+        if out.shape[0] >= JET_SIZE:
+            out[4], out[5], out[6], out[7], out[8], out[9] = hessian_jit(eps, gamma, dbar, *coefficients)
         inside = e_lo <= eps <= e_hi and g_lo <= gamma <= g_hi and d_lo <= dbar <= d_hi
         return 0 if inside else 1
 

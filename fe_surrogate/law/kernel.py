@@ -1,9 +1,16 @@
 """Compiled (numba) evaluator of a bspline3 `ForceLaw`, for per-physics-step use.
 
-Evaluates exactly what `ForceLaw.evaluate` does (same spline, same outside
-extension, same inside test; see `fe_surrogate.law.force_law`) for one state,
-without allocating. `force_law` itself never imports this module (it must stay
+Evaluates exactly what `ForceLaw.evaluate` and `ForceLaw.hessian` do (same spline, same outside
+extension, same inside test; see `fe_surrogate.law.force_law`) for one state, in one fused pass
+over the spline's 64 coefficients, without allocating: its scratch arrays live on the caller's
+stack (`stack_pointer`). `force_law` itself never imports this module (it must stay
 numpy-only); simulators that want the fast path import it explicitly.
+
+Kernel contract (every compiled force-law kernel: `make_kernel`'s and the robot layer's):
+``kernel(eps, gamma, delta_bar, out) -> outside`` writes ``out[0:4]`` = (w, dw/deps, dw/dgamma,
+dw/ddelta_bar) and, when ``out`` has at least `JET_SIZE` entries, also ``out[4:10]`` = the exact
+Hessian (w_ee, w_eg, w_ed, w_gg, w_gd, w_dd), axes (eps, gamma, delta_bar); it returns True
+(nonzero) outside the validity domain.
 """
 
 from __future__ import annotations
@@ -13,14 +20,35 @@ import statistics
 import time
 
 import numpy as np
-from numba import njit
+from numba import carray, njit, types
+from numba.core import cgutils
+from numba.core.errors import TypingError
+from numba.core.extending import intrinsic
 
 from fe_surrogate.law.force_law import ForceLaw
 
+JET_SIZE = 10  # w, its gradient and the 6 Hessian entries (ee, eg, ed, gg, gd, dd)
+
+
+@intrinsic(prefer_literal=True)
+def stack_pointer(typingctx, size):
+    """A void pointer to `size` (a compile-time constant) float64 on the calling jitted function's
+    stack: ``carray(stack_pointer(n), (n,), np.float64)`` is scratch that costs no allocation and
+    lives until that function returns (never return it or store it)."""
+    if not isinstance(size, types.IntegerLiteral):
+        raise TypingError("stack_pointer needs a constant size")
+    count = size.literal_value
+
+    def codegen(context, builder, signature, args):
+        pointer = cgutils.alloca_once(builder, context.get_value_type(types.float64), size=count)
+        return builder.bitcast(pointer, cgutils.voidptr_t)
+
+    return types.voidptr(size), codegen
+
 
 @njit(cache=True, inline="always")
-def _span(x, origin, inv_h, n_int, b0, b1):
-    """Span start of x and the 4 basis values (b0) and derivatives (b1) on it."""
+def _span(x, origin, inv_h, n_int, basis):
+    """Span start of x; basis[order, m] (order 0, 1, 2) the 4 basis values and derivatives on it."""
     u = (x - origin) * inv_h
     i = math.floor(u)
     if i < 0:
@@ -30,14 +58,19 @@ def _span(x, origin, inv_h, n_int, b0, b1):
     t = u - i
     s = 1.0 - t
     t2 = t * t
-    b0[0] = s * s * s / 6.0
-    b0[1] = (3.0 * t2 * t - 6.0 * t2 + 4.0) / 6.0
-    b0[2] = (-3.0 * t2 * t + 3.0 * t2 + 3.0 * t + 1.0) / 6.0
-    b0[3] = t2 * t / 6.0
-    b1[0] = -0.5 * s * s * inv_h
-    b1[1] = (1.5 * t2 - 2.0 * t) * inv_h
-    b1[2] = (-1.5 * t2 + t + 0.5) * inv_h
-    b1[3] = 0.5 * t2 * inv_h
+    h2 = inv_h * inv_h
+    basis[0, 0] = s * s * s / 6.0
+    basis[0, 1] = (3.0 * t2 * t - 6.0 * t2 + 4.0) / 6.0
+    basis[0, 2] = (-3.0 * t2 * t + 3.0 * t2 + 3.0 * t + 1.0) / 6.0
+    basis[0, 3] = t2 * t / 6.0
+    basis[1, 0] = -0.5 * s * s * inv_h
+    basis[1, 1] = (1.5 * t2 - 2.0 * t) * inv_h
+    basis[1, 2] = (-1.5 * t2 + t + 0.5) * inv_h
+    basis[1, 3] = 0.5 * t2 * inv_h
+    basis[2, 0] = s * h2
+    basis[2, 1] = (3.0 * t - 2.0) * h2
+    basis[2, 2] = (1.0 - 3.0 * t) * h2
+    basis[2, 3] = t * h2
     return int(i)
 
 
@@ -50,125 +83,154 @@ def _spring_profile(x):
     return a * (0.5 * a - 1.0) + (math.log(2.0) - math.log1p(math.exp(-2.0 * a)))
 
 
+@njit(cache=True, inline="always")
+def _weighted(jet, phi, o0, o1, o2):
+    """sum of jet[a, b, c] over the free axes' orders {0, 1} weighted by phi^order (an axis given
+    an order >= 0 is held at it): the outside extension's contraction (`ForceLaw._contract`)."""
+    total = 0.0
+    for a in range(2):
+        if o0 >= 0 and a:
+            break
+        fa = 1.0 if o0 >= 0 or a == 0 else phi[0]
+        for b in range(2):
+            if o1 >= 0 and b:
+                break
+            fb = 1.0 if o1 >= 0 or b == 0 else phi[1]
+            for c in range(2):
+                if o2 >= 0 and c:
+                    break
+                fc = 1.0 if o2 >= 0 or c == 0 else phi[2]
+                total += jet[a if o0 < 0 else o0, b if o1 < 0 else o1, c if o2 < 0 else o2] * fa * fb * fc
+    return total
+
+
 @njit(cache=True)
 def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation, occupancy,
                    eps, gamma, dbar, out):
-    """w and gradient of one state into ``out[0:4]``; returns True if outside the domain.
+    """w and gradient of one state into ``out[0:4]``, and its Hessian into ``out[4:10]`` when
+    ``out`` has `JET_SIZE` entries (the module's kernel contract); returns True if outside the domain.
 
     Arguments after ``occupancy`` are the state; the others are the fields of
     `fe_surrogate.law.force_law.KernelData`. Raises ValueError on non-finite input.
     """
     if not (math.isfinite(eps) and math.isfinite(gamma) and math.isfinite(dbar)):
         raise ValueError("force-law kernel evaluated at a non-finite state")
-    x = np.empty(3)
-    x[0] = eps
-    x[1] = gamma
-    x[2] = dbar
-    p = np.empty(3)
-    d = np.empty(3)
+    hessian = out.shape[0] >= JET_SIZE
+    p = carray(stack_pointer(3), (3,), np.float64)
+    d = carray(stack_pointer(3), (3,), np.float64)
+    p[0], p[1], p[2] = eps, gamma, dbar
     in_box = True
     for a in range(3):
-        p[a] = min(max(x[a], lo[a]), hi[a])
-        d[a] = x[a] - p[a]
+        x = p[a]
+        p[a] = min(max(x, lo[a]), hi[a])
+        d[a] = x - p[a]
         if d[a] != 0.0:
             in_box = False
     outside = not in_box
     if in_box:
-        cell = np.empty(3, np.int64)
-        for a in range(3):
-            n_cells = occupancy.shape[a]
-            c = int(math.floor((x[a] - lo[a]) / (hi[a] - lo[a]) * n_cells))
-            cell[a] = min(max(c, 0), n_cells - 1)
-        outside = occupancy[cell[0], cell[1], cell[2]] == 0
+        c0 = int(math.floor((eps - lo[0]) / (hi[0] - lo[0]) * occupancy.shape[0]))
+        c1 = int(math.floor((gamma - lo[1]) / (hi[1] - lo[1]) * occupancy.shape[1]))
+        c2 = int(math.floor((dbar - lo[2]) / (hi[2] - lo[2]) * occupancy.shape[2]))
+        c0 = min(max(c0, 0), occupancy.shape[0] - 1)
+        c1 = min(max(c1, 0), occupancy.shape[1] - 1)
+        c2 = min(max(c2, 0), occupancy.shape[2] - 1)
+        outside = occupancy[c0, c1, c2] == 0
 
-    table = np.empty((3, 2, 4))
-    start = np.empty(3, np.int64)
-    for a in range(3):
-        start[a] = _span(p[a], origin[a], inv_spacing[a], n_intervals[a], table[a, 0], table[a, 1])
-    # jet[a, b, c] = d^(a, b, c) w at p for orders 0/1, contracted axis 2, then 1, then 0.
-    t12 = np.zeros((4, 2, 2))
+    table = carray(stack_pointer(36), (3, 3, 4), np.float64)  # [axis, order, basis function]
+    s0 = _span(p[0], origin[0], inv_spacing[0], n_intervals[0], table[0])
+    s1 = _span(p[1], origin[1], inv_spacing[1], n_intervals[1], table[1])
+    s2 = _span(p[2], origin[2], inv_spacing[2], n_intervals[2], table[2])
+    # jet[a, b, c] = d^(a, b, c) w at p, orders 0..2 (always: cheaper than a branch on the Hessian),
+    # contracted over axis 2, then 1, then 0.
+    t12 = carray(stack_pointer(36), (4, 3, 3), np.float64)
+    t12[:] = 0.0
     for i in range(4):
         for j in range(4):
-            c0 = 0.0
-            c1 = 0.0
+            k0 = k1 = k2 = 0.0
             for k in range(4):
-                coef = coefficients[start[0] + i, start[1] + j, start[2] + k]
-                c0 += coef * table[2, 0, k]
-                c1 += coef * table[2, 1, k]
-            for ob in range(2):
-                t12[i, ob, 0] += table[1, ob, j] * c0
-                t12[i, ob, 1] += table[1, ob, j] * c1
-    jet = np.zeros((2, 2, 2))
-    for oa in range(2):
+                coef = coefficients[s0 + i, s1 + j, s2 + k]
+                k0 += coef * table[2, 0, k]
+                k1 += coef * table[2, 1, k]
+                k2 += coef * table[2, 2, k]
+            for ob in range(3):
+                tb = table[1, ob, j]
+                t12[i, ob, 0] += tb * k0
+                t12[i, ob, 1] += tb * k1
+                t12[i, ob, 2] += tb * k2
+    jet = carray(stack_pointer(27), (3, 3, 3), np.float64)
+    jet[:] = 0.0
+    for oa in range(3):
         for i in range(4):
-            for ob in range(2):
-                for oc in range(2):
-                    jet[oa, ob, oc] += table[0, oa, i] * t12[i, ob, oc]
+            ta = table[0, oa, i]
+            for ob in range(3):
+                for oc in range(3):
+                    jet[oa, ob, oc] += ta * t12[i, ob, oc]
     if in_box:
         out[0] = jet[0, 0, 0]
         out[1] = jet[1, 0, 0]
         out[2] = jet[0, 1, 0]
         out[3] = jet[0, 0, 1]
+        if hessian:
+            out[4], out[5], out[6] = jet[2, 0, 0], jet[1, 1, 0], jet[1, 0, 1]
+            out[7], out[8], out[9] = jet[0, 2, 0], jet[0, 1, 1], jet[0, 0, 2]
         return outside
     # Outside extension: sum over subsets S of prod_{S} phi(d_i) d^S w(p) + sum_i k_i psi(d_i).
-    phi = np.empty(3)
-    dphi = np.empty(3)
+    phi = carray(stack_pointer(3), (3,), np.float64)
+    dphi = carray(stack_pointer(3), (3,), np.float64)
+    ddphi = carray(stack_pointer(3), (3,), np.float64)
+    spring = carray(stack_pointer(3), (3,), np.float64)
     energy = 0.0
-    spring = np.empty(3)
     for a in range(3):
-        x = d[a] / saturation[a]
+        length = saturation[a]
+        x = d[a] / length
         th = math.tanh(x)
-        phi[a] = saturation[a] * th
+        phi[a] = length * th
         dphi[a] = 1.0 - th * th
-        energy += stiffness[a] * (saturation[a] * saturation[a]) * _spring_profile(x)
+        ddphi[a] = -2.0 * th * dphi[a] / length
+        energy += stiffness[a] * (length * length) * _spring_profile(x)
         spring[a] = stiffness[a] * (d[a] - phi[a])
-    w = 0.0
-    g0 = 0.0
-    g1 = 0.0
-    g2 = 0.0
-    for oa in range(2):
-        for ob in range(2):
-            for oc in range(2):
-                jv = jet[oa, ob, oc]
-                f0 = phi[0] if oa else 1.0
-                f1 = phi[1] if ob else 1.0
-                f2 = phi[2] if oc else 1.0
-                w += jv * f0 * f1 * f2
-                if oa:
-                    g0 += jv * f1 * f2
-                if ob:
-                    g1 += jv * f0 * f2
-                if oc:
-                    g2 += jv * f0 * f1
-    out[0] = w + energy
-    out[1] = g0 * dphi[0] + spring[0]
-    out[2] = g1 * dphi[1] + spring[1]
-    out[3] = g2 * dphi[2] + spring[2]
+    out[0] = _weighted(jet, phi, -1, -1, -1) + energy
+    out[1] = _weighted(jet, phi, 1, -1, -1) * dphi[0] + spring[0]
+    out[2] = _weighted(jet, phi, -1, 1, -1) * dphi[1] + spring[1]
+    out[3] = _weighted(jet, phi, -1, -1, 1) * dphi[2] + spring[2]
+    if hessian:
+        for a in range(3):  # the diagonal: curvature of the saturated first-order term and the spring if crossed
+            if phi[a] != 0.0:
+                first = _weighted(jet, phi, 1 if a == 0 else -1, 1 if a == 1 else -1, 1 if a == 2 else -1)
+                curvature = ddphi[a] * first + stiffness[a] * (phi[a] / saturation[a]) ** 2
+            else:
+                curvature = _weighted(jet, phi, 2 if a == 0 else -1, 2 if a == 1 else -1, 2 if a == 2 else -1)
+            out[(4, 7, 9)[a]] = curvature
+        out[5] = _weighted(jet, phi, 1, 1, -1) * dphi[0] * dphi[1]
+        out[6] = _weighted(jet, phi, 1, -1, 1) * dphi[0] * dphi[2]
+        out[8] = _weighted(jet, phi, -1, 1, 1) * dphi[1] * dphi[2]
     return outside
 
 
 def make_kernel(law: ForceLaw):
-    """A numba-jitted ``kernel(eps, gamma, dbar, out4) -> outside`` for a bspline3 law.
+    """A numba-jitted ``kernel(eps, gamma, dbar, out) -> outside`` for a bspline3 law (the module's
+    kernel contract: ``out`` of length 4 receives w and its gradient, of length `JET_SIZE` also the
+    Hessian).
 
-    ``out4`` (float64, length >= 4) receives w, dw/deps, dw/dgamma,
-    dw/ddelta_bar. The law's arrays are frozen into the compiled function, so
-    it can be called from other jitted code.
+    The law's arrays are frozen into the compiled function, so it can be called from other jitted
+    code; it is cached on disk (numba's cache, keyed by those arrays), so a new process of the same
+    law loads it instead of compiling it.
     """
     data = law.kernel_data()
     coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation, occupancy = data
 
-    @njit
-    def kernel(eps, gamma, dbar, out4):
+    @njit(cache=True)
+    def kernel(eps, gamma, dbar, out):
         return evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation,
-                              occupancy, eps, gamma, dbar, out4)
+                              occupancy, eps, gamma, dbar, out)
 
     return kernel
 
 
-def kernel_eval_us(kernel, points: np.ndarray, calls: int = 20000, repeats: int = 7) -> float:
+def kernel_eval_us(kernel, points: np.ndarray, calls: int = 20000, repeats: int = 7, hessian: bool = False) -> float:
     """Median over repeats of one call of a compiled law kernel (``kernel(eps, gamma, delta_bar, out)``,
-    this module's or a `crawler.robot.law.LatticeLaw`'s: w and its gradient, µs), timed from a
-    compiled loop over the states ``points`` (n, 3) in turn."""
+    this module's or a `crawler.robot.law.LatticeLaw`'s: w and its gradient, and with `hessian` its
+    Hessian too, µs), timed from a compiled loop over the states ``points`` (n, 3) in turn."""
     points = np.ascontiguousarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
         raise ValueError(f"points must be a non-empty (n, 3) array of states, got shape {points.shape}")
@@ -182,7 +244,7 @@ def kernel_eval_us(kernel, points: np.ndarray, calls: int = 20000, repeats: int 
             total += out[1]
         return total
 
-    out = np.empty(4)
+    out = np.empty(JET_SIZE if hessian else 4)
     loop(points, 1, out)  # compile
     times = []
     for _ in range(repeats):
