@@ -27,6 +27,7 @@ from envs.rendering import OffscreenRenderer, WindowRenderer, display_available,
 from envs.scenes import shared_scene
 from envs.sketch import capsule_frames, lattice_segments
 from envs.snapshot import LedgerSnapshot
+from envs.stepping import NONFINITE_ACTION, apply_action, read_state
 
 OFFSCREEN_MODES = ("rgb_array", "depth_array")
 OFFSCREEN_GL = "egl"  # MUJOCO_GL default for offscreen rendering (EGL works headless here; OSMesa did not)
@@ -268,7 +269,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         modes = [m for m in self.metadata["render_modes"] if m != "human" or display_available()]
         self.metadata = {**self.metadata, "render_modes": modes, "render_fps": int(round(1.0 / self.dt))}
         self._callback = lattice_callback(self.scene.law.kernel, self.model)
-        self._pointer = self._callback.pointer
+        self._book_entry = self._callback.book
         lease.acquire(self._callback)
         self._release = weakref.finalize(self, lease.release, self._callback)
         self._closed = False
@@ -289,18 +290,18 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         lattice = self.options.scene.robot.lattice
         self._drive = "bellow" if gait == "local" else "compress"
         actuators = (self._drive, "pad_top", "pad_bottom")
-        self._ctrl_index = [scene.actuators[name] for name in actuators]
-        self._ctrl_scale = [1.0 if gait == "local" else lattice.length, 1.0, 1.0]
-        self._ctrl_offset = [0.0 if gait == "local" else -lattice.compression * lattice.length, 0.0, 0.0]
+        self._ctrl_index = np.array([scene.actuators[name] for name in actuators])
+        self._ctrl_scale = np.array([1.0 if gait == "local" else lattice.length, 1.0, 1.0])
+        self._ctrl_offset = np.array([0.0 if gait == "local" else -lattice.compression * lattice.length, 0.0, 0.0])
         # views into mjData, valid for the life of self.data
         self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
-        self._userdata, self._qfrc_passive = data.userdata, data.qfrc_passive
+        self._userdata = data.userdata
+        self._opt = model.opt  # a view of the model's options, valid for the model's life
         self._warnings = data.warning.number
         matrix, offset = observation_map(scene)
         self._obs_matrix = np.concatenate((matrix, offset[:, None]), axis=1)  # acts on [state, 1]
-        self._state = np.ones(self._obs_matrix.shape[1])
-        self._state_head = self._state[:-1]
         self._state_parts = (data.qpos, data.qvel, data.act, data.actuator_force)
+        self._observation, self._ledger = np.empty(len(matrix)), np.empty(data.userdata.size)  # read_state's
         self._i_top, self._i_bottom = scene.joints["glide_top"].qpos, scene.joints["glide_bottom"].qpos
         self._noise_qpos = np.array([scene.joints[j].qpos for j in ("glide_top", "glide_bottom", "delta")])
         positive = USERDATA["actuator_work_positive"]
@@ -310,7 +311,6 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self._u_outside = USERDATA["outside_evaluations"]
         self._u_outside_now = USERDATA["outside_now"]
         self._u_nonfinite = USERDATA["nonfinite_evaluations"]
-        self._saved_passive = np.empty(model.nv)
         self._model_address, self._data_address = model._address, data._address
         self._dt = self.dt
         self._physics = _physics_options(self.model)  # what the scene, ledger and reward were built for
@@ -329,8 +329,9 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             high=np.array([drive[1], 1.0, 1.0], dtype=np.float32),
             dtype=np.float32,
         )
-        self._action_low = self.action_space.low.tolist()  # clip to the float32 bounds the space samples in
-        self._action_high = self.action_space.high.tolist()
+        # clip to the float32 bounds the space samples in
+        self._action_low = self.action_space.low.astype(np.float64)
+        self._action_high = self.action_space.high.astype(np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, (len(self.obs_names),), dtype=np.float64)
 
     def _setup_renderer(self, width: int, height: int, camera: dict[str, Any] | None) -> None:
@@ -363,7 +364,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             self._qpos[self._noise_qpos] += self.np_random.uniform(-scale, scale, len(self._noise_qpos))
         mujoco.mj_forward(self.model, self.data)
         self._book()
-        observation, obs, ud, finite = self._read()
+        observation, obs, ud, finite, speed = self._read()
         self._last_observation, self._last_ledger = observation, ud
         self._drive_work, self._pad_work, self._outside = self._works(ud)
         self._x_start = 0.5 * (obs[0] + obs[1])
@@ -375,7 +376,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             "ledger": LedgerSnapshot(ud, self.scene.actuator_names),
             "lattice_mode": self.options.modes.classify(obs[4], obs[6], obs[8]),
             "law_outside_domain": bool(ud[self._u_outside_now]),
-            "instability": self._instability(finite, ud),
+            "instability": self._instability(finite, ud, speed),
         }
         if self.render_mode == "human":
             self.render()
@@ -392,8 +393,8 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
             if displaced is not None:
                 lease.restore(displaced)
         self._book()
-        observation, obs, ud, finite = self._read()
-        instability = self._instability(finite, ud)
+        observation, obs, ud, finite, speed = self._read()
+        instability = self._instability(finite, ud, speed)
         drive_work, pad_work, outside = self._works(ud)
         x_after = 0.5 * (obs[0] + obs[1])
         drive_energy, pad_energy = drive_work - self._drive_work, pad_work - self._pad_work
@@ -457,7 +458,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         (`step` checks the time step and integrator, `reset` (full) every option the env depends on)."""
         if self._closed:
             raise RuntimeError("this Crawler env is closed (its passive-callback lease is released); make a new one")
-        opt = self.model.opt  # timestep and integrator on every step (two reads); the whole set when they differ
+        opt = self._opt  # timestep and integrator on every step (two reads); the whole set when they differ
         if opt.timestep == self._physics["timestep"] and opt.integrator == self._physics["integrator"] and not full:
             return
         now = _physics_options(self.model)
@@ -475,8 +476,8 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     def _apply(self, action) -> bool:
         """Validate `action`, clip it to the action space, write the actuator controls
         (see "Action Space"); True if it was clipped."""
-        values = action.tolist() if isinstance(action, np.ndarray) and action.shape == (3,) else None
-        if values is None:
+        array = action if isinstance(action, np.ndarray) and action.shape == (3,) and action.dtype.kind == "f" else None
+        if array is None:
             try:
                 raw = np.asarray(action)
                 if np.iscomplexobj(raw):  # casting would silently drop the imaginary part
@@ -486,55 +487,42 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
                 raise ValueError(f"action must be numeric, got {action!r}") from exc
             if array.shape != (3,):
                 raise ValueError(f"action must have shape (3,), got {array.shape}")
-            values = array.tolist()
-        clipped = False
-        for i, value in enumerate(values):
-            try:
-                finite = math.isfinite(value)
-            except TypeError as exc:
-                raise ValueError(f"action must be numeric, got {action!r}") from exc
-            if not finite:
-                raise ValueError(f"action must be finite, got {action!r}")
-            inside = min(max(value, self._action_low[i]), self._action_high[i])
-            clipped = clipped or inside != value
-            self._ctrl[self._ctrl_index[i]] = inside * self._ctrl_scale[i] + self._ctrl_offset[i]
-        return clipped
+        clipped = apply_action(array, self._ctrl, self._ctrl_index, self._action_low, self._action_high,
+                               self._ctrl_scale, self._ctrl_offset)
+        if clipped == NONFINITE_ACTION:
+            raise ValueError(f"action must be finite, got {action!r}")
+        return bool(clipped)
 
     def _book(self) -> None:
-        """Run the compiled lattice callback once at the current state.
+        """Run the compiled lattice callback's ledger update once at the current state (its `book`
+        entry: qfrc_passive untouched).
 
         It books the last physics substep into the energy ledger (which the
         next step's first callback, at the same time, then leaves alone), so
         the ledger in `data.userdata` is exact at the current state.
-        `qfrc_passive`, to which the callback adds, is restored.
         """
-        self._saved_passive[:] = self._qfrc_passive
-        self._pointer(self._model_address, self._data_address)
-        self._qfrc_passive[:] = self._saved_passive
+        self._book_entry(self._model_address, self._data_address)
 
-    def _read(self) -> tuple[np.ndarray, list[float], np.ndarray, bool]:
-        """(observation, observation as floats, a copy of the ledger vector, all finite).
+    def _read(self) -> tuple[np.ndarray, list[float], np.ndarray, bool, float]:
+        """(observation, observation as floats, a copy of the ledger vector, all finite, largest joint
+        speed in m/s): one compiled pass (`envs.stepping.read_state`).
 
-        Finite means the observation, the ledger and the joint speeds are
-        finite (sums of finite values overflowing to inf count as not finite:
-        such values have exploded anyway).
+        Finite means the observation and the ledger are finite (observation entries whose sum
+        overflows to inf count as not finite: such values have exploded anyway); the joint speeds
+        are checked against max_speed (`_instability`).
         """
-        np.concatenate(self._state_parts, out=self._state_head)
-        observation = self._obs_matrix @ self._state
-        obs = observation.tolist()
-        ud = self._userdata.copy()
-        finite = math.isfinite(sum(obs) + sum(ud.tolist()))
-        return observation, obs, ud, finite
+        finite, speed = read_state(self._obs_matrix, *self._state_parts, self._userdata, self._observation,
+                                   self._ledger)
+        return self._observation.copy(), self._observation.tolist(), self._ledger.copy(), finite, speed
 
     def _works(self, ud: np.ndarray) -> tuple[float, float, float]:
         """(drive positive work, pad positive work, outside evaluations) of a ledger vector."""
         return ud.item(self._u_drive), ud.item(self._u_pad_top) + ud.item(self._u_pad_bottom), ud.item(self._u_outside)
 
-    def _instability(self, finite: bool, ud: np.ndarray) -> str:
-        """Why the current state is unstable, or "" when it is not."""
+    def _instability(self, finite: bool, ud: np.ndarray, speed: float) -> str:
+        """Why the current state is unstable, or "" when it is not (speed: the largest joint speed, m/s)."""
         if any(self._warnings.tolist()):
             return f"MuJoCo warnings {self.scene.warnings(self.data)}"
-        speed = max(map(abs, self._qvel.tolist()))
         if not speed <= self.options.max_speed:
             return f"joint speed {speed:.3g} m/s above max_speed {self.options.max_speed} m/s"
         if ud.item(self._u_nonfinite) > 0.0:

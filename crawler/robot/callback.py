@@ -64,7 +64,7 @@ from crawler.robot.ledger import (
     USERDATA,
     USERDATA_SIZE,
 )
-from fe_surrogate.law.kernel import JET_SIZE, stack_pointer
+from fe_surrogate.law.kernel import JET_SIZE, pin_identity, stack_pointer
 
 MAX_MODELS = 64  # models one callback can serve at a time
 _POINTER_FIELDS = ("qpos", "qvel", "qfrc_passive", "actuator_force", "qfrc_constraint", "qfrc_bias", "userdata")
@@ -257,8 +257,9 @@ def make_core(kernel):
     nvm = NV_MAX
     tangential, normal = ROLE_TANGENTIAL, ROLE_NORMAL
     rk4 = np.array(RK4_WEIGHTS)
+    identity = ("lattice callback core", kernel._uuid)  # one core per kernel; cached on disk across processes
 
-    @numba.njit
+    @numba.njit(cache=True)
     def accumulate(c, ud, weight, damping_velocity, actuator_force, qfrc_constraint, qfrc_bias, nv, nu):
         """Add `weight` x the previous evaluation's forces (N) to the step's sums; joint damping at `damping_velocity`."""
         for j in range(nv):
@@ -270,7 +271,9 @@ def make_core(kernel):
         for i in range(nu):
             ud[s_act + i] += weight * actuator_force[i] * c[c_gear + i]
 
-    @numba.njit
+    pin_identity(accumulate, *identity, "accumulate")
+
+    @numba.njit(cache=True)
     def book(c, ud, qvel, nv, nu, h):
         """Book the step's force sums over the displacement h (v_k + v_{k+1}) / 2 (J) and clear them."""
         el = ld = jd = fr = nrm = grav = oth = 0.0
@@ -304,7 +307,9 @@ def make_core(kernel):
         for k in range(s_start, s_stop):
             ud[k] = 0.0
 
-    @numba.njit
+    pin_identity(book, *identity, "book")
+
+    @numba.njit(cache=True)
     def core(c, ud, time, qpos, qvel, actuator_force, qfrc_constraint, qfrc_bias, qfrc_out):
         nv = int(c[c_nv])
         nu = int(c[c_nu])
@@ -384,7 +389,7 @@ def make_core(kernel):
         ud[u_out_now] = outside
         ud[u_out] += outside
 
-    return core
+    return pin_identity(core, *identity, "core")
 
 
 class LatticeCallback:
@@ -401,10 +406,16 @@ class LatticeCallback:
         self._addresses = np.zeros(MAX_MODELS, dtype=np.uint64)
         self._constants = np.zeros((MAX_MODELS, CONSTANTS_SIZE))
         self._core = make_core(kernel)
-        self._cfunc = self._compile()
+        self._cfunc = self._compile(apply=True)
+        self._book_cfunc = self._compile(apply=False)
         self.pointer = self._cfunc.ctypes  # what mujoco.set_mjcb_passive receives
+        #: book(model_address, data_address): the callback's ledger update at the current state without
+        #: its force (qfrc_passive untouched): what the next callback would book, for a reader (the env).
+        self.book = self._book_cfunc.ctypes
 
-    def _compile(self):
+    def _compile(self, apply: bool):
+        """The cfunc (m, d): the core on the registered model's row; its lattice force added to
+        qfrc_passive if `apply`, else dropped (the `book` entry)."""
         core, lay = self._core, self.layout
         addresses_at, constants_at = self._addresses.ctypes.data, self._constants.ctypes.data
         nmax, ncon, nud, nwords = MAX_MODELS, CONSTANTS_SIZE, USERDATA_SIZE, lay.words
@@ -429,6 +440,10 @@ class LatticeCallback:
             nu = int(c[c_nu])
             words = numba.carray(d, (nwords,), np.uint64)
             doubles = numba.carray(d, (nwords,), np.float64)
+            if apply:
+                out = numba.carray(_voidptr_from_int(words[o_fp]), (nv,), np.float64)
+            else:
+                out = numba.carray(stack_pointer(NV_MAX), (nv,), np.float64)  # a sink
             core(
                 c,
                 numba.carray(_voidptr_from_int(words[o_ud]), (nud,), np.float64),
@@ -438,7 +453,7 @@ class LatticeCallback:
                 numba.carray(_voidptr_from_int(words[o_af]), (nu,), np.float64),
                 numba.carray(_voidptr_from_int(words[o_fc]), (nv,), np.float64),
                 numba.carray(_voidptr_from_int(words[o_fb]), (nv,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_fp]), (nv,), np.float64),
+                out,
             )
 
         return passive

@@ -42,7 +42,7 @@ import numba
 import numpy as np
 
 from crawler.robot.params import LatticeParams
-from fe_surrogate.law.kernel import stack_pointer
+from fe_surrogate.law.kernel import pin_module, stack_pointer
 
 LATTICE_JOINTS = ("compress", "glide_top", "glide_bottom", "delta")
 HESSIAN_ENTRIES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # the kernel's out[4:10], in order
@@ -186,3 +186,6 @@ def hysteretic_damping_into(hessian, mass, scales, energy_scale, loss_factor, ou
         for j in range(3):
             root = v[i, 0] * a[0, 0] * v[j, 0] + v[i, 1] * a[1, 1] * v[j, 1] + v[i, 2] * a[2, 2] * v[j, 2]
             out[i, j] = loss_factor * weight[i] * weight[j] * root
+
+
+pin_module(globals())  # stable identities for the on-disk cache of closures over these

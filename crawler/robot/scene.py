@@ -38,6 +38,7 @@ from crawler.robot.states import rest_state
 from crawler.robot.ledger import USERDATA, USERDATA_SIZE, EnergyLedger
 from crawler.robot.mjcf import HOME_KEY, HomePose, scene_mjcf
 from crawler.robot.params import SceneParams
+from fe_surrogate.law.kernel import pin_identity
 
 
 @dataclass(frozen=True)
@@ -70,12 +71,14 @@ def shear_biased(law: LatticeLaw, bias: float) -> LatticeLaw:
     if key not in _BIASED:
         kernel, evaluate, beta = base.kernel, base.evaluate, float(bias)
 
-        @numba.njit
+        @numba.njit(cache=True)
         def biased_kernel(eps, gamma, dbar, out):
             outside = kernel(eps, gamma, dbar, out)
             out[0] -= beta * gamma
             out[2] -= beta
             return outside
+
+        pin_identity(biased_kernel, "shear-biased kernel", kernel._uuid, beta)
 
         def biased_evaluate(eps, gamma, dbar):
             w, w_eps, w_gamma, w_dbar, outside = evaluate(eps, gamma, dbar)

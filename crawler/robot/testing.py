@@ -37,7 +37,7 @@ import numba
 import numpy as np
 
 from crawler.robot.law import LatticeLaw
-from fe_surrogate.law.kernel import JET_SIZE
+from fe_surrogate.law.kernel import JET_SIZE, pin_identity, pin_module
 
 
 def _energy(eps, gamma, dbar, k_a, k_g, g_1, k_d, m, c_a):
@@ -241,7 +241,7 @@ def _kernel(energy_jit, hessian_jit, law):
     coefficients = law._coefficients
     (e_lo, e_hi), (g_lo, g_hi), (d_lo, d_hi) = law.eps_range, law.gamma_range, law.dbar_range
 
-    @numba.njit
+    @numba.njit(cache=True)
     def kernel(eps, gamma, dbar, out):
         w, w_eps, w_gamma, w_dbar = energy_jit(eps, gamma, dbar, *coefficients)
         out[0] = w
@@ -253,4 +253,8 @@ def _kernel(energy_jit, hessian_jit, law):
         inside = e_lo <= eps <= e_hi and g_lo <= gamma <= g_hi and d_lo <= dbar <= d_hi
         return 0 if inside else 1
 
-    return kernel
+    return pin_identity(kernel, "test law kernel", energy_jit.py_func.__name__, coefficients, law.eps_range,
+                        law.gamma_range, law.dbar_range)
+
+
+pin_module(globals())  # stable identities for the on-disk cache of closures over these

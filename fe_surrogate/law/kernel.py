@@ -15,6 +15,7 @@ Hessian (w_ee, w_eg, w_ed, w_gg, w_gd, w_dd), axes (eps, gamma, delta_bar); it r
 
 from __future__ import annotations
 
+import hashlib
 import math
 import statistics
 import time
@@ -23,7 +24,8 @@ import numpy as np
 from numba import carray, njit, types
 from numba.core import cgutils
 from numba.core.errors import TypingError
-from numba.core.extending import intrinsic
+from numba.core.dispatcher import Dispatcher
+from numba.core.extending import _Intrinsic, intrinsic
 
 from fe_surrogate.law.force_law import ForceLaw
 
@@ -44,6 +46,32 @@ def stack_pointer(typingctx, size):
         return builder.bitcast(pointer, cgutils.voidptr_t)
 
     return types.voidptr(size), codegen
+
+
+def pin_identity(dispatcher, *key):
+    """`dispatcher` (a jitted closure) with an identity fixed by `key` (strings, numbers, arrays)
+    instead of a random one, returned.
+
+    numba caches a closure on disk under a hash of its closed-over values; a jitted function among
+    them is hashed with its instance identity, random per process, so a closure over a kernel
+    (the lattice callback's core) would miss the cache in every new process. Equal keys must mean
+    equal functions.
+    """
+    digest = hashlib.sha256()
+    for part in key:
+        digest.update(np.ascontiguousarray(part).tobytes() if isinstance(part, np.ndarray) else repr(part).encode())
+    dispatcher._set_uuid(f"pinned-{digest.hexdigest()}")  # numba's (private) identity hook
+    return dispatcher
+
+
+def pin_module(namespace: dict) -> None:
+    """`pin_identity` for every jitted function and intrinsic of a module (its globals()), keyed by
+    module and name: a closure pickles the module functions it calls by value, identities included."""
+    module = namespace["__name__"]
+    for name, value in list(namespace.items()):
+        if isinstance(value, Dispatcher) and value._MemoMixin__uuid is None or (
+                isinstance(value, _Intrinsic) and value._Intrinsic__uuid is None):
+            pin_identity(value, module, name)
 
 
 @njit(cache=True, inline="always")
@@ -207,6 +235,9 @@ def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiff
     return outside
 
 
+pin_module(globals())  # closures over a kernel pickle these (their on-disk cache key)
+
+
 def make_kernel(law: ForceLaw):
     """A numba-jitted ``kernel(eps, gamma, dbar, out) -> outside`` for a bspline3 law (the module's
     kernel contract: ``out`` of length 4 receives w and its gradient, of length `JET_SIZE` also the
@@ -224,7 +255,7 @@ def make_kernel(law: ForceLaw):
         return evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation,
                               occupancy, eps, gamma, dbar, out)
 
-    return kernel
+    return pin_identity(kernel, "bspline3 kernel", *data)
 
 
 def kernel_eval_us(kernel, points: np.ndarray, calls: int = 20000, repeats: int = 7, hessian: bool = False) -> float:
