@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from crawler.robot.mjcf import SceneContent
 from crawler.robot.states import rest_state
 from crawler.robot.params import SceneParams
 from crawler.robot.scene import CrawlerScene
@@ -41,6 +42,42 @@ def test_scene_steps_with_zero_warnings(scene):
     assert scene.warnings(data) == {}
     assert np.all(np.isfinite(data.qpos))
     assert scene.ledger(data).outside_evaluations == 0
+
+
+def _trajectory(scene, steps=2000):
+    data = scene.make_data()
+    states = np.empty((steps, scene.model.nq + scene.model.nv))
+    with scene.lattice():
+        for k in range(steps):
+            data.ctrl[:] = _controls(scene, k * scene.model.opt.timestep)
+            mujoco.mj_step(scene.model, data)
+            states[k] = np.concatenate((data.qpos, data.qvel))
+    return states, data.userdata.copy()  # the energy ledger's raw record
+
+
+def test_a_scene_without_visuals_has_the_same_trajectory(scene):
+    """Leaving the visual geoms out (SceneContent(visuals=False)) changes nothing in the physics: the
+    trajectory and the energy ledger are bit for bit the full scene's."""
+    bare = CrawlerScene(scene.params, LAW.lattice_law(), content=SceneContent(visuals=False))
+    assert bare.model.ngeom < scene.model.ngeom and np.all(bare.model.geom_group != 2)
+    full_states, full_ledger = _trajectory(scene)
+    bare_states, bare_ledger = _trajectory(bare)
+    assert np.array_equal(full_states, bare_states)
+    assert np.array_equal(full_ledger, bare_ledger)
+
+
+def test_scene_content_leaves_out_pad_contacts_and_the_servo():
+    one_pad = CrawlerScene(SceneParams(), LAW.lattice_law(), content=SceneContent(pad_contacts=("pad_bottom",)))
+    pair = {one_pad.model.pair_geom1[0], one_pad.model.pair_geom2[0]}
+    assert one_pad.model.npair == 1 and pair == {one_pad.model.geom("pad_bottom").id, one_pad.model.geom("worktop").id}
+    assert "pad_top" not in {one_pad.model.geom(i).name for i in range(one_pad.model.ngeom)}
+    nothing = CrawlerScene(SceneParams(), LAW.lattice_law(), content=SceneContent(visuals=False, pad_contacts=()))
+    assert nothing.model.npair == 0 and nothing.model.ngeom == 0
+    fixed = CrawlerScene(SceneParams(gait="global"), LAW.lattice_law(), content=SceneContent(servo=False))
+    assert "compress" not in fixed.joints and set(fixed.actuators) == {"pad_top", "pad_bottom"}
+    for bad in ({"pad_contacts": ("pad_left",)}, {"pad_contacts": ("pad_top", "pad_top")}, {"visuals": 1}):
+        with pytest.raises(ValueError, match="SceneContent"):
+            SceneContent(**bad)
 
 
 def test_scene_holds_only_what_its_gait_needs(scene):

@@ -5,7 +5,8 @@ The base model is `assets/crawler_robot.xml` (the robot) included by
 dm_control's `suite/swimmer.py::_make_model`: the templates fix the
 structure and the default classes by role (glide, pad, bellow, compression,
 visual, collision); this module writes every number from `crawler.robot.params`
-and removes what the scene's gait does not use. Units: SI (the `crawler` package docstring).
+and removes what the scene's gait does not use, and what its `SceneContent` leaves out (visual
+geoms, a pad's contact, the compression servo). Units: SI (the `crawler` package docstring).
 """
 
 from __future__ import annotations
@@ -22,6 +23,38 @@ SCENE_FILE = "crawler_scene.xml"
 HOME_KEY = "home"
 # Width (m) of the solimp transition from dmin to dmax; dmin = dmax here, so unused.
 _SOLIMP_WIDTH = 0.001
+PADS = ("pad_top", "pad_bottom")
+
+
+@dataclass(frozen=True)
+class SceneContent:
+    """What a scene's MJCF includes besides the bodies, joints and actuators every run needs (the
+    scene has no textures or materials to leave out).
+
+    Attributes:
+        visuals: the visual geoms (fixtures and pads, group 2; the worktop plane when no pad
+            touches it). A scene no camera looks at needs none: they have no mass and no contacts,
+            so leaving them out does not change the physics.
+        pad_contacts: the pads with a worktop contact pair (and collision geom), of PADS. A pad
+            that never touches the worktop (kept lifted) needs none; without it, a pressed pad
+            falls through the worktop.
+        servo: the global gait's compression servo (the compress slide and its position actuator);
+            False welds the top fixture to its carriage, as in the local gait: a fixed-compression
+            run (the local gait has no servo either way).
+    """
+
+    visuals: bool = True
+    pad_contacts: tuple[str, ...] = PADS
+    servo: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("visuals", "servo"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"SceneContent.{name} must be a bool, got {getattr(self, name)!r}")
+        pads = tuple(self.pad_contacts)
+        if any(p not in PADS for p in pads) or len(set(pads)) != len(pads):
+            raise ValueError(f"SceneContent.pad_contacts must be distinct names of {PADS}, got {self.pad_contacts!r}")
+        object.__setattr__(self, "pad_contacts", pads)
 
 
 @dataclass(frozen=True)
@@ -68,8 +101,8 @@ def _fixture_height(robot: RobotParams) -> float:
     return robot.pad.thickness + robot.pad.stroke + 0.5 * robot.lattice.depth
 
 
-def robot_mjcf(robot: RobotParams, gait: str) -> str:
-    """The robot's MJCF for one gait ("local" or "global")."""
+def robot_mjcf(robot: RobotParams, gait: str, content: SceneContent = SceneContent()) -> str:
+    """The robot's MJCF for one gait ("local" or "global"), with what `content` includes."""
     root = ET.parse(ASSETS / ROBOT_FILE).getroot()
     lattice, pad, bellow, drive = robot.lattice, robot.pad, robot.bellow, robot.compression_drive
 
@@ -126,13 +159,18 @@ def robot_mjcf(robot: RobotParams, gait: str) -> str:
     )
 
     actuators = _one(root, "actuator")
-    if gait == "local":  # the top fixture welded to its carriage
+    if gait not in ("local", "global"):
+        raise ValueError(f"unknown gait {gait!r}")
+    if gait == "local" or not content.servo:  # the top fixture welded to its carriage
         top.remove(_one(top, "joint[@name='compress']"))
         actuators.remove(_one(actuators, "position[@name='compress']"))
-    elif gait == "global":
+    if gait == "global":
         actuators.remove(_one(actuators, "general[@name='bellow']"))
-    else:
-        raise ValueError(f"unknown gait {gait!r}")
+    for body in root.iter("body"):
+        for geom in body.findall("geom"):
+            visual = geom.get("class") == "visual"
+            if (visual and not content.visuals) or (not visual and geom.get("name") not in content.pad_contacts):
+                body.remove(geom)
     return ET.tostring(root, encoding="unicode")
 
 
@@ -166,17 +204,19 @@ def _home_key(robot_root: ET.Element, robot: RobotParams, home: HomePose) -> ET.
     return key
 
 
-def scene_mjcf(params: SceneParams, home: HomePose, nuserdata: int) -> tuple[str, dict[str, bytes]]:
+def scene_mjcf(params: SceneParams, home: HomePose, nuserdata: int, content: SceneContent = SceneContent()
+               ) -> tuple[str, dict[str, bytes]]:
     """The scene's MJCF and the assets it includes, for `MjModel.from_xml_string`.
 
     Args:
         params: the scene.
         home: lattice rest state written into the home keyframe.
         nuserdata: size of mjData.userdata (the in-step energy ledger).
+        content: what the MJCF includes (SceneContent).
     Returns:
         (scene XML, {robot file name: robot XML bytes}).
     """
-    robot_xml = robot_mjcf(params.robot, params.gait)
+    robot_xml = robot_mjcf(params.robot, params.gait, content)
     root = ET.parse(ASSETS / SCENE_FILE).getroot()
     option = _one(root, "option")
     option.set("timestep", _fmt(params.timestep))
@@ -186,10 +226,19 @@ def scene_mjcf(params: SceneParams, home: HomePose, nuserdata: int) -> tuple[str
     _one(root, "size").set("nuserdata", str(int(nuserdata)))
     mu = params.robot.pad.friction
     imp = params.contact_impedance
-    for pair in root.findall("contact/pair"):
+    contact = _one(root, "contact")
+    for pair in contact.findall("pair"):
+        if pair.get("name") not in content.pad_contacts:
+            contact.remove(pair)
+            continue
         pair.set("friction", _fmt(mu, mu, 0.005, 1e-4, 1e-4))
         pair.set("solref", _fmt(params.contact_time_constant, 1.0))
         pair.set("solimp", _fmt(imp, imp, _SOLIMP_WIDTH, 0.5, 2.0))
+    if not content.pad_contacts:
+        root.remove(contact)
+        if not content.visuals:  # the worktop only shows, and is touched by no pad
+            worldbody = _one(root, "worldbody")
+            worldbody.remove(_one(worldbody, "geom[@name='worktop']"))
     keyframe = ET.SubElement(root, "keyframe")
     keyframe.append(_home_key(ET.fromstring(robot_xml), params.robot, home))
     return ET.tostring(root, encoding="unicode"), {ROBOT_FILE: robot_xml.encode()}

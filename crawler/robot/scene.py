@@ -36,7 +36,7 @@ from crawler.robot.coupling import LatticeCoupling
 from crawler.robot.law import LatticeLaw
 from crawler.robot.states import rest_state
 from crawler.robot.ledger import USERDATA, USERDATA_SIZE, EnergyLedger
-from crawler.robot.mjcf import HOME_KEY, HomePose, scene_mjcf
+from crawler.robot.mjcf import HOME_KEY, HomePose, SceneContent, scene_mjcf
 from crawler.robot.params import SceneParams
 from fe_surrogate.law.kernel import pin_identity
 
@@ -125,6 +125,9 @@ class CrawlerScene:
         xml: MJCF to compile instead of the generated one (None: generated), e.g. an edited
             copy of a scene's `xml`; it must keep the generated joints, actuators, the `home`
             keyframe and the userdata size.
+        content: what the generated MJCF includes (crawler.robot.mjcf.SceneContent: visual geoms,
+            pad contacts, the compression servo); the pads' rest heights are always settled on the
+            full scene.
     Attributes:
         model: the MjModel.
         xml, assets: the MJCF it was compiled from (`MjModel.from_xml_string(xml, assets)`).
@@ -133,8 +136,10 @@ class CrawlerScene:
         joints: JointIndex by joint name; actuators: index by actuator name.
     """
 
-    def __init__(self, params: SceneParams, law: LatticeLaw, xml: str | None = None) -> None:
+    def __init__(self, params: SceneParams, law: LatticeLaw, xml: str | None = None,
+                 content: SceneContent = SceneContent()) -> None:
         self.params = params
+        self.content = content
         if params.gait == "global":
             lattice = params.robot.lattice
             bias = params.robot.compression_drive.shear_bias_force * lattice.length / lattice.energy_scale
@@ -144,7 +149,7 @@ class CrawlerScene:
         guess = HomePose(gamma=gamma, delta_bar=dbar)
         top, bottom = _pressed_pad_heights(params, guess)
         self.home = HomePose(gamma=gamma, delta_bar=dbar, pad_top=top, pad_bottom=bottom)
-        self.xml, self.assets = scene_mjcf(params, self.home, USERDATA_SIZE)
+        self.xml, self.assets = scene_mjcf(params, self.home, USERDATA_SIZE, content)
         if xml is not None:  # a user's edit of a generated scene (its includes resolve to the generated files)
             self.xml = xml
         self.model = mujoco.MjModel.from_xml_string(self.xml, self.assets)
