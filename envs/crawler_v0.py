@@ -269,7 +269,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         modes = [m for m in self.metadata["render_modes"] if m != "human" or display_available()]
         self.metadata = {**self.metadata, "render_modes": modes, "render_fps": int(round(1.0 / self.dt))}
         self._callback = lattice_callback(self.scene.law.kernel, self.model)
-        self._book_entry = self._callback.book
+        self._pointer = self._callback.pointer
         lease.acquire(self._callback)
         self._release = weakref.finalize(self, lease.release, self._callback)
         self._closed = False
@@ -311,6 +311,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self._u_outside = USERDATA["outside_evaluations"]
         self._u_outside_now = USERDATA["outside_now"]
         self._u_nonfinite = USERDATA["nonfinite_evaluations"]
+        self._u_book_only = USERDATA["book_only"]
         self._model_address, self._data_address = model._address, data._address
         self._dt = self.dt
         self._physics = _physics_options(self.model)  # what the scene, ledger and reward were built for
@@ -494,14 +495,15 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         return bool(clipped)
 
     def _book(self) -> None:
-        """Run the compiled lattice callback's ledger update once at the current state (its `book`
-        entry: qfrc_passive untouched).
+        """Run the compiled lattice callback's ledger update once at the current state (flagged
+        book-only in the ledger: qfrc_passive untouched).
 
         It books the last physics substep into the energy ledger (which the
         next step's first callback, at the same time, then leaves alone), so
         the ledger in `data.userdata` is exact at the current state.
         """
-        self._book_entry(self._model_address, self._data_address)
+        self._userdata[self._u_book_only] = 1.0
+        self._pointer(self._model_address, self._data_address)
 
     def _read(self) -> tuple[np.ndarray, list[float], np.ndarray, bool, float]:
         """(observation, observation as floats, a copy of the ledger vector, all finite, largest joint

@@ -399,3 +399,35 @@ def test_existing_scheduler_gives_the_serial_results_and_overhead_is_printed(tmp
         [{k: v for k, v in r.items() if k != "seconds"} for r in serial]
     print(f"\ntrivial evaluator, {len(serial)} points: serial {rate_serial:.0f} points/s, "
           f"LocalCluster (2 workers, existing scheduler) {rate_dask:.0f} points/s")
+
+
+def test_batches_cover_the_points_and_a_batch_evaluates_in_order():
+    from crawler.experiments.cluster import MAX_AUTO_BATCH, auto_batch, run_batch
+
+    assert auto_batch(8, 2) == 1 and auto_batch(40, 2) == 5 and auto_batch(10_000, 2) == MAX_AUTO_BATCH
+    assert auto_batch(0, 0) == 1
+    points = [{"x": x} for x in (0.0, 0.5, 1.0)]
+    rows = run_batch(lambda p: evaluate_one(quadratic, p), points)
+    assert [r["speed"] for r in rows] == [quadratic(p)["speed"] for p in points]
+    with pytest.raises(ValueError, match="batch"):
+        run_sweep(SweepSpec(grid={"x": [1]}), quadratic, "r.csv", batch=0)
+
+
+@pytest.mark.slow  # cluster start-up and a worker restart: 3 s on an idle machine, 20-30 s on a loaded one
+def test_batched_sweep_gives_the_serial_rows_and_a_killed_batch_blames_only_its_culprit(tmp_path):
+    log = tmp_path / "calls"
+    xs = tuple(np.linspace(0.0, 1.0, 9))
+    serial = run_sweep(_spec(log, xs), quadratic, tmp_path / "serial.csv", workers=1, progress=None)
+    batched = run_sweep(_spec(log, xs), quadratic, tmp_path / "batched.csv", workers=2, batch=3, progress=None)
+
+    def strip(rows):
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+
+    assert strip(batched) == strip(serial)
+    # KILL_X shares its batch of 3: it dies there and alone (allowed_failures 0), its mates get their rows
+    xs = (0.0, 0.125, KILL_X, 0.625, 1.0, 0.875)
+    rows = run_sweep(_spec(log, xs), flaky, tmp_path / "killed.csv", workers=2, batch=3, allowed_failures=0,
+                     progress=None)
+    status = {r["x"]: r["status"] for r in rows}
+    assert [x for x in xs if status[x] == "failed"] == [KILL_X] and len(rows) == len(xs)
+    assert next(r for r in rows if r["x"] == KILL_X)["error"].startswith("KilledWorker")

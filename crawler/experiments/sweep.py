@@ -43,9 +43,11 @@ Execution
     one thread each. scheduler="tcp://host:port": an existing Dask cluster
     (`dask scheduler` + `dask worker` on other machines, dask-jobqueue on a
     SLURM/PBS cluster, ...); its workers must be able to import the evaluator.
-    The client keeps exactly as many points in flight as the cluster has
+    Points run in batches, several per task (`batch`), and every worker first
+    runs the evaluator module's `warm_start()` (crawler.experiments.cluster).
+    The client keeps exactly as many batches in flight as the cluster has
     worker threads (re-read at every completion, so a growing or shrinking
-    cluster is followed) and writes each result as it arrives
+    cluster is followed) and writes each row as its batch returns
     (`distributed.wait`, first completed). The evaluator's exceptions are caught on the
     worker and recorded as "failed" rows with the exception and where it was
     raised.
@@ -53,9 +55,11 @@ Execution
     A worker process that dies (segfault, os._exit, out of memory, a machine
     that disappears) is restarted by its nanny, and Dask reruns the point on
     another worker; a point that has been on `allowed_failures` + 1 dying
-    workers is recorded as failed ("KilledWorker: ..."). Because the client
-    keeps only one point per worker thread in flight, a death normally blames
-    only the point that was running; while a dead worker restarts, though,
+    workers is recorded as failed ("KilledWorker: ..."); a batch of several
+    points whose worker died is rerun point by point, so its innocent points
+    get their rows (each rerun once more). Because the client
+    keeps only one batch per worker thread in flight, a death normally blames
+    only the batch that was running; while a dead worker restarts, though,
     the scheduler may queue another point behind the crashing one on a
     surviving worker, and that point is then rerun too (its own count goes
     up by one). Hence the default allowed_failures = 2: a crashing point costs
@@ -91,13 +95,12 @@ import csv
 import difflib
 import importlib
 import io
-import logging
 import math
 import os
 import sys
 import time
 import traceback
-from contextlib import ExitStack, contextmanager
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -105,16 +108,12 @@ from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
+from crawler.experiments.cluster import SweepError, run_dask
 from crawler.experiments.sweep_spec import METRIC_PREFIX, RESERVED, SweepSpec, point_id
 
 DEFAULT_EVALUATOR = "crawler.gaits.run:evaluate_point"
 Evaluator = Callable[[dict], Mapping[str, Any]]
 Row = dict[str, Any]
-
-
-class SweepError(RuntimeError):
-    """The sweep cannot go on (another sweep holds the table, the cluster lost its workers, a point
-    failed outside the evaluator); the finished rows are on disk and a rerun resumes."""
 
 
 # --------------------------------------------------------------------------- evaluator
@@ -410,62 +409,9 @@ def _cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-_WATCH_PERIOD = 1.0  # s, how often the client checks that the cluster still has workers
-
-
 def _run_serial(todo: list[tuple[str, dict]], evaluate: Evaluator, record: Callable[[str, dict, Row], None]) -> None:
     for pid, point in todo:
         record(pid, point, evaluate_one(evaluate, point))
-
-
-def _run_dask(todo: list[tuple[str, dict]], evaluate: Evaluator, record: Callable[[str, dict, Row], None],
-              scheduler: str | None, workers: int, allowed_failures: int, no_worker_timeout: float) -> None:
-    import dask
-    from distributed import Client, LocalCluster, wait
-    from distributed.scheduler import KilledWorker
-
-    with ExitStack() as stack:
-        if scheduler is not None:
-            client = stack.enter_context(Client(scheduler))
-        else:
-            with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures}):
-                cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                           dashboard_address=None, silence_logs=logging.ERROR))
-            client = stack.enter_context(Client(cluster))
-        task = partial(evaluate_one, evaluate)
-        pending = iter(todo)
-        running: dict[Any, tuple[str, dict]] = {}
-        seen_workers = time.monotonic()
-
-        def fill(threads: int) -> None:
-            """Keep one point in flight per worker thread, so a dying worker takes only its own point down."""
-            while len(running) < max(1, threads) and (item := next(pending, None)) is not None:
-                running[client.submit(task, item[1], key=f"sweep-point-{item[0]}", pure=False)] = item
-
-        fill(sum(client.nthreads().values()))
-        while running:
-            try:
-                done = wait(list(running), timeout=_WATCH_PERIOD, return_when="FIRST_COMPLETED").done
-            except TimeoutError:
-                done = set()
-            for future in done:
-                pid, point = running.pop(future)
-                try:
-                    row = future.result()
-                except KilledWorker as exc:
-                    row = {"status": "failed", "error": _describe(exc), "seconds": None}
-                except Exception as exc:
-                    raise SweepError(f"point {pid} {point} failed outside the evaluator ({_describe(exc)}); the "
-                                       "finished points are saved and a rerun resumes") from exc
-                record(pid, point, row)
-                future.release()
-            threads = sum(client.nthreads().values())
-            if threads:
-                seen_workers = time.monotonic()
-            elif time.monotonic() - seen_workers > no_worker_timeout:
-                raise SweepError(f"the Dask cluster has had no worker for {no_worker_timeout:g} s; the finished "
-                                   "points are saved and a rerun resumes")
-            fill(threads)
 
 
 def results_path(out: str | Path) -> Path:
@@ -487,7 +433,7 @@ def results_path(out: str | Path) -> Path:
 def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, out: str | Path = "sweep.csv",
               scheduler: str | None = None, workers: int | None = None, retry_failed: bool = False,
               allowed_failures: int = 2, no_worker_timeout: float = 120.0,
-              progress: Callable[[str], None] | None = to_stderr) -> list[Row]:
+              progress: Callable[[str], None] | None = to_stderr, batch: int | None = None) -> list[Row]:
     """Evaluate the spec's points not yet in the results table `out`; the table rows of all its points.
 
     spec: the points (crawler.experiments.sweep_spec.SweepSpec).
@@ -500,6 +446,8 @@ def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, ou
         times, then recorded failed.
     no_worker_timeout: Dask only: stop (SweepError) when the cluster has had no worker for this long (s).
     progress: called with one line per finished point (and a start line); None: silent.
+    batch: Dask only: points per task (crawler.experiments.cluster); None: about four batches per
+        worker thread, at most 8 points each.
     Returns one row per point that has one, in the spec's order (see the module docstring for the columns).
 
     Raises:
@@ -514,6 +462,8 @@ def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, ou
         raise ValueError(f"scheduler must be an address string and excludes workers, got {scheduler!r}, {workers!r}")
     if isinstance(allowed_failures, bool) or not isinstance(allowed_failures, int) or allowed_failures < 0:
         raise ValueError(f"allowed_failures must be an integer >= 0, got {allowed_failures!r}")
+    if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int) or batch < 1):
+        raise ValueError(f"batch must be None (automatic) or an integer >= 1, got {batch!r}")
     if not (isinstance(no_worker_timeout, (int, float)) and no_worker_timeout > 0):
         raise ValueError(f"no_worker_timeout must be a positive number of seconds, got {no_worker_timeout!r}")
     evaluator = resolve_evaluator(evaluate)
@@ -546,7 +496,8 @@ def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, ou
         if serial:
             _run_serial(todo, evaluator, record)
         elif todo:
-            _run_dask(todo, evaluator, record, scheduler, workers or _cores(), allowed_failures, no_worker_timeout)
+            run_dask(todo, partial(evaluate_one, evaluator), evaluator, record, _describe, scheduler, workers or _cores(),
+                     allowed_failures, no_worker_timeout, batch)
     return [table.row(pid) for pid in points if pid in table.rows]
 
 

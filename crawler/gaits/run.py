@@ -535,3 +535,15 @@ def evaluate_point(point: dict[str, Any]) -> dict[str, float | int | bool]:
     if "period_s" in point:
         gait = gait.with_period(point["period_s"])
     return run_gait(gait, n_cycles=point.get("n_cycles", 3), env=env, warmup_cycles=point.get("warmup_cycles", 1)).summary()
+
+
+def warm_start() -> None:
+    """Build and step once the env a sweep point of the shipped law runs on, so its lattice kernels,
+    callback and step are compiled (or loaded from numba's on-disk cache) before the first point: a
+    sweep worker's warm start (crawler.experiments.cluster)."""
+    env = CrawlerEnv(law="robot")
+    try:
+        env.reset(seed=0)
+        env.step(env.action_space.low)
+    finally:
+        env.close()

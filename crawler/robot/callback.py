@@ -406,22 +406,19 @@ class LatticeCallback:
         self._addresses = np.zeros(MAX_MODELS, dtype=np.uint64)
         self._constants = np.zeros((MAX_MODELS, CONSTANTS_SIZE))
         self._core = make_core(kernel)
-        self._cfunc = self._compile(apply=True)
-        self._book_cfunc = self._compile(apply=False)
+        self._cfunc = self._compile()
         self.pointer = self._cfunc.ctypes  # what mujoco.set_mjcb_passive receives
-        #: book(model_address, data_address): the callback's ledger update at the current state without
-        #: its force (qfrc_passive untouched): what the next callback would book, for a reader (the env).
-        self.book = self._book_cfunc.ctypes
 
-    def _compile(self, apply: bool):
-        """The cfunc (m, d): the core on the registered model's row; its lattice force added to
-        qfrc_passive if `apply`, else dropped (the `book` entry)."""
+    def _compile(self):
+        """The cfunc (m, d): the core on the registered model's row, its lattice force added to
+        qfrc_passive unless userdata["book_only"] is set (then cleared): a reader's ledger update
+        at the current state."""
         core, lay = self._core, self.layout
         addresses_at, constants_at = self._addresses.ctypes.data, self._constants.ctypes.data
         nmax, ncon, nud, nwords = MAX_MODELS, CONSTANTS_SIZE, USERDATA_SIZE, lay.words
         o_time, o_qpos, o_qvel, o_fp = lay.time, lay.qpos, lay.qvel, lay.qfrc_passive
         o_af, o_fc, o_fb, o_ud = lay.actuator_force, lay.qfrc_constraint, lay.qfrc_bias, lay.userdata
-        c_nv, c_nu = CONSTANTS["nv"], CONSTANTS["nu"]
+        c_nv, c_nu, u_book = CONSTANTS["nv"], CONSTANTS["nu"], USERDATA["book_only"]
 
         @numba.cfunc(types.void(types.voidptr, types.voidptr))
         def passive(m, d):
@@ -440,13 +437,15 @@ class LatticeCallback:
             nu = int(c[c_nu])
             words = numba.carray(d, (nwords,), np.uint64)
             doubles = numba.carray(d, (nwords,), np.float64)
-            if apply:
+            ud = numba.carray(_voidptr_from_int(words[o_ud]), (nud,), np.float64)
+            if ud[u_book] == 0.0:
                 out = numba.carray(_voidptr_from_int(words[o_fp]), (nv,), np.float64)
             else:
                 out = numba.carray(stack_pointer(NV_MAX), (nv,), np.float64)  # a sink
+                ud[u_book] = 0.0
             core(
                 c,
-                numba.carray(_voidptr_from_int(words[o_ud]), (nud,), np.float64),
+                ud,
                 doubles[o_time],
                 numba.carray(_voidptr_from_int(words[o_qpos]), (nv,), np.float64),
                 numba.carray(_voidptr_from_int(words[o_qvel]), (nv,), np.float64),

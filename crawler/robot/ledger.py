@@ -109,6 +109,7 @@ ACCUMULATORS = (
 USERDATA, USERDATA_SIZE = _offsets(
     (
         ("status", 1),  # 0: not started, 1: running
+        ("book_only", 1),  # set by a reader: the next callback books the ledger and applies no force
         ("time_prev", 1),  # mjData.time at the last callback (s)
         ("stage", 1),  # force evaluations so far in the current step (RK4: its stage 1..4)
         ("outside_now", 1),  # 1 if the last law evaluation was outside its domain
