@@ -117,7 +117,8 @@ def _bench(args: argparse.Namespace) -> int:
 
     _check_law(args.law)
     scene = CrawlerScene(SceneParams(timestep=args.timestep), _law(args.law))
-    result = run_bench(scene, nstep=args.steps, frame_skip=args.frame_skip, repeats=args.repeats)
+    result = run_bench(scene, nstep=args.steps, frame_skip=args.frame_skip, repeats=args.repeats,
+                       sweep_points=args.sweep_points, fe_record=args.fe_record)
     print(result.table())
     if args.json:
         Path(args.json).write_text(json.dumps(result.as_dict(), indent=2) + "\n")
@@ -174,12 +175,24 @@ def _sweep(args: argparse.Namespace) -> int:
     return 1 if any(row["status"] != "ok" for row in rows) else 0
 
 
+def _check_bench_record(path: str) -> None:
+    """ValueError naming --bench unless `path` is a readable `crawler bench --json` record."""
+    try:
+        record = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--bench {path}: cannot read a bench record ({_first_line(exc)})") from exc
+    if not isinstance(record, dict) or "lattice_step_us" not in record:
+        raise ValueError(f"--bench {path}: not a `crawler bench --json` record (no lattice_step_us)")
+
+
 def _report(args: argparse.Namespace) -> int:
     from crawler.report.build import ReportOptions, build_report
 
     _check_law(args.law)
+    if args.bench is not None:
+        _check_bench_record(args.bench)
     out = _check_writable(args.out, "--out", folder=True)
-    options = ReportOptions(n_cycles=args.cycles, render=not args.no_render, workers=args.workers)
+    options = ReportOptions(n_cycles=args.cycles, render=not args.no_render, workers=args.workers, bench=args.bench)
     report = build_report(out, law=args.law, options=options)
     failed = report["failed_sections"]
     print(f"wrote {Path(args.out) / 'index.html'} and report.json ({report['wall_time_s']:.1f} s)")
@@ -212,7 +225,12 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--law", default="robot", help=_LAW_HELP)
     bench.add_argument("--steps", type=_positive(int), default=20_000, help="physics steps per timed run (default 20000)")
     bench.add_argument("--frame-skip", type=_positive(int), default=10, help="physics steps per mj_step call (default 10)")
-    bench.add_argument("--repeats", type=_positive(int), default=3, help="timed runs, best kept (default 3)")
+    bench.add_argument("--repeats", type=_positive(int), default=5,
+                       help="interleaved timed runs; medians reported (default 5)")
+    bench.add_argument("--sweep-points", type=int, default=8, metavar="N",
+                       help="points of the sweep benchmark, serial, on a LocalCluster and batched (default 8; 0 skips it)")
+    bench.add_argument("--fe-record", metavar="FILE", default=None,
+                       help="a saved `python benchmarks/fe_in_the_loop.py --json FILE` record to report")
     bench.add_argument("--timestep", type=_positive(float), default=1e-3, help="physics time step in s (default 1e-3)")
     bench.set_defaults(handler=_bench)
     stability = commands.add_parser("stability", help="largest stable time step per integrator, by bisection")
@@ -272,6 +290,8 @@ def _parser() -> argparse.ArgumentParser:
     report.add_argument("--cycles", type=_positive(int), default=3, help="gait cycles per simulated run (default 3)")
     report.add_argument("--workers", type=_positive(int), default=None, help="sweep worker processes (default: one per core)")
     report.add_argument("--no-render", action="store_true", help="skip the offscreen picture of the scene")
+    report.add_argument("--bench", metavar="FILE", default=None,
+                        help="a `crawler bench --json FILE` record for the run-time-against-error section")
     report.set_defaults(handler=_report)
     for command in commands.choices.values():  # --debug also after the command's name
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)

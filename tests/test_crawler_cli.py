@@ -20,12 +20,17 @@ from crawler.experiments.sweep import ResultsTable
 
 def test_bench_writes_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert main(["bench", "--steps", "200", "--frame-skip", "10", "--repeats", "1", "--json", str(out)]) == 0
+    fe = tmp_path / "fe.json"
+    fe.write_text(json.dumps({"fe_in_the_loop_speedup": 8700.0, "force_rms_rel": 1e-3, "stride_rel_err": 0.3}))
+    assert main(["bench", "--steps", "200", "--frame-skip", "10", "--repeats", "1", "--sweep-points", "0",
+                 "--fe-record", str(fe), "--json", str(out)]) == 0
     numbers = json.loads(out.read_text())
     for key in ("bare_step_us", "lattice_step_us", "reference_step_us", "lattice_ratio", "sim_seconds_per_wall_second",
-                "law_eval_us", "law_eval_ratio"):
+                "law_eval_us", "law_eval_ratio", "env_step_us", "env_physics_us", "default_timestep_s"):
         assert numbers[key] > 0.0, key
-    assert numbers["frame_skip"] == 10 and numbers["nstep"] == 200
+    assert numbers["frame_skip"] == 10 and numbers["nstep"] == 200 and numbers["sweep"] is None
+    assert set(numbers["content_step_us"]) == {"no_visuals", "no_top_pad_contact", "no_contacts"}
+    assert numbers["fe_in_the_loop_speedup"] == 8700.0 and numbers["fe_in_the_loop"]["stride_rel_err"] == 0.3
     assert "compiled lattice callback" in capsys.readouterr().out
     assert mujoco.get_mjcb_passive() is None
 

@@ -399,3 +399,22 @@ def test_sweep_map_colour_bars_sit_beside_their_maps_without_offset_text(tmp_pat
     boxes = [t.get_window_extent() for t in labels]
     assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
     plt.close(fig)
+
+
+def test_run_time_section_reads_a_bench_record(tmp_path):
+    """With a `crawler bench --json` record, the run-time-against-error section reports its step costs,
+    sweep figures and FE-in-the-loop speed-up (missing ones as None)."""
+    from crawler.report.runs import BENCH_ROWS, _bench_rows
+    from crawler.report.section import Section
+
+    record = {"repeats": 5, "bare_step_us": 6.0, "lattice_step_us": 6.5, "lattice_ratio": 1.08, "env_overhead_us": 7.0,
+              "sim_seconds_per_wall_second": 150.0, "default_timestep_s": 1e-3, "fe_in_the_loop_speedup": None,
+              "sweep": {"parallel_efficiency": 0.9, "worker_start_s": 1.5}}
+    path = tmp_path / "bench.json"
+    path.write_text(json.dumps(record))
+    sec = Section("sim_accuracy", "Run time against error")
+    _bench_rows(sec, str(path))
+    numbers = sec.as_dict()["numbers"]
+    assert numbers["bench_lattice_ratio"] == 1.08 and numbers["bench_parallel_efficiency"] == 0.9
+    assert numbers["bench_fe_in_the_loop_speedup"] is None
+    assert len(sec.data["tables"][0]["rows"]) == len(BENCH_ROWS) + 2

@@ -28,6 +28,8 @@ class ReportOptions:
             extrapolation of the three slowest).
         render: draw the scene (EGL offscreen); False skips the picture.
         workers: sweep worker processes (None: the sweep engine's default).
+        bench: a `crawler bench --json FILE` record; the run-time-against-error section then also
+            reports its step costs, sweep throughput and FE-in-the-loop speed-up (None: not shown).
     """
 
     n_cycles: int = 3
@@ -41,6 +43,7 @@ class ReportOptions:
     convergence_ramps: tuple[float, ...] = (1.0, 4.0, 16.0, 32.0, 64.0, 128.0)
     render: bool = True
     workers: int | None = None
+    bench: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("n_cycles", "sweep_cycles"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import replace
@@ -157,7 +158,32 @@ def accuracy_section(law: Any, out: Path, options: ReportOptions, fe: Mapping[st
                      "assets) costs the time shown per cycle; its stride is the FE stride")
     sec.figures.append(figs.cost_error_figure(out / "sim_accuracy.png", points, fe_costs,
                                               "wall time per gait cycle against the time-step error").name)
+    if options.bench is not None:
+        _bench_rows(sec, options.bench)
     return sec
+
+
+#: what the section takes from a `crawler bench --json` record: (key, label, unit)
+BENCH_ROWS = (("bare_step_us", "bare mj_step", "us"), ("lattice_step_us", "mj_step with the compiled lattice", "us"),
+              ("lattice_ratio", "lattice / bare step", ""), ("env_overhead_us", "env.step beyond its physics", "us"),
+              ("sim_seconds_per_wall_second", "simulated s per wall s", ""),
+              ("default_timestep_s", "default time step", "s"), ("fe_in_the_loop_speedup", "FE in the loop / law", ""))
+BENCH_SWEEP_ROWS = (("parallel_efficiency", "sweep parallel efficiency (batched)", ""),
+                    ("worker_start_s", "sweep worker start", "s"))
+
+
+def _bench_rows(sec: Section, path: str) -> None:
+    """The step costs, sweep figures and FE-in-the-loop speed-up of a saved bench record, as numbers
+    (`bench_<key>`) and a table."""
+    record = json.loads(Path(path).read_text())
+    sec.sources.append(f"step costs: crawler bench --json ({path}; medians of {record.get('repeats', '?')} runs)")
+    rows = []
+    for source, keys in ((record, BENCH_ROWS), (record.get("sweep") or {}, BENCH_SWEEP_ROWS)):
+        for key, label, unit in keys:
+            value = source.get(key)
+            sec.put(f"bench_{key}", value, unit)
+            rows.append([label, value, unit])
+    sec.data.setdefault("tables", []).append({"columns": ["speed (crawler bench)", "value", "unit"], "rows": rows})
 
 
 def replace_accuracy(accuracy, options: ReportOptions):
