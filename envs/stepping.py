@@ -48,18 +48,10 @@ def read_state(matrix, qpos, qvel, act, actuator_force, userdata, observation, l
     for i in range(matrix.shape[0]):
         total = matrix[i, matrix.shape[1] - 1]
         k = 0
-        for j in range(qpos.shape[0]):
-            total += matrix[i, k] * qpos[j]
-            k += 1
-        for j in range(qvel.shape[0]):
-            total += matrix[i, k] * qvel[j]
-            k += 1
-        for j in range(act.shape[0]):
-            total += matrix[i, k] * act[j]
-            k += 1
-        for j in range(actuator_force.shape[0]):
-            total += matrix[i, k] * actuator_force[j]
-            k += 1
+        for part in (qpos, qvel, act, actuator_force):
+            for j in range(part.shape[0]):
+                total += matrix[i, k] * part[j]
+                k += 1
         observation[i] = total
         check += total
     finite = math.isfinite(check)

@@ -10,8 +10,16 @@ threads apply the lattice without a Python round trip. Per call it
 2. adds the previous force evaluation's forces to the current step's sums
    and, when a step ended, books its works into `d->userdata`
    (crawler.robot.ledger; Euler, implicit and RK4 steps, `make_core`), and
-3. adds the lattice's generalized force (crawler.robot.coupling) to
-   `d->qfrc_passive` and remembers it for the next call.
+3. evaluates the law once (the kernel's fused pass: w, gradient and Hessian, for the
+   hysteretic damping), adds the lattice's generalized force (crawler.robot.coupling) to
+   `d->qfrc_passive` and remembers it for the next call; with the ledger's `book_only`
+   flag set (by a reader such as the env, at the current state) it adds no force and
+   clears the flag.
+
+Nothing is allocated per call (scratch on the stack). The per-call body (`make_core`) and
+the law's kernel are cached on disk by numba (their closure identities pinned,
+`fe_surrogate.law.kernel.pin_identity`), so a new process compiles only the small cfunc
+around them.
 
 Reading mjData from compiled code: the cfunc gets a raw `mjData*`. The byte
 offsets of the fields it needs are found once per process by matching the
@@ -64,7 +72,7 @@ from crawler.robot.ledger import (
     USERDATA,
     USERDATA_SIZE,
 )
-from fe_surrogate.law.kernel import JET_SIZE, pin_identity, stack_pointer
+from fe_surrogate.law.kernel import JET_SIZE, pin_identity, pin_module, stack_pointer
 
 MAX_MODELS = 64  # models one callback can serve at a time
 _POINTER_FIELDS = ("qpos", "qvel", "qfrc_passive", "actuator_force", "qfrc_constraint", "qfrc_bias", "userdata")
@@ -392,6 +400,57 @@ def make_core(kernel):
     return pin_identity(core, *identity, "core")
 
 
+def make_entry(core, layout: DataLayout):
+    """The callback's body for raw (mjModel*, mjData*) (numba njit, cached on disk): `core` on the
+    registered model's row, its lattice force added to qfrc_passive unless userdata["book_only"] is
+    set (then cleared: a reader's ledger update at the current state); models not in the registry
+    (addresses at `addresses_at`, CONSTANTS rows at `constants_at`) are left untouched."""
+    lay = layout
+    nmax, ncon, nud, nwords = MAX_MODELS, CONSTANTS_SIZE, USERDATA_SIZE, lay.words
+    o_time, o_qpos, o_qvel, o_fp = lay.time, lay.qpos, lay.qvel, lay.qfrc_passive
+    o_af, o_fc, o_fb, o_ud = lay.actuator_force, lay.qfrc_constraint, lay.qfrc_bias, lay.userdata
+    c_nv, c_nu, u_book = CONSTANTS["nv"], CONSTANTS["nu"], USERDATA["book_only"]
+
+    # an explicit signature: called with the registry's addresses as compile-time constants, the
+    # entry would otherwise be specialized (and cached) on their values, new in every process
+    @numba.njit(types.void(types.voidptr, types.voidptr, types.uint64, types.uint64), cache=True)
+    def entry(m, d, addresses_at, constants_at):
+        model = _int_from_voidptr(m)
+        addresses = numba.carray(_voidptr_from_int(addresses_at), (nmax,), np.uint64)
+        row = -1
+        for k in range(nmax):
+            if addresses[k] == model:
+                row = k
+                break
+        if row < 0:
+            return
+        constants = numba.carray(_voidptr_from_int(constants_at), (nmax * ncon,), np.float64)
+        c = constants[row * ncon : (row + 1) * ncon]
+        nv = int(c[c_nv])
+        nu = int(c[c_nu])
+        words = numba.carray(d, (nwords,), np.uint64)
+        doubles = numba.carray(d, (nwords,), np.float64)
+        ud = numba.carray(_voidptr_from_int(words[o_ud]), (nud,), np.float64)
+        if ud[u_book] == 0.0:
+            out = numba.carray(_voidptr_from_int(words[o_fp]), (nv,), np.float64)
+        else:
+            out = numba.carray(stack_pointer(NV_MAX), (nv,), np.float64)  # a sink
+            ud[u_book] = 0.0
+        core(
+            c,
+            ud,
+            doubles[o_time],
+            numba.carray(_voidptr_from_int(words[o_qpos]), (nv,), np.float64),
+            numba.carray(_voidptr_from_int(words[o_qvel]), (nv,), np.float64),
+            numba.carray(_voidptr_from_int(words[o_af]), (nu,), np.float64),
+            numba.carray(_voidptr_from_int(words[o_fc]), (nv,), np.float64),
+            numba.carray(_voidptr_from_int(words[o_fb]), (nv,), np.float64),
+            out,
+        )
+
+    return pin_identity(entry, "lattice callback entry", core._uuid, *(getattr(lay, f) for f in ("time", *_POINTER_FIELDS)))
+
+
 class LatticeCallback:
     """A compiled mjcb_passive applying one force law to registered crawler models.
 
@@ -410,50 +469,14 @@ class LatticeCallback:
         self.pointer = self._cfunc.ctypes  # what mujoco.set_mjcb_passive receives
 
     def _compile(self):
-        """The cfunc (m, d): the core on the registered model's row, its lattice force added to
-        qfrc_passive unless userdata["book_only"] is set (then cleared): a reader's ledger update
-        at the current state."""
-        core, lay = self._core, self.layout
+        """The cfunc (m, d): `make_entry`'s entry on this callback's registry (its addresses, the
+        only per-process constants, so all else is compiled once and cached on disk)."""
+        entry = make_entry(self._core, self.layout)
         addresses_at, constants_at = self._addresses.ctypes.data, self._constants.ctypes.data
-        nmax, ncon, nud, nwords = MAX_MODELS, CONSTANTS_SIZE, USERDATA_SIZE, lay.words
-        o_time, o_qpos, o_qvel, o_fp = lay.time, lay.qpos, lay.qvel, lay.qfrc_passive
-        o_af, o_fc, o_fb, o_ud = lay.actuator_force, lay.qfrc_constraint, lay.qfrc_bias, lay.userdata
-        c_nv, c_nu, u_book = CONSTANTS["nv"], CONSTANTS["nu"], USERDATA["book_only"]
 
         @numba.cfunc(types.void(types.voidptr, types.voidptr))
         def passive(m, d):
-            model = _int_from_voidptr(m)
-            addresses = numba.carray(_voidptr_from_int(addresses_at), (nmax,), np.uint64)
-            row = -1
-            for k in range(nmax):
-                if addresses[k] == model:
-                    row = k
-                    break
-            if row < 0:
-                return
-            constants = numba.carray(_voidptr_from_int(constants_at), (nmax * ncon,), np.float64)
-            c = constants[row * ncon : (row + 1) * ncon]
-            nv = int(c[c_nv])
-            nu = int(c[c_nu])
-            words = numba.carray(d, (nwords,), np.uint64)
-            doubles = numba.carray(d, (nwords,), np.float64)
-            ud = numba.carray(_voidptr_from_int(words[o_ud]), (nud,), np.float64)
-            if ud[u_book] == 0.0:
-                out = numba.carray(_voidptr_from_int(words[o_fp]), (nv,), np.float64)
-            else:
-                out = numba.carray(stack_pointer(NV_MAX), (nv,), np.float64)  # a sink
-                ud[u_book] = 0.0
-            core(
-                c,
-                ud,
-                doubles[o_time],
-                numba.carray(_voidptr_from_int(words[o_qpos]), (nv,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_qvel]), (nv,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_af]), (nu,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_fc]), (nv,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_fb]), (nv,), np.float64),
-                out,
-            )
+            entry(m, d, addresses_at, constants_at)
 
         return passive
 
@@ -531,3 +554,6 @@ def lattice_callback(kernel, model: mujoco.MjModel) -> LatticeCallback:
     if kernel not in _CALLBACKS:
         _CALLBACKS[kernel] = LatticeCallback(kernel, data_layout(model))
     return _CALLBACKS[kernel]
+
+
+pin_module(globals())  # stable identities for the on-disk cache of closures over these

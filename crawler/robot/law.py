@@ -21,6 +21,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+_HESSIAN_ENTRIES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # a kernel's out[4:10] (fe_surrogate.law.kernel)
+
 
 @dataclass(frozen=True, eq=False)
 class LatticeLaw:
@@ -50,10 +54,13 @@ class LatticeLaw:
 
     @classmethod
     def from_force_law(cls, law: Any, name: str = "force law") -> LatticeLaw:
-        """Wrap a loaded `fe_surrogate.law.force_law.ForceLaw` with its numba kernel and exact Hessian."""
+        """Wrap a loaded `fe_surrogate.law.force_law.ForceLaw` with its numba kernel and exact Hessian
+        (at one state from the kernel's fused pass, the same numbers a thousand times faster than
+        the numpy one: the equilibrium solves of rest states call it point by point)."""
         from fe_surrogate.law.kernel import make_kernel
 
-        return cls(name=name, evaluate=law.evaluate, kernel=make_kernel(law), hessian=law.hessian)
+        kernel = make_kernel(law)
+        return cls(name=name, evaluate=law.evaluate, kernel=kernel, hessian=_pointwise_hessian(law.hessian, kernel))
 
     @classmethod
     def load(cls, path: str | Path) -> LatticeLaw:
@@ -61,3 +68,22 @@ class LatticeLaw:
         from fe_surrogate.law.force_law import ForceLaw
 
         return cls.from_force_law(ForceLaw.load(path), name=Path(path).stem)
+
+
+def _pointwise_hessian(hessian: Callable[..., Any], kernel: Any) -> Callable[..., Any]:
+    """`hessian` (numpy, broadcasting), with a single finite state evaluated by the compiled kernel."""
+
+    def evaluate(eps, gamma, delta_bar):
+        if np.ndim(eps) or np.ndim(gamma) or np.ndim(delta_bar):
+            return hessian(eps, gamma, delta_bar)
+        state = (float(eps), float(gamma), float(delta_bar))
+        if not all(np.isfinite(state)):
+            return hessian(eps, gamma, delta_bar)  # its error names the non-finite coordinate
+        jet = np.empty(10)
+        kernel(*state, jet)
+        out = np.empty((3, 3))
+        for n, (i, j) in enumerate(_HESSIAN_ENTRIES):
+            out[i, j] = out[j, i] = jet[4 + n]
+        return out
+
+    return evaluate
