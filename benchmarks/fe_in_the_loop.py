@@ -4,7 +4,8 @@ step, against the same stroke with the reduced force law (what the law buys, and
 Both runs step the same scene (`CrawlerScene`, local gait, the shipped robot law's scene) on the
 per-substep reference path (`CrawlerScene.step_reference`: lattice gradient -> qfrc_applied ->
 mj_step), from the same state, under the same controls (the local gait's switch cycle: bottom pad
-off, bellow ramped to its push force, held). Only the lattice gradient differs:
+off, bellow ramped to its push force, held). Only the lattice gradient differs (the hysteretic
+damping matrix takes the law's Hessian in both runs):
 
 * law: `ForceLaw.evaluate` of the shipped law (numpy);
 * FE: the `bonded` FE lattice of the law's design and mesh with eps, gamma and delta all
@@ -158,6 +159,7 @@ def run_stroke(scene: CrawlerScene, table: np.ndarray, start: int, steps: int, e
 
     class Recording:  # the scene's law with the gradient taken from `evaluate` (and recorded)
         name = "FE in the loop"
+        hessian = staticmethod(law.hessian)  # the hysteretic damping's, the law's in both runs
 
         @staticmethod
         def evaluate(eps, gamma, delta_bar):

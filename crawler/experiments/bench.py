@@ -3,7 +3,8 @@
 Measured in one run on the same scene and the same deterministic controls (the local gait's
 scripted switch cycle, commands held for `frame_skip` substeps), the timed runs interleaved
 (A B C A B C ...) `repeats` times; every speed is the median over the repeats and every ratio the
-median of the repeats' own ratios, so a ratio holds when the machine's speed drifts between runs:
+median of the repeats' own ratios, so a ratio holds when the machine's speed drifts between runs.
+Step costs are CPU time of the stepping thread (`step_clock`), sweeps wall time:
 
 * bare `mj_step` without the lattice (central bellow off so nothing runs away), with the compiled
   lattice callback, and the per-substep Python reference path (us per physics step);
@@ -53,6 +54,9 @@ CONTENTS = {
     "no_contacts": SceneContent(visuals=False, pad_contacts=()),
 }
 SWEEP_WORKERS = 2  # the parallel efficiency is measured on two cores
+#: the step costs' clock: CPU time of the stepping thread (equal to wall time on an idle core; on a
+#: shared machine it leaves out the time other processes hold the core). Sweeps are timed on the wall.
+step_clock = time.thread_time
 FE_RECORD_KEYS = ("fe_in_the_loop_speedup", "fe_in_the_loop_speedup_vs_reference", "fe_step_us", "compiled_step_us",
                   "force_rms_rel", "force_max_rel", "stride_rel_err", "energy_rel_err", "steps")
 
@@ -164,11 +168,11 @@ def run_bench(scene: CrawlerScene, nstep: int = 20_000, frame_skip: int = 10, re
     def timed(target: CrawlerScene, table, step) -> float:
         target_data = data if target is scene else target.make_data()
         target.reset(target_data)
-        start = time.perf_counter()
+        start = step_clock()
         for ctrl in table:
             target_data.ctrl[:] = ctrl
             step(target, target_data)
-        return time.perf_counter() - start
+        return step_clock() - start
 
     def physics(target, d):
         mujoco.mj_step(target.model, d, frame_skip)
@@ -297,17 +301,17 @@ def _time_env(scene: CrawlerScene, commands: np.ndarray, frame_skip: int, repeat
             for begin in range(0, len(actions) - chunk + 1, chunk):
                 mujoco.mj_getState(model, data, start, spec)
                 controls = np.empty((chunk, model.nu))
-                tic = time.perf_counter()
+                tic = step_clock()
                 for k, action in enumerate(actions[begin : begin + chunk]):
                     env.step(action)
                     controls[k] = data.ctrl
-                toc = time.perf_counter()
+                toc = step_clock()
                 mujoco.mj_setState(model, data, start, spec)
                 for ctrl in controls:
                     data.ctrl[:] = ctrl
                     mujoco.mj_step(model, data, frame_skip)
                 env_times.append(toc - tic)
-                physics_times.append(time.perf_counter() - toc)
+                physics_times.append(step_clock() - toc)
     finally:
         env.close()
     return 1e6 * float(np.median(env_times)) / chunk, 1e6 * float(np.median(physics_times)) / chunk

@@ -18,7 +18,7 @@ threads apply the lattice without a Python round trip. Per call it
 
 Nothing is allocated per call (scratch on the stack). The per-call body (`make_core`) and
 the law's kernel are cached on disk by numba (their closure identities pinned,
-`fe_surrogate.law.kernel.pin_identity`), so a new process compiles only the small cfunc
+`fe_surrogate.law.kernel.cached_closure`), so a new process compiles only the small cfunc
 around them.
 
 Reading mjData from compiled code: the cfunc gets a raw `mjData*`. The byte
@@ -72,7 +72,7 @@ from crawler.robot.ledger import (
     USERDATA,
     USERDATA_SIZE,
 )
-from fe_surrogate.law.kernel import JET_SIZE, pin_identity, pin_module, stack_pointer
+from fe_surrogate.law.kernel import JET_SIZE, cached_closure, pin_module, stack_pointer
 
 MAX_MODELS = 64  # models one callback can serve at a time
 _POINTER_FIELDS = ("qpos", "qvel", "qfrc_passive", "actuator_force", "qfrc_constraint", "qfrc_bias", "userdata")
@@ -267,7 +267,6 @@ def make_core(kernel):
     rk4 = np.array(RK4_WEIGHTS)
     identity = ("lattice callback core", kernel._uuid)  # one core per kernel; cached on disk across processes
 
-    @numba.njit(cache=True)
     def accumulate(c, ud, weight, damping_velocity, actuator_force, qfrc_constraint, qfrc_bias, nv, nu):
         """Add `weight` x the previous evaluation's forces (N) to the step's sums; joint damping at `damping_velocity`."""
         for j in range(nv):
@@ -279,9 +278,8 @@ def make_core(kernel):
         for i in range(nu):
             ud[s_act + i] += weight * actuator_force[i] * c[c_gear + i]
 
-    pin_identity(accumulate, *identity, "accumulate")
+    accumulate = cached_closure(accumulate, *identity, "accumulate")
 
-    @numba.njit(cache=True)
     def book(c, ud, qvel, nv, nu, h):
         """Book the step's force sums over the displacement h (v_k + v_{k+1}) / 2 (J) and clear them."""
         el = ld = jd = fr = nrm = grav = oth = 0.0
@@ -315,9 +313,8 @@ def make_core(kernel):
         for k in range(s_start, s_stop):
             ud[k] = 0.0
 
-    pin_identity(book, *identity, "book")
+    book = cached_closure(book, *identity, "book")
 
-    @numba.njit(cache=True)
     def core(c, ud, time, qpos, qvel, actuator_force, qfrc_constraint, qfrc_bias, qfrc_out):
         nv = int(c[c_nv])
         nu = int(c[c_nu])
@@ -397,7 +394,7 @@ def make_core(kernel):
         ud[u_out_now] = outside
         ud[u_out] += outside
 
-    return pin_identity(core, *identity, "core")
+    return cached_closure(core, *identity, "core")
 
 
 def make_entry(core, layout: DataLayout):
@@ -411,9 +408,6 @@ def make_entry(core, layout: DataLayout):
     o_af, o_fc, o_fb, o_ud = lay.actuator_force, lay.qfrc_constraint, lay.qfrc_bias, lay.userdata
     c_nv, c_nu, u_book = CONSTANTS["nv"], CONSTANTS["nu"], USERDATA["book_only"]
 
-    # an explicit signature: called with the registry's addresses as compile-time constants, the
-    # entry would otherwise be specialized (and cached) on their values, new in every process
-    @numba.njit(types.void(types.voidptr, types.voidptr, types.uint64, types.uint64), cache=True)
     def entry(m, d, addresses_at, constants_at):
         model = _int_from_voidptr(m)
         addresses = numba.carray(_voidptr_from_int(addresses_at), (nmax,), np.uint64)
@@ -448,7 +442,10 @@ def make_entry(core, layout: DataLayout):
             out,
         )
 
-    return pin_identity(entry, "lattice callback entry", core._uuid, *(getattr(lay, f) for f in ("time", *_POINTER_FIELDS)))
+    # an explicit signature: called with the registry's addresses as compile-time constants, the
+    # entry would otherwise be specialized (and cached) on their values, new in every process
+    return cached_closure(entry, "lattice callback entry", core._uuid, *(getattr(lay, f) for f in ("time", *_POINTER_FIELDS)),
+                          signature=types.void(types.voidptr, types.voidptr, types.uint64, types.uint64))
 
 
 class LatticeCallback:

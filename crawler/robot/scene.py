@@ -28,7 +28,6 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
 import mujoco
-import numba
 import numpy as np
 
 from crawler.robot.callback import LatticeCallback, lattice_callback
@@ -38,7 +37,7 @@ from crawler.robot.states import rest_state
 from crawler.robot.ledger import USERDATA, USERDATA_SIZE, EnergyLedger
 from crawler.robot.mjcf import HOME_KEY, HomePose, SceneContent, scene_mjcf
 from crawler.robot.params import SceneParams
-from fe_surrogate.law.kernel import pin_identity
+from fe_surrogate.law.kernel import cached_closure
 
 
 @dataclass(frozen=True)
@@ -71,14 +70,13 @@ def shear_biased(law: LatticeLaw, bias: float) -> LatticeLaw:
     if key not in _BIASED:
         kernel, evaluate, beta = base.kernel, base.evaluate, float(bias)
 
-        @numba.njit(cache=True)
         def biased_kernel(eps, gamma, dbar, out):
             outside = kernel(eps, gamma, dbar, out)
             out[0] -= beta * gamma
             out[2] -= beta
             return outside
 
-        pin_identity(biased_kernel, "shear-biased kernel", kernel._uuid, beta)
+        biased_kernel = cached_closure(biased_kernel, "shear-biased kernel", kernel._uuid, beta)
 
         def biased_evaluate(eps, gamma, dbar):
             w, w_eps, w_gamma, w_dbar, outside = evaluate(eps, gamma, dbar)

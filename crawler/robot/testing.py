@@ -37,7 +37,7 @@ import numba
 import numpy as np
 
 from crawler.robot.law import LatticeLaw
-from fe_surrogate.law.kernel import JET_SIZE, pin_identity, pin_module
+from fe_surrogate.law.kernel import JET_SIZE, cached_closure, pin_module
 
 
 def _energy(eps, gamma, dbar, k_a, k_g, g_1, k_d, m, c_a):
@@ -241,7 +241,6 @@ def _kernel(energy_jit, hessian_jit, law):
     coefficients = law._coefficients
     (e_lo, e_hi), (g_lo, g_hi), (d_lo, d_hi) = law.eps_range, law.gamma_range, law.dbar_range
 
-    @numba.njit(cache=True)
     def kernel(eps, gamma, dbar, out):
         w, w_eps, w_gamma, w_dbar = energy_jit(eps, gamma, dbar, *coefficients)
         out[0] = w
@@ -253,7 +252,7 @@ def _kernel(energy_jit, hessian_jit, law):
         inside = e_lo <= eps <= e_hi and g_lo <= gamma <= g_hi and d_lo <= dbar <= d_hi
         return 0 if inside else 1
 
-    return pin_identity(kernel, "test law kernel", energy_jit.py_func.__name__, coefficients, law.eps_range,
+    return cached_closure(kernel, "test law kernel", energy_jit.py_func.__name__, coefficients, law.eps_range,
                         law.gamma_range, law.dbar_range)
 
 

@@ -48,8 +48,15 @@ def stack_pointer(typingctx, size):
     return types.voidptr(size), codegen
 
 
+def _digest(key: tuple) -> str:
+    digest = hashlib.sha256()
+    for part in key:
+        digest.update(np.ascontiguousarray(part).tobytes() if isinstance(part, np.ndarray) else repr(part).encode())
+    return digest.hexdigest()
+
+
 def pin_identity(dispatcher, *key):
-    """`dispatcher` (a jitted closure) with an identity fixed by `key` (strings, numbers, arrays)
+    """`dispatcher` (a jitted function) with an identity fixed by `key` (strings, numbers, arrays)
     instead of a random one, returned.
 
     numba caches a closure on disk under a hash of its closed-over values; a jitted function among
@@ -57,11 +64,19 @@ def pin_identity(dispatcher, *key):
     (the lattice callback's core) would miss the cache in every new process. Equal keys must mean
     equal functions.
     """
-    digest = hashlib.sha256()
-    for part in key:
-        digest.update(np.ascontiguousarray(part).tobytes() if isinstance(part, np.ndarray) else repr(part).encode())
-    dispatcher._set_uuid(f"pinned-{digest.hexdigest()}")  # numba's (private) identity hook
+    dispatcher._set_uuid(f"pinned-{_digest(key)}")  # numba's (private) identity hook
     return dispatcher
+
+
+def cached_closure(function, *key, signature=None):
+    """``njit(signature, cache=True)`` of a closure, its identity pinned by `key` (`pin_identity`)
+    and its name made unique by it: closures of one source line compiled in different processes
+    would otherwise share a symbol name, and two of them loaded from the disk cache into one
+    process would call each other's code."""
+    name = f"{function.__name__}_{_digest(key)[:16]}"
+    function.__name__ = function.__qualname__ = name
+    dispatcher = njit(signature, cache=True)(function) if signature is not None else njit(cache=True)(function)
+    return pin_identity(dispatcher, *key)
 
 
 def pin_module(namespace: dict) -> None:
@@ -250,12 +265,11 @@ def make_kernel(law: ForceLaw):
     data = law.kernel_data()
     coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation, occupancy = data
 
-    @njit(cache=True)
     def kernel(eps, gamma, dbar, out):
         return evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation,
                               occupancy, eps, gamma, dbar, out)
 
-    return pin_identity(kernel, "bspline3 kernel", *data)
+    return cached_closure(kernel, "bspline3 kernel", *data)
 
 
 def kernel_eval_us(kernel, points: np.ndarray, calls: int = 20000, repeats: int = 7, hessian: bool = False) -> float:
