@@ -31,6 +31,8 @@ class ReportOptions:
             late snap at the fold decays only like T^(-2/3) (+3.3 % at 128 s, +2.1 % at 256 s).
         render: draw the scene (EGL offscreen); False skips the picture.
         workers: sweep worker processes (None: the sweep engine's default).
+        bench: a `crawler bench --json FILE` record; the run-time-against-error section then also
+            reports its step costs, sweep throughput and FE-in-the-loop speed-up (None: not shown).
     """
 
     n_cycles: int = 3
@@ -45,6 +47,7 @@ class ReportOptions:
     convergence_extra_ramps: tuple[tuple[str, tuple[float, ...]], ...] = (("local_force_control", (256.0,)),)
     render: bool = True
     workers: int | None = None
+    bench: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("n_cycles", "sweep_cycles"):

@@ -10,8 +10,16 @@ threads apply the lattice without a Python round trip. Per call it
 2. adds the previous force evaluation's forces to the current step's sums
    and, when a step ended, books its works into `d->userdata`
    (crawler.robot.ledger; Euler, implicit and RK4 steps, `make_core`), and
-3. adds the lattice's generalized force (crawler.robot.coupling) to
-   `d->qfrc_passive` and remembers it for the next call.
+3. evaluates the law once (the kernel's fused pass: w, gradient and Hessian, for the
+   hysteretic damping), adds the lattice's generalized force (crawler.robot.coupling) to
+   `d->qfrc_passive` and remembers it for the next call; with the ledger's `book_only`
+   flag set (by a reader such as the env, at the current state) it adds no force and
+   clears the flag.
+
+Nothing is allocated per call (scratch on the stack). The per-call body (`make_core`) and
+the law's kernel are cached on disk by numba (their closure identities pinned,
+`fe_surrogate.law.kernel.cached_closure`), so a new process compiles only the small cfunc
+around them.
 
 Reading mjData from compiled code: the cfunc gets a raw `mjData*`. The byte
 offsets of the fields it needs are found once per process by matching the
@@ -42,7 +50,7 @@ from numba import types
 from numba.core import cgutils
 from numba.core.extending import intrinsic
 
-from crawler.robot.coupling import CURVATURE_STEP, LatticeCoupling, hysteretic_damping
+from crawler.robot.coupling import LatticeCoupling, hysteretic_damping_into
 from crawler.robot.ledger import (
     ACCUMULATOR_SLICE,
     ACCUMULATORS,
@@ -64,6 +72,7 @@ from crawler.robot.ledger import (
     USERDATA,
     USERDATA_SIZE,
 )
+from fe_surrogate.law.kernel import JET_SIZE, cached_closure, pin_module, stack_pointer
 
 MAX_MODELS = 64  # models one callback can serve at a time
 _POINTER_FIELDS = ("qpos", "qvel", "qfrc_passive", "actuator_force", "qfrc_constraint", "qfrc_bias", "userdata")
@@ -229,14 +238,14 @@ def make_core(kernel):
     c_nv, c_nu, c_h, c_e = CONSTANTS["nv"], CONSTANTS["nu"], CONSTANTS["timestep"], CONSTANTS["energy_scale"]
     c_r0, c_a, c_damp, c_mass = CONSTANTS["offset"], CONSTANTS["jacobian"], CONSTANTS["damping"], CONSTANTS["mass"]
     c_dd, c_role, c_adof, c_gear = (CONSTANTS[k] for k in ("dof_damping", "dof_role", "actuator_dof", "actuator_gear"))
-    c_mm, c_sc, c_eta, fd = CONSTANTS["modal_mass"], CONSTANTS["scales"], CONSTANTS["loss_factor"], CURVATURE_STEP
+    c_mm, c_sc, c_eta = CONSTANTS["modal_mass"], CONSTANTS["scales"], CONSTANTS["loss_factor"]
     u = USERDATA
     u_status, u_tprev, u_stage, u_out_now = u["status"], u["time_prev"], u["stage"], u["outside_now"]
     u_w, u_ke, u_w0, u_ke0 = u["elastic_energy"], u["kinetic_energy"], u["elastic_energy_start"], u["kinetic_energy_start"]
     u_steps, u_out, u_nonfin = u["steps"], u["outside_evaluations"], u["nonfinite_evaluations"]
     # the work accumulators, in the ledger's order (after steps and the two evaluation counts)
     u_el, u_ld, u_jd, u_fr, u_nrm, u_grav, u_oth = (u[k] for k in ACCUMULATORS[3:])
-    u_apos, u_anet, u_v0, u_vprev, u_fel, u_fld, u_scr = (
+    u_apos, u_anet, u_v0, u_vprev, u_fel, u_fld = (
         u[k]
         for k in (
             "actuator_work_positive",
@@ -245,7 +254,6 @@ def make_core(kernel):
             "qvel_prev",
             "force_elastic_prev",
             "force_damping_prev",
-            "scratch",
         )
     )
     s_el, s_ld, s_jd, s_con, s_bias, s_act = (
@@ -257,8 +265,8 @@ def make_core(kernel):
     nvm = NV_MAX
     tangential, normal = ROLE_TANGENTIAL, ROLE_NORMAL
     rk4 = np.array(RK4_WEIGHTS)
+    identity = ("lattice callback core", kernel._uuid)  # one core per kernel; cached on disk across processes
 
-    @numba.njit
     def accumulate(c, ud, weight, damping_velocity, actuator_force, qfrc_constraint, qfrc_bias, nv, nu):
         """Add `weight` x the previous evaluation's forces (N) to the step's sums; joint damping at `damping_velocity`."""
         for j in range(nv):
@@ -270,7 +278,8 @@ def make_core(kernel):
         for i in range(nu):
             ud[s_act + i] += weight * actuator_force[i] * c[c_gear + i]
 
-    @numba.njit
+    accumulate = cached_closure(accumulate, *identity, "accumulate")
+
     def book(c, ud, qvel, nv, nu, h):
         """Book the step's force sums over the displacement h (v_k + v_{k+1}) / 2 (J) and clear them."""
         el = ld = jd = fr = nrm = grav = oth = 0.0
@@ -304,7 +313,8 @@ def make_core(kernel):
         for k in range(s_start, s_stop):
             ud[k] = 0.0
 
-    @numba.njit
+    book = cached_closure(book, *identity, "book")
+
     def core(c, ud, time, qpos, qvel, actuator_force, qfrc_constraint, qfrc_bias, qfrc_out):
         nv = int(c[c_nv])
         nu = int(c[c_nu])
@@ -345,7 +355,7 @@ def make_core(kernel):
             v0 += a0 * qvel[j]
             v1 += a1 * qvel[j]
             v2 += a2 * qvel[j]
-        out = ud[u_scr : u_scr + 4]
+        out = numba.carray(stack_pointer(JET_SIZE), (JET_SIZE,), np.float64)  # w, gradient, Hessian: one pass
         outside = 0.0
         finite = np.isfinite(r0) and np.isfinite(r1) and np.isfinite(r2)
         if finite:  # kernels may raise on non-finite input, which a cfunc cannot propagate
@@ -355,15 +365,9 @@ def make_core(kernel):
         d0, d1, d2 = c[c_damp] * v0, c[c_damp + 1] * v1, c[c_damp + 2] * v2
         mm = c[c_mm : c_mm + 3]
         if finite and ((mm[0] > 0.0 and v0 != 0.0) or (mm[1] > 0.0 and v1 != 0.0) or (mm[2] > 0.0 and v2 != 0.0)):
-            # hysteretic damping (crawler.robot.coupling): Hessian columns by forward differences
-            w, g0, g1, g2 = out[0], out[1], out[2], out[3]
-            hess = np.zeros((3, 3))
-            for j in range(3):
-                if mm[j] > 0.0:
-                    kernel(r0 + fd * (j == 0), r1 + fd * (j == 1), r2 + fd * (j == 2), out)
-                    hess[0, j], hess[1, j], hess[2, j] = (out[1] - g0) / fd, (out[2] - g1) / fd, (out[3] - g2) / fd
-            out[0], out[1], out[2], out[3] = w, g0, g1, g2
-            cb = hysteretic_damping(hess, mm, c[c_sc : c_sc + 3], e, c[c_eta])
+            # hysteretic damping (crawler.robot.coupling) from the kernel's Hessian
+            cb = numba.carray(stack_pointer(9), (3, 3), np.float64)
+            hysteretic_damping_into(out[4:JET_SIZE], mm, c[c_sc : c_sc + 3], e, c[c_eta], cb)
             d0 += cb[0, 0] * v0 + cb[0, 1] * v1 + cb[0, 2] * v2
             d1 += cb[1, 0] * v0 + cb[1, 1] * v1 + cb[1, 2] * v2
             d2 += cb[2, 0] * v0 + cb[2, 1] * v1 + cb[2, 2] * v2
@@ -390,7 +394,58 @@ def make_core(kernel):
         ud[u_out_now] = outside
         ud[u_out] += outside
 
-    return core
+    return cached_closure(core, *identity, "core")
+
+
+def make_entry(core, layout: DataLayout):
+    """The callback's body for raw (mjModel*, mjData*) (numba njit, cached on disk): `core` on the
+    registered model's row, its lattice force added to qfrc_passive unless userdata["book_only"] is
+    set (then cleared: a reader's ledger update at the current state); models not in the registry
+    (addresses at `addresses_at`, CONSTANTS rows at `constants_at`) are left untouched."""
+    lay = layout
+    nmax, ncon, nud, nwords = MAX_MODELS, CONSTANTS_SIZE, USERDATA_SIZE, lay.words
+    o_time, o_qpos, o_qvel, o_fp = lay.time, lay.qpos, lay.qvel, lay.qfrc_passive
+    o_af, o_fc, o_fb, o_ud = lay.actuator_force, lay.qfrc_constraint, lay.qfrc_bias, lay.userdata
+    c_nv, c_nu, u_book = CONSTANTS["nv"], CONSTANTS["nu"], USERDATA["book_only"]
+
+    def entry(m, d, addresses_at, constants_at):
+        model = _int_from_voidptr(m)
+        addresses = numba.carray(_voidptr_from_int(addresses_at), (nmax,), np.uint64)
+        row = -1
+        for k in range(nmax):
+            if addresses[k] == model:
+                row = k
+                break
+        if row < 0:
+            return
+        constants = numba.carray(_voidptr_from_int(constants_at), (nmax * ncon,), np.float64)
+        c = constants[row * ncon : (row + 1) * ncon]
+        nv = int(c[c_nv])
+        nu = int(c[c_nu])
+        words = numba.carray(d, (nwords,), np.uint64)
+        doubles = numba.carray(d, (nwords,), np.float64)
+        ud = numba.carray(_voidptr_from_int(words[o_ud]), (nud,), np.float64)
+        if ud[u_book] == 0.0:
+            out = numba.carray(_voidptr_from_int(words[o_fp]), (nv,), np.float64)
+        else:
+            out = numba.carray(stack_pointer(NV_MAX), (nv,), np.float64)  # a sink
+            ud[u_book] = 0.0
+        core(
+            c,
+            ud,
+            doubles[o_time],
+            numba.carray(_voidptr_from_int(words[o_qpos]), (nv,), np.float64),
+            numba.carray(_voidptr_from_int(words[o_qvel]), (nv,), np.float64),
+            numba.carray(_voidptr_from_int(words[o_af]), (nu,), np.float64),
+            numba.carray(_voidptr_from_int(words[o_fc]), (nv,), np.float64),
+            numba.carray(_voidptr_from_int(words[o_fb]), (nv,), np.float64),
+            out,
+        )
+
+    # an explicit signature: called with the registry's addresses as compile-time constants, the
+    # entry would otherwise be specialized (and cached) on their values, new in every process
+    return cached_closure(entry, "lattice callback entry", core._uuid, *(getattr(lay, f) for f in ("time", *_POINTER_FIELDS)),
+                          signature=types.void(types.voidptr, types.voidptr, types.uint64, types.uint64))
 
 
 class LatticeCallback:
@@ -411,41 +466,14 @@ class LatticeCallback:
         self.pointer = self._cfunc.ctypes  # what mujoco.set_mjcb_passive receives
 
     def _compile(self):
-        core, lay = self._core, self.layout
+        """The cfunc (m, d): `make_entry`'s entry on this callback's registry (its addresses, the
+        only per-process constants, so all else is compiled once and cached on disk)."""
+        entry = make_entry(self._core, self.layout)
         addresses_at, constants_at = self._addresses.ctypes.data, self._constants.ctypes.data
-        nmax, ncon, nud, nwords = MAX_MODELS, CONSTANTS_SIZE, USERDATA_SIZE, lay.words
-        o_time, o_qpos, o_qvel, o_fp = lay.time, lay.qpos, lay.qvel, lay.qfrc_passive
-        o_af, o_fc, o_fb, o_ud = lay.actuator_force, lay.qfrc_constraint, lay.qfrc_bias, lay.userdata
-        c_nv, c_nu = CONSTANTS["nv"], CONSTANTS["nu"]
 
         @numba.cfunc(types.void(types.voidptr, types.voidptr))
         def passive(m, d):
-            model = _int_from_voidptr(m)
-            addresses = numba.carray(_voidptr_from_int(addresses_at), (nmax,), np.uint64)
-            row = -1
-            for k in range(nmax):
-                if addresses[k] == model:
-                    row = k
-                    break
-            if row < 0:
-                return
-            constants = numba.carray(_voidptr_from_int(constants_at), (nmax * ncon,), np.float64)
-            c = constants[row * ncon : (row + 1) * ncon]
-            nv = int(c[c_nv])
-            nu = int(c[c_nu])
-            words = numba.carray(d, (nwords,), np.uint64)
-            doubles = numba.carray(d, (nwords,), np.float64)
-            core(
-                c,
-                numba.carray(_voidptr_from_int(words[o_ud]), (nud,), np.float64),
-                doubles[o_time],
-                numba.carray(_voidptr_from_int(words[o_qpos]), (nv,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_qvel]), (nv,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_af]), (nu,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_fc]), (nv,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_fb]), (nv,), np.float64),
-                numba.carray(_voidptr_from_int(words[o_fp]), (nv,), np.float64),
-            )
+            entry(m, d, addresses_at, constants_at)
 
         return passive
 
@@ -523,3 +551,6 @@ def lattice_callback(kernel, model: mujoco.MjModel) -> LatticeCallback:
     if kernel not in _CALLBACKS:
         _CALLBACKS[kernel] = LatticeCallback(kernel, data_layout(model))
     return _CALLBACKS[kernel]
+
+
+pin_module(globals())  # stable identities for the on-disk cache of closures over these

@@ -109,6 +109,7 @@ ACCUMULATORS = (
 USERDATA, USERDATA_SIZE = _offsets(
     (
         ("status", 1),  # 0: not started, 1: running
+        ("book_only", 1),  # set by a reader: the next callback books the ledger and applies no force
         ("time_prev", 1),  # mjData.time at the last callback (s)
         ("stage", 1),  # force evaluations so far in the current step (RK4: its stage 1..4)
         ("outside_now", 1),  # 1 if the last law evaluation was outside its domain
@@ -124,7 +125,6 @@ USERDATA, USERDATA_SIZE = _offsets(
         ("qvel_prev", NV_MAX),  # velocity at the last evaluation (m/s)
         ("force_elastic_prev", NV_MAX),  # lattice elastic force at the last evaluation (N)
         ("force_damping_prev", NV_MAX),  # lattice damping force at the last evaluation (N)
-        ("scratch", 4),  # kernel output (w, dw/deps, dw/dgamma, dw/ddbar)
     )
 )
 ACCUMULATOR_SLICE = (USERDATA[ACCUMULATORS[0]], USERDATA["qvel_start"])  # [start, stop) cleared on restart

@@ -28,7 +28,6 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
 import mujoco
-import numba
 import numpy as np
 
 from crawler.robot.callback import LatticeCallback, lattice_callback
@@ -36,8 +35,9 @@ from crawler.robot.coupling import LatticeCoupling
 from crawler.robot.law import LatticeLaw
 from crawler.robot.states import rest_state
 from crawler.robot.ledger import USERDATA, USERDATA_SIZE, EnergyLedger
-from crawler.robot.mjcf import HOME_KEY, HomePose, scene_mjcf
+from crawler.robot.mjcf import HOME_KEY, HomePose, SceneContent, scene_mjcf
 from crawler.robot.params import SceneParams
+from fe_surrogate.law.kernel import cached_closure
 
 
 @dataclass(frozen=True)
@@ -70,12 +70,13 @@ def shear_biased(law: LatticeLaw, bias: float) -> LatticeLaw:
     if key not in _BIASED:
         kernel, evaluate, beta = base.kernel, base.evaluate, float(bias)
 
-        @numba.njit
         def biased_kernel(eps, gamma, dbar, out):
             outside = kernel(eps, gamma, dbar, out)
             out[0] -= beta * gamma
             out[2] -= beta
             return outside
+
+        biased_kernel = cached_closure(biased_kernel, "shear-biased kernel", kernel._uuid, beta)
 
         def biased_evaluate(eps, gamma, dbar):
             w, w_eps, w_gamma, w_dbar, outside = evaluate(eps, gamma, dbar)
@@ -127,6 +128,9 @@ class CrawlerScene:
         xml: MJCF to compile instead of the generated one (None: generated), e.g. an edited
             copy of a scene's `xml`; it must keep the generated joints, actuators, the `home`
             keyframe and the userdata size.
+        content: what the generated MJCF includes (crawler.robot.mjcf.SceneContent: visual geoms,
+            pad contacts, the compression servo); the pads' rest heights are always settled on the
+            full scene.
     Attributes:
         model: the MjModel.
         xml, assets: the MJCF it was compiled from (`MjModel.from_xml_string(xml, assets)`).
@@ -135,8 +139,10 @@ class CrawlerScene:
         joints: JointIndex by joint name; actuators: index by actuator name.
     """
 
-    def __init__(self, params: SceneParams, law: LatticeLaw, xml: str | None = None) -> None:
+    def __init__(self, params: SceneParams, law: LatticeLaw, xml: str | None = None,
+                 content: SceneContent = SceneContent()) -> None:
         self.params = params
+        self.content = content
         if params.gait == "global":
             lattice = params.robot.lattice
             bias = params.robot.compression_drive.shear_bias_force * lattice.length / lattice.energy_scale
@@ -149,7 +155,7 @@ class CrawlerScene:
         guess = HomePose(gamma=gamma, delta_bar=dbar)  # settling moves only the pads
         top, bottom = _pressed_pad_heights(params, guess)
         self.home = HomePose(gamma=gamma, delta_bar=dbar, pad_top=top, pad_bottom=bottom, compression_load=load)
-        self.xml, self.assets = scene_mjcf(params, self.home, USERDATA_SIZE)
+        self.xml, self.assets = scene_mjcf(params, self.home, USERDATA_SIZE, content)
         if xml is not None:  # a user's edit of a generated scene (its includes resolve to the generated files)
             self.xml = xml
         self.model = mujoco.MjModel.from_xml_string(self.xml, self.assets)
@@ -209,7 +215,7 @@ class CrawlerScene:
             gradient = np.array([w_eps, w_gamma, w_dbar], dtype=float)
             if not np.all(np.isfinite(gradient)):
                 raise FloatingPointError(f"force law {self.law.name!r} returned non-finite values at r={r}")
-            hessian = self.coupling.hessian(self.law.evaluate, r, gradient)
+            hessian = np.asarray(self.law.hessian(r[0], r[1], r[2]), dtype=float)
             elastic, damping = self.coupling.generalized_force(gradient, data.qvel, hessian)
             data.qfrc_applied[:] = elastic + damping
             mujoco.mj_step(self.model, data)
