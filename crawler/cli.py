@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from crawler.experiments.sweep import DEFAULT_EVALUATOR, SweepError
+from fe_surrogate.numerics.paths import output_file, output_folder
 
 PROG = "crawler"
 USAGE_ERROR, INTERRUPTED = 2, 130  # exit statuses (130 = 128 + SIGINT, as shells report it)
@@ -67,29 +68,6 @@ def _check_law(name: object, flag: str = "--law", test: bool = True) -> None:
         raise ValueError(f"{flag} {name}: {_first_line(exc)}") from exc
 
 
-def _check_writable(path: str | Path, flag: str, folder: bool = False) -> Path:
-    """`path` (a file, or with folder=True a folder, created if missing) if this process can write
-    there; ValueError naming `flag` and the reason otherwise."""
-    path = Path(path)
-    try:
-        if folder:
-            path.mkdir(parents=True, exist_ok=True)
-            probe = path / ".write-test"
-            probe.touch()
-            probe.unlink()
-        else:
-            if path.is_dir():
-                raise IsADirectoryError(f"{path} is a folder; give a file name, e.g. {path / 'sweep.csv'}")
-            if path.exists() and not path.is_file():
-                raise ValueError(f"{flag} {path}: not a regular file (a device or pipe); give a file name")
-            with open(path, "a"):
-                pass
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        raise ValueError(f"{flag} {path}: cannot write there ({reason})") from exc
-    return path
-
-
 def _positive(kind: type):
     """argparse type: a finite number of `kind` > 0 (a zero step count or time step is a user error)."""
     def parse(text: str):
@@ -116,11 +94,12 @@ def _bench(args: argparse.Namespace) -> int:
     from crawler.robot.scene import CrawlerScene
 
     _check_law(args.law)
+    json_out = output_file(args.json, "--json")
     scene = CrawlerScene(SceneParams(timestep=args.timestep), _law(args.law))
     result = run_bench(scene, nstep=args.steps, frame_skip=args.frame_skip, repeats=args.repeats)
     print(result.table())
-    if args.json:
-        Path(args.json).write_text(json.dumps(result.as_dict(), indent=2) + "\n")
+    if json_out:
+        json_out.write_text(json.dumps(result.as_dict(), indent=2) + "\n")
     return 0
 
 
@@ -132,11 +111,12 @@ def _stability(args: argparse.Namespace) -> int:
     from crawler.experiments.stability import StabilityOptions, stability_map, table
 
     _check_law(args.law)
+    json_out = output_file(args.json, "--json")
     scene = CrawlerScene(SceneParams(gait=args.gait), _law(args.law))
     rows = stability_map(scene, StabilityOptions(duration=args.duration, rtol=args.rtol), tuple(args.integrators))
     print(table(rows, scene))
-    if args.json:
-        Path(args.json).write_text(json.dumps([asdict(r) for r in rows], indent=2) + "\n")
+    if json_out:
+        json_out.write_text(json.dumps([asdict(r) for r in rows], indent=2) + "\n")
     return 0
 
 
@@ -160,7 +140,7 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.evaluator == DEFAULT_EVALUATOR:
         for law in {point["law"] for point in spec.points() if "law" in point}:
             _check_law(law, "law", test=False)
-    out = _check_writable(args.out, "--out")
+    out = output_file(args.out, "--out")
     workers = 1 if args.serial else args.workers
     try:
         rows = run_sweep(spec, evaluator, out, scheduler=args.scheduler, workers=workers,
@@ -178,7 +158,7 @@ def _report(args: argparse.Namespace) -> int:
     from crawler.report.build import ReportOptions, build_report
 
     _check_law(args.law)
-    out = _check_writable(args.out, "--out", folder=True)
+    out = output_folder(args.out, "--out")
     options = ReportOptions(n_cycles=args.cycles, render=not args.no_render, workers=args.workers)
     report = build_report(out, law=args.law, options=options)
     failed = report["failed_sections"]
@@ -195,11 +175,12 @@ def _accuracy(args: argparse.Namespace) -> int:
     from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, table
 
     _check_law(args.law)
+    json_out = output_file(args.json, "--json")
     options = AccuracyOptions(timesteps=tuple(args.timesteps), integrators=tuple(args.integrators))
     result = accuracy_table(_law(args.law), options)
     print(table(result))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n")
+    if json_out:
+        json_out.write_text(json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n")
     return 0
 
 

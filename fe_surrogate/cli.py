@@ -25,7 +25,8 @@ import os
 import sys
 import traceback
 from contextlib import contextmanager
-from pathlib import Path
+
+from fe_surrogate.numerics.paths import OutputPathError, output_file, output_folder
 
 
 class UsageError(Exception):
@@ -74,20 +75,6 @@ def _user_input(what: str):
         raise UsageError(f"{what}: {exc}") from exc
 
 
-def output_file(text: str | None, option: str) -> Path | None:
-    """An output file checked before any work: a regular file or a new name in a creatable, writable folder
-    (not a folder, a device or a pipe). None stays None."""
-    if text is None:
-        return None
-    path = Path(text)
-    if path.exists() and not path.is_file():
-        raise UsageError(f"{option} {text}: exists and is not a regular file")
-    folder = output_dir(str(path.parent), option)
-    if path.exists() and not os.access(path, os.W_OK):
-        raise UsageError(f"{option} {text}: the file is not writable")
-    return folder / path.name
-
-
 def _spec(args: argparse.Namespace, bc: str):
     """The FE model's options from the arguments, checked before any work."""
     # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
@@ -97,30 +84,11 @@ def _spec(args: argparse.Namespace, bc: str):
         return ModelSpec.default(bc=bc, order=args.order, level=args.level, arc_factor=args.arc_factor)
 
 
-def output_dir(text: str | None, option: str = "--out") -> Path | None:
-    """An output folder checked before any work: not empty, not an existing file or device, creatable and
-    writable (created here). None stays None (the command's default applies)."""
-    if text is None:
-        return None
-    if not str(text).strip():
-        raise UsageError(f"{option} must name a folder, got an empty string")
-    path = Path(text)
-    if path.exists() and not path.is_dir():
-        raise UsageError(f"{option} {text}: exists and is not a folder")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"{option} {text}: cannot create the folder ({exc.strerror})") from exc
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise UsageError(f"{option} {text}: the folder is not writable")
-    return path
-
-
 def _landscape(args: argparse.Namespace) -> int:
     # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.landscape import LandscapeOptions, run_landscape
 
-    out, spec = output_dir(args.out), _spec(args, args.bc)
+    out, spec = output_folder(args.out), _spec(args, args.bc)
     result = run_landscape(spec, LandscapeOptions(), out=out, log=print)
     print(f"wrote {args.out}/landscape.json, branches.npz and figures "
           f"({result['wall_time_s']:.1f} s)")
@@ -131,7 +99,7 @@ def _cusp(args: argparse.Namespace) -> int:
     # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.cusp import CuspOptions, run_cusp
 
-    out, spec = output_dir(args.out), _spec(args, args.bc)
+    out, spec = output_folder(args.out), _spec(args, args.bc)
     run_cusp(spec, CuspOptions(), out=out, log=print)
     print(f"wrote {args.out}/cusp.json and cusp.png")
     return 0
@@ -141,7 +109,7 @@ def _active(args: argparse.Namespace) -> int:
     # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.active import ActiveOptions, run_active
 
-    out, spec = output_dir(args.out), _spec(args, args.bc)
+    out, spec = output_folder(args.out), _spec(args, args.bc)
     with _user_input("--eps"):
         options = ActiveOptions(eps=args.eps)
     run_active(spec, options, out, log=print)
@@ -153,7 +121,7 @@ def _energy(args: argparse.Namespace) -> int:
     # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.actuation_energy import EnergyOptions, run_energy
 
-    out, spec = output_dir(args.out), _spec(args, "sliding")
+    out, spec = output_folder(args.out), _spec(args, "sliding")
     run_energy(spec, EnergyOptions(), out, log=print)
     print(f"wrote {args.out}/energy.json and energy.png")
     return 0
@@ -163,7 +131,7 @@ def _global(args: argparse.Namespace) -> int:
     # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.global_switching import FILENAME, GlobalSwitchingOptions, run_global_switching
 
-    out, spec = output_dir(args.out), _spec(args, "bonded")
+    out, spec = output_folder(args.out), _spec(args, "bonded")
     with _user_input("global"):
         rest = args.rest_eps if args.rest_eps is not None else tuple(
             e for e in GlobalSwitchingOptions.rest_eps if args.eps_low < e < args.eps_high)
@@ -177,7 +145,7 @@ def _design(args: argparse.Namespace) -> int:
     # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.studies.design import DesignOptions, run_design
 
-    out, figures, spec = output_dir(args.out), output_dir(args.figures, "--figures"), _spec(args, args.bc)
+    out, figures, spec = output_folder(args.out), output_folder(args.figures, "--figures"), _spec(args, args.bc)
     with _user_input("--cusp"):
         options = DesignOptions(cusp_from=args.cusp)
     record = run_design(spec, options, out, log=print, figures=figures)
@@ -190,7 +158,7 @@ def _fit(args: argparse.Namespace) -> int:
         # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
         from fe_surrogate.law.report import run_report
 
-        result = run_report(designs, output_dir(args.report, "--report"), log=print)
+        result = run_report(designs, output_folder(args.report, "--report"), log=print)
         return 0 if not result["failed"] and all(r["all_goals_met"] for r in result["designs"].values()) else 1
     # lazy: this command's FE modules only, after main() pins the BLAS threads (module docstring)
     from fe_surrogate.law.fit import parse_size
@@ -198,7 +166,7 @@ def _fit(args: argparse.Namespace) -> int:
 
     if len(designs) > 1 and (args.work is not None or args.asset is not None):
         raise UsageError("--work and --asset name one design's files: fit one design at a time with them")
-    work = output_dir(args.work, "--work")
+    work, asset = output_folder(args.work, "--work"), output_file(args.asset, "--asset")
     chosen = {}
     if args.candidate is not None:
         family, _, label = args.candidate.partition(":")
@@ -211,7 +179,7 @@ def _fit(args: argparse.Namespace) -> int:
             options = PipelineOptions.for_design(name, **chosen)
         except ValueError as exc:
             raise UsageError(f"--candidate: {exc}") from exc
-        run_fit(name, out_dir=work, asset_path=args.asset, options=options, log=print)
+        run_fit(name, out_dir=work, asset_path=asset, options=options, log=print)
     return 0
 
 
@@ -222,8 +190,8 @@ def _modes(args: argparse.Namespace) -> int:
         options = ModesOptions(top_mass_local=args.top_mass_local, top_mass_global=args.top_mass_global,
                                scale=args.scale, depth=args.depth)
     except ValueError as exc:
-        raise SystemExit(f"modes: {exc}") from exc
-    result = run_modes(options, Path(args.out), designs=tuple(args.design), log=print)
+        raise UsageError(f"modes: {exc}") from exc
+    result = run_modes(options, output_folder(args.out),  designs=tuple(args.design), log=print)
     print(f"wrote {args.out}/{FILENAME} and {FIGURE} ({result['wall_time_s']:.0f} s)")
     return 0
 
@@ -340,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.run(args)
-    except UsageError as exc:
+    except (UsageError, OutputPathError) as exc:
         if args.debug:
             traceback.print_exc()
         print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)

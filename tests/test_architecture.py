@@ -131,8 +131,9 @@ def test_envs_never_imports_what_sits_above_it():
 
 
 def test_robot_layers_take_only_the_force_law_from_the_fe_layer():
+    # and the layer-neutral output-path checks (standard library only, no FE) the command lines share
     allowed = ("fe_surrogate.law.force_law", "fe_surrogate.law.kernel", "fe_surrogate.law.equilibrium",
-               "fe_surrogate.law", "fe_surrogate")
+               "fe_surrogate.law", "fe_surrogate", "fe_surrogate.numerics.paths")
     bad = sorted(f"{m} -> {t}" for m, targets in GRAPH.items() if _in(m, ("crawler", "envs"))
                  for t in targets if _in(t, ("fe_surrogate",)) and t not in allowed)
     assert bad == []

@@ -111,3 +111,48 @@ def test_a_corrupt_law_coefficient_is_refused_at_load_naming_it(tmp_path, factor
     with pytest.raises(ForceLawFormatError, match=rf"law.json: .*coefficient {re.escape(str(index))} = "):
         ForceLaw.load(path)
     ForceLaw.load(ASSETS_DIR / "force_law_robot.json")  # the shipped law passes
+
+
+# -- the one output-path rule both command lines share (fe_surrogate.numerics.paths) ----------------
+def test_output_paths_resolve_symlinks_and_refuse_devices_empty_names_and_wrong_kinds(tmp_path):
+    from fe_surrogate.numerics.paths import OutputPathError, output_file, output_folder
+
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "dir").mkdir()
+    (tmp_path / "to_dir").symlink_to(tmp_path / "dir")
+    (tmp_path / "to_file").symlink_to(tmp_path / "file")
+    (tmp_path / "to_null").symlink_to("/dev/null")
+    assert output_folder(tmp_path / "to_dir") == (tmp_path / "dir").resolve()
+    assert output_file(tmp_path / "to_file") == (tmp_path / "file").resolve()
+    made = output_file(tmp_path / "new" / "deeper" / "t.csv", "--json")
+    assert made.parent.is_dir() and not made.exists()  # the folder is made, the file is left to the writer
+    bad = [(output_file, "", "--out must name a file, got an empty string"),
+           (output_file, "/dev/full", "exists and is not a regular file"),
+           (output_file, tmp_path / "to_null", "exists and is not a regular file"),
+           (output_file, tmp_path / "dir", "it is a folder, not a regular file"),
+           (output_file, tmp_path / "file" / "t.csv", "cannot write there"),
+           (output_folder, " ", "--out must name a folder, got an empty string"),
+           (output_folder, "/dev/full", "exists and is not a folder"),
+           (output_folder, tmp_path / "file", "exists and is not a folder"),
+           (output_folder, tmp_path / "file" / "sub", "cannot write there (cannot create the folder")]
+    for check, path, needle in bad:
+        with pytest.raises(OutputPathError, match=re.escape(needle)) as caught:
+            check(path)
+        assert "\n" not in str(caught.value) and str(caught.value).startswith("--out")
+    assert issubclass(OutputPathError, ValueError)
+
+
+@pytest.mark.parametrize("fe_argv, crawler_argv", [
+    (["bench", "--json", "/dev/full"], ["bench", "--json", "/dev/full", "--steps", "1"]),
+    (["landscape", "--out", "/dev/full"], ["report", "--out", "/dev/full", "--law", "test"]),
+])
+def test_both_command_lines_give_the_same_one_line_output_error_before_any_work(fe_argv, crawler_argv, capsys):
+    from fe_surrogate.cli import main as fe_main
+
+    assert fe_main(fe_argv) == 2
+    fe_err = capsys.readouterr().err.strip()
+    assert main(crawler_argv) == 2
+    crawler_err = capsys.readouterr().err.strip()
+    assert len(fe_err.splitlines()) == 1 and len(crawler_err.splitlines()) == 1
+    reason = fe_err.split(": error: ", 1)[1]
+    assert reason in crawler_err, (fe_err, crawler_err)

@@ -106,6 +106,7 @@ from typing import Any, Callable, Iterator, Mapping
 import numpy as np
 
 from crawler.experiments.sweep_spec import METRIC_PREFIX, RESERVED, SweepSpec, point_id
+from fe_surrogate.numerics.paths import output_file
 
 DEFAULT_EVALUATOR = "crawler.gaits.run:evaluate_point"
 Evaluator = Callable[[dict], Mapping[str, Any]]
@@ -471,17 +472,14 @@ def _run_dask(todo: list[tuple[str, dict]], evaluate: Evaluator, record: Callabl
 def results_path(out: str | Path) -> Path:
     """The results table's real path: symlinks resolved (so the lock and the rewrites go to the file
     itself, and two sweeps through different links to one table exclude each other), and a regular
-    file or a new name (a folder, device or pipe is refused: a sweep reads its table whole on resume).
+    file or a new name (a folder, device or pipe is refused: a sweep reads its table whole on resume);
+    fe_surrogate.numerics.paths.output_file.
 
     Raises:
-        ValueError: an empty name, or an existing path that is not a regular file.
+        ValueError: an empty name, an existing path that is not a regular file, or a place this
+            process cannot write.
     """
-    if not str(out).strip():
-        raise ValueError("out must name a results file, got an empty string")
-    path = Path(os.path.realpath(out))
-    if path.exists() and not path.is_file():
-        raise ValueError(f"out {out}: not a regular file (a folder, device or pipe); give a .csv file name")
-    return path
+    return output_file(out, "out")
 
 
 def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, out: str | Path = "sweep.csv",
