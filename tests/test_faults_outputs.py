@@ -3,6 +3,7 @@ counts give clear errors or the right file, never a runaway read, a replaced sym
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -156,3 +157,44 @@ def test_both_command_lines_give_the_same_one_line_output_error_before_any_work(
     assert len(fe_err.splitlines()) == 1 and len(crawler_err.splitlines()) == 1
     reason = fe_err.split(": error: ", 1)[1]
     assert reason in crawler_err, (fe_err, crawler_err)
+
+
+# -- two reports into one folder (they interleaved silently) -----------------------------------------
+HOLD_REPORT_LOCK = """
+import sys
+from pathlib import Path
+from crawler.report.build import report_lock
+with report_lock(Path(sys.argv[1]).resolve()):
+    print("held", flush=True)
+    sys.stdin.read()
+"""
+
+
+def test_a_report_refuses_a_folder_another_running_report_writes_naming_its_pid(tmp_path, capsys):
+    folder, link = tmp_path / "r", tmp_path / "link"
+    folder.mkdir()
+    link.symlink_to(folder)
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_REPORT_LOCK, str(folder)], cwd=ROOT, text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        for out in (folder, link):  # the lock is on the folder's real path
+            assert main(["report", "--out", str(out), "--law", "test", "--no-render"]) == 2
+            err = capsys.readouterr().err.strip()
+            assert len(err.splitlines()) == 1 and f"another report (pid {holder.pid}) is writing" in err, err
+        assert not (folder / "report.json").exists()  # refused before any work
+    finally:
+        holder.communicate("", timeout=60)
+    assert holder.returncode == 0 and not (folder / ".report.lock").exists()
+
+
+def test_a_killed_reports_stale_lock_is_taken_over(tmp_path):
+    from crawler.report.build import LOCK_NAME, report_lock
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    lock = tmp_path / LOCK_NAME
+    lock.write_text(f"{dead.pid}\n")  # what a SIGKILLed report leaves: its pid, no holder of the flock
+    with report_lock(tmp_path):
+        assert lock.read_text().strip() == str(os.getpid())
+    assert not lock.exists()

@@ -97,16 +97,16 @@ import os
 import sys
 import time
 import traceback
-from contextlib import ExitStack, contextmanager
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from crawler.experiments.sweep_spec import METRIC_PREFIX, RESERVED, SweepSpec, point_id
-from fe_surrogate.numerics.paths import output_file
+from fe_surrogate.numerics.paths import exclusive_lock, output_file
 
 DEFAULT_EVALUATOR = "crawler.gaits.run:evaluate_point"
 Evaluator = Callable[[dict], Mapping[str, Any]]
@@ -324,40 +324,16 @@ class ResultsTable:
         _fsync_dir(self.path.parent)
 
 
-@contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    """Hold an exclusive advisory lock on `path`.lock while the sweep writes `path` (POSIX only);
-    the lock file is removed on the way out (normal end, error or Ctrl-C).
-
-    The file is unlinked while still locked; a sweep that opened it just before takes the lock
-    only on the unlinked file, sees that the path no longer names it, and opens the path anew.
-    """
-    try:
-        import fcntl
-    except ImportError:  # Windows: no lock
-        yield
-        return
+def _locked(path: Path):
+    """Context manager: an exclusive lock on `path`.lock while the sweep writes `path`
+    (fe_surrogate.numerics.paths.exclusive_lock: removed on the way out, a killed sweep's lock taken over)."""
     lock = path.with_name(path.name + ".lock")
-    while True:
-        handle = open(lock, "a")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.close()
-            raise SweepError(f"another sweep is writing {path} (it holds {lock}); wait for it or "
-                             "choose another --out") from None
-        try:
-            current = os.stat(lock).st_ino
-        except FileNotFoundError:
-            current = None
-        if current == os.fstat(handle.fileno()).st_ino:
-            break
-        handle.close()  # closing releases the lock on the removed file
-    try:
-        yield
-    finally:
-        lock.unlink(missing_ok=True)
-        handle.close()
+
+    def busy(pid: int | None) -> SweepError:
+        holder = f"pid {pid} holds" if pid else "it holds"
+        return SweepError(f"another sweep is writing {path} ({holder} {lock}); wait for it or choose another --out")
+
+    return exclusive_lock(lock, busy)
 
 
 # --------------------------------------------------------------------------- progress

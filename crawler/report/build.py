@@ -32,6 +32,7 @@ Units: SI in the robot layer; FE assets are per unit depth (N/m, J/m) at scale
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict
@@ -47,10 +48,12 @@ from crawler.report.runs import accuracy_section, scene_section, sweep_section
 from crawler.report.section import Log, Section, energy_headline, missing_section, plain, write_html
 from crawler.robot.params import LatticeParams
 from envs.laws import resolve_law
+from fe_surrogate.numerics.paths import OutputLockedError, exclusive_lock
 
 __all__ = ["FAILED", "REPORT_COMMAND", "ReportOptions", "build_report"]
 
 REPORT_COMMAND = "python -m crawler report --out {out}"
+LOCK_NAME = ".report.lock"  # in the report folder while a report writes it (report_lock)
 FAILED = "failed:"  # how a section whose computation raised says so (report.json "failed_sections")
 
 
@@ -83,11 +86,36 @@ def build_report(out: str | Path, *, law: Any = "robot", assets: str | Path = AS
     assets: the folder of shipped assets (FE data, design record, manifest).
     A missing input gives a section naming the command that builds it; a failing simulated
     section gives a section with the error. The sweep table DIR/sweep.csv is rewritten.
+    One report at a time writes a folder: it holds DIR/.report.lock (`report_lock`) while it runs.
+
+    Raises:
+        OutputLockedError (a ValueError): another running report writes this folder (by its
+            real path, so also through a symlink); the message names its pid.
     """
-    started = time.perf_counter()
-    out = Path(out)
+    out = Path(os.path.realpath(out))
     out.mkdir(parents=True, exist_ok=True)
-    prov, lattice = Provenance(Path(assets)), LatticeParams()
+    with report_lock(out):
+        return _build(out, law, Path(assets), options, log)
+
+
+def report_lock(out: Path):
+    """Context manager: the exclusive lock of report folder `out` (a real path), DIR/.report.lock holding
+    this pid (fe_surrogate.numerics.paths.exclusive_lock: removed afterwards; a killed report's lock,
+    whose pid is dead, is taken over)."""
+    lock = out / LOCK_NAME
+
+    def busy(pid: int | None) -> OutputLockedError:
+        holder = f" (pid {pid})" if pid else ""
+        return OutputLockedError(f"another report{holder} is writing {out} (it holds {lock}); wait for it or "
+                                 "choose another --out")
+
+    return exclusive_lock(lock, busy)
+
+
+def _build(out: Path, law: Any, assets: Path, options: ReportOptions, log: Log) -> dict:
+    """build_report's work, in the locked real folder `out`."""
+    started = time.perf_counter()
+    prov, lattice = Provenance(assets), LatticeParams()
     sections = fe_sections(prov, out, lattice)
     by_key = {sec.key: sec for sec in sections}
     fe = fe_reference(by_key, lattice)

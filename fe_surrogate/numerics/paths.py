@@ -12,6 +12,10 @@ created. Errors are `OutputPathError` (a ValueError) with a one-line message tha
 the option's name, e.g. ``--out /dev/full: exists and is not a regular file (a device, pipe or
 socket)``.
 
+`exclusive_lock(lock, busy)` keeps two writers off one output: an advisory lock (flock) on the file
+`lock` holding the writer's pid, removed on the way out; the kernel drops it when its process dies,
+so a lock file left by a killed writer (a stale pid) is simply taken over.
+
 Standard library only (no numpy): the FE command line checks its paths before it loads numpy.
 Layer-neutral: the robot layers' command line and sweeps use it too.
 """
@@ -19,6 +23,8 @@ from __future__ import annotations
 
 import errno
 import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -77,3 +83,55 @@ def output_file(text: str | os.PathLike | None, option: str = "--out") -> Path |
     if path.exists() and not os.access(path, os.W_OK):
         raise OutputPathError(f"{option} {text}: cannot write there (the file is not writable)")
     return path
+
+
+class OutputLockedError(OutputPathError):
+    """Another running process writes this output (it holds the output's lock)."""
+
+
+def lock_holder(lock: Path) -> int | None:
+    """The pid written in the lock file `lock`, or None (no file, empty, or not a pid)."""
+    try:
+        text = lock.read_text().strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
+@contextmanager
+def exclusive_lock(lock: Path, busy: Callable[[int | None], Exception]) -> Iterator[None]:
+    """Hold an exclusive advisory lock on the file `lock` (created, this pid written in it) for the block.
+
+    busy(pid) makes the exception raised at once when another process holds the lock (pid: the
+    holder's, `lock_holder`). The lock file is removed on the way out (normal end, error or Ctrl-C).
+    It is unlinked while still locked; a process that opened it just before takes the lock only on
+    the unlinked file, sees that the path no longer names it, and opens the path anew. POSIX only
+    (elsewhere the block runs unlocked).
+    """
+    try:
+        import fcntl  # POSIX only: imported here so that the module loads everywhere
+    except ImportError:
+        yield
+        return
+    while True:
+        handle = open(lock, "a+")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            raise busy(lock_holder(lock)) from None
+        try:
+            current = os.stat(lock).st_ino
+        except FileNotFoundError:
+            current = None
+        if current == os.fstat(handle.fileno()).st_ino:
+            break
+        handle.close()  # closing releases the lock on the removed file
+    try:
+        handle.truncate(0)  # a stale pid of a killed holder is replaced
+        handle.write(f"{os.getpid()}\n")
+        handle.flush()
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+        handle.close()
