@@ -5,8 +5,10 @@
 
 `run_gait` resets a CrawlerEnv (envs.crawler_v0), steps it through
 `warmup_cycles + n_cycles` gait cycles and records, per env step, the time
-series of `SERIES` and the lattice mode, and per cycle (boundaries every
-`steps_per_cycle` env steps, where the commands are the gait's rest action):
+series of `SERIES` (crawler.gaits.cycles) and the lattice mode (by default kept
+for the first and the last cycle only, `keep_trajectory`: a long run holds
+constant memory), and per cycle (boundaries every `steps_per_cycle` env steps,
+where the commands are the gait's rest action), computed as each cycle ends:
 
 * stride (m): displacement of the fixtures' midpoint x_c = (x_top + x_bottom)/2
   over the cycle, signed along the gait's direction of travel (> 0: it advanced);
@@ -39,19 +41,15 @@ from typing import Any
 
 import numpy as np
 
-from crawler.gaits.accounting import RULES, energy_rules
+from crawler.gaits.accounting import RULES
+from crawler.gaits.cycles import TRAJECTORIES, CycleMetrics, CycleRows, KeptRows
 from crawler.gaits.definitions import ACTION_NAMES, DEFAULTS_MADE_FOR, Gait, GlobalGait, LocalGait, gait_from_dict
 from crawler.gaits.for_law import global_gait_for, local_gait_for
 from crawler.robot.params import GAITS, STANDARD_GRAVITY, RobotParams
 from crawler.robot.scene import base_law
-from envs.crawler_v0 import OBSERVATION_NAMES, CrawlerEnv
+from envs.crawler_v0 import CrawlerEnv
 from envs.laws import resolve_law
 from envs.options import is_fitted_law
-
-SERIES = ("t", "x_top", "x_bottom", "gamma", "delta_bar", "eps")  # t (s), x (m), reduced coordinates (1)
-# cumulative drive works since reset (J) at every row of the series, beside SERIES
-DRIVE_SERIES = ("drive_work_positive", "drive_work_net")
-_OBS = {name: OBSERVATION_NAMES.index(name) for name in SERIES[1:]}
 
 
 def robot_mass(robot: RobotParams, gait: str) -> float:
@@ -88,8 +86,11 @@ class GaitResult:
         steps_per_cycle: env steps per cycle.
         warmup_cycles: leading cycles left out of `summary`.
         robot_mass: m_total of the cost of transport (kg), `robot_mass`.
-        series: SERIES name -> (n_steps + 1,) array, row 0 at reset, row k after k
-            env steps; "mode": the lattice mode (str) at each row.
+        series: crawler.gaits.cycles.SERIES and DRIVE_SERIES name -> array of the kept rows, "mode": the lattice mode
+            (str) at each; row k of the run is the state after k env steps (row 0: at reset), and
+            `t` (= dt k) says which rows were kept: with run_gait's keep_trajectory="all" every
+            row, with "ends" (default) those of the first and the last cycle (rows 0..N and
+            (n - 1) N..n N of n cycles of N steps), "none": empty.
         stride: (n,) m, along the direction of travel.
         energy_positive, energy_net: (n, 3) J, columns `ACTION_NAMES`.
         switched: (n,) whether both intended mode switches happened.
@@ -97,7 +98,8 @@ class GaitResult:
         law_outside_domain: (n,) the law was evaluated outside its domain in the cycle.
         steps_outside_domain: (n,) env steps of the cycle in which it was.
         drive_energy: (n, 3) J, the drive's work per cycle by the accounting `RULES`.
-        failures: per failed stroke or cycle, why (the first one is summary()["failure_reason"]).
+        failures: per failed switch after the warm-up, why (the first one is summary()["failure_reason"]);
+            at most crawler.gaits.cycles.MAX_FAILURES (20), then one line counting the rest.
         instability: "" or why the run stopped early.
         wall_time: wall-clock time of the stepping (s).
     """
@@ -313,17 +315,6 @@ def _check_env(gait: Gait, env: CrawlerEnv, table: np.ndarray) -> None:
             )
 
 
-def _stroke_windows(gait: Gait, dt: float) -> list[tuple[str, int, int, int, str]]:
-    """Per stroke: (held fixture, first row, mode-check row, last row, expected mode), rows within a cycle."""
-    ends = np.concatenate(([0], np.cumsum(gait.phase_steps(dt))))
-    windows, phase = [], 0
-    for stroke in gait.strokes():
-        n = len(stroke.drive) + 2  # release, drive phases, press
-        windows.append((stroke.held_fixture, int(ends[phase]), int(ends[phase + n - 1]), int(ends[phase + n]), stroke.mode_after))
-        phase += n
-    return windows
-
-
 def run_gait(
     gait: Gait,
     *,
@@ -331,6 +322,7 @@ def run_gait(
     env: CrawlerEnv | dict | None = None,
     warmup_cycles: int = 1,
     seed: int | None = 0,
+    keep_trajectory: str = "ends",
 ) -> GaitResult:
     """Run `warmup_cycles + n_cycles` cycles of `gait` on a CrawlerEnv from reset.
 
@@ -344,130 +336,83 @@ def run_gait(
             unless given, and are closed afterwards.
         warmup_cycles: leading cycles (>= 0) recorded but left out of `summary`.
         seed: passed to `env.reset`.
+        keep_trajectory: which env steps `GaitResult.series` keeps (the per-cycle metrics always
+            cover every cycle: they are computed as each cycle ends, from that cycle's rows):
+            "ends" (default): the first and the last completed cycle (and the steps of a cycle an
+            instability cut short), so the memory a run holds does not grow with `n_cycles`
+            (a cycle of the default local gait is ~ 1100 rows, ~ 80 kB; per cycle only the
+            fixed-size metrics stay, ~ 130 bytes); all rows when the run has at most two cycles;
+            "all": every step (memory grows with the cycles: for plots of a whole short run);
+            "none": no series (an empty dict).
 
     Raises:
-        ValueError: bad cycle counts, an env of the other gait kind, a global gait whose
+        ValueError: bad cycle counts, an unknown keep_trajectory, an env of the other gait kind, a global gait whose
             compression_low is not the env's compression, commands outside the env's
             action space (the env would clip them), or a phase shorter than the env step.
     """
     for name, value, least in (("n_cycles", n_cycles, 1), ("warmup_cycles", warmup_cycles, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < least:
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+    if keep_trajectory not in TRAJECTORIES:
+        raise ValueError(f"keep_trajectory must be one of {TRAJECTORIES}, got {keep_trajectory!r}")
     env, owned = _make_env(gait, env)
     try:
         table = gait.cycle_actions(env.dt)
         _check_env(gait, env, table)
-        return _run(gait, env, table, n_cycles + warmup_cycles, warmup_cycles, seed)
+        return _run(gait, env, table, n_cycles + warmup_cycles, warmup_cycles, seed, keep_trajectory)
     finally:
         if owned:
             env.close()
 
 
-def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int, seed: int | None) -> GaitResult:
+def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int, seed: int | None,
+         keep: str) -> GaitResult:
     obs, info = env.reset(seed=seed)
-    names = info["ledger"].actuator_names
+    ledger = info["ledger"]
+    names = ledger.actuator_names
     drive = [n for n in names if not n.startswith("pad_")]
     columns = [names.index(n) for n in (*drive, "pad_top", "pad_bottom")]
     if len(columns) != len(ACTION_NAMES):
         raise RuntimeError(f"expected one drive actuator and two pads, the scene has {names}")
-    d = columns[0]
-    rows, modes = [obs], [str(info["lattice_mode"])]
-    drive_work = [(info["ledger"].actuator_work_positive[d], info["ledger"].actuator_work_net[d])]
-    positive, net = [info["ledger"].actuator_work_positive[columns]], [info["ledger"].actuator_work_net[columns]]
-    outside, instability = [], ""
+    d, n, dt = columns[0], len(table), env.dt
+    rows, kept = CycleRows(n), KeptRows(keep)
+    rows.add(obs, str(info["lattice_mode"]), (ledger.actuator_work_positive[d], ledger.actuator_work_net[d]))
+    metrics = CycleMetrics(gait, dt, warmup, ledger.actuator_work_positive[columns], ledger.actuator_work_net[columns])
+    done, instability = 0, ""
     start = time.perf_counter()
-    for _ in range(total):
-        outside_now = 0
+    for c in range(total):
+        outside = 0
         for action in table:
             obs, _, terminated, _, info = env.step(action)
-            rows.append(obs)
-            modes.append(str(info["lattice_mode"]))
             ledger = info["ledger"]
-            drive_work.append((ledger.actuator_work_positive[d], ledger.actuator_work_net[d]))
-            outside_now += bool(info["law_outside_domain"])
+            rows.add(obs, str(info["lattice_mode"]), (ledger.actuator_work_positive[d], ledger.actuator_work_net[d]))
+            outside += bool(info["law_outside_domain"])
             if terminated:
                 instability = info["instability"]
                 break
         if instability:
             break
-        positive.append(ledger.actuator_work_positive[columns])
-        net.append(ledger.actuator_work_net[columns])
-        outside.append(outside_now)
+        cycle = rows.series(c * n, dt)
+        metrics.add(c, cycle, ledger.actuator_work_positive[columns], ledger.actuator_work_net[columns], outside)
+        kept.offer(c, c * n, cycle)
+        rows.restart()
+        done = c + 1
     wall_time = time.perf_counter() - start
-
-    observations = np.array(rows)
-    series = {"t": env.dt * np.arange(len(rows))}
-    series.update({name: observations[:, k] for name, k in _OBS.items()})
-    series["mode"] = np.array(modes)
-    series.update(zip(DRIVE_SERIES, np.array(drive_work).T, strict=True))
-    n, done = len(table), len(outside)
-    x_c = 0.5 * (series["x_top"] + series["x_bottom"])
-    boundaries = n * np.arange(done + 1)
-    stride = gait.direction * np.diff(x_c[boundaries])
-    phase_ends = np.concatenate(([0], np.cumsum(gait.phase_steps(env.dt))))
-    rules = [energy_rules(series["drive_work_positive"], series["drive_work_net"], c * n + phase_ends) for c in range(done)]
-    switched = np.ones(done, dtype=bool)
-    slip = np.zeros((done, 2))
-    failures = []
-    for s, (held, first, check, last, mode_after) in enumerate(_stroke_windows(gait, env.dt)):
-        x = series[f"x_{held}"]
-        for c in range(done):
-            base = c * n
-            window = x[base + first : base + last + 1]
-            slip[c, s] = float(np.max(np.abs(window - window[0])))
-            ok = series["mode"][base + check] == mode_after
-            switched[c] &= ok
-            if not ok and c >= warmup:
-                failures.append((c, s, _switch_failure(gait, series, c, s, base + first, base + check, mode_after)))
+    tail = (done * n, rows.series(done * n, dt)) if instability and keep != "none" else None
+    records = metrics.arrays()
     return GaitResult(
         gait=gait,
-        dt=env.dt,
+        dt=dt,
         steps_per_cycle=n,
         warmup_cycles=warmup,
         robot_mass=robot_mass(env.options.scene.robot, env.options.scene.gait),
-        series=series,
-        stride=stride,
-        energy_positive=np.diff(np.array(positive), axis=0),
-        energy_net=np.diff(np.array(net), axis=0),
-        switched=switched,
-        slip=slip,
-        law_outside_domain=np.array(outside, dtype=int) > 0,
-        steps_outside_domain=np.array(outside, dtype=int),
-        drive_energy=np.array([[r[rule] for rule in RULES] for r in rules]).reshape(-1, len(RULES)),
-        failures=tuple(message for _, _, message in sorted(failures)),
+        series=kept.series(tail),
+        **records,
+        law_outside_domain=records["steps_outside_domain"] > 0,
+        failures=metrics.failure_list(),
         instability=instability,
         wall_time=wall_time,
     )
-
-
-def _switch_failure(gait: Gait, series: dict[str, np.ndarray], cycle: int, stroke: int, first: int, check: int,
-                    expected: str) -> str:
-    """Why stroke `stroke` of cycle `cycle` did not end in the `expected` mode: where the lattice went and when."""
-    modes, t = series["mode"], series["t"]
-    got = str(modes[check])
-    changed = [k for k in range(first + 1, check + 1) if modes[k] != modes[k - 1]]
-    when = t[changed[-1]] if changed else t[first]
-    what = "did not switch (no mode change in the stroke)" if not changed else f"ended {got!r}"
-    if got.startswith("sheared") and expected.startswith("sheared"):
-        what = "snapped to the wrong side"
-    drive = _stroke_drive(gait, stroke)
-    return (f"switch {2 * cycle + stroke + 1} (cycle {cycle + 1}, stroke {stroke + 1}): lattice {what} at "
-            f"t={when:.4g} s, {got!r} instead of {expected!r}; {drive}")
-
-
-def _stroke_drive(gait: Gait, stroke: int) -> str:
-    """What drove the stroke, in words, with the likely cause of a failed switch."""
-    if isinstance(gait, GlobalGait):
-        level = (gait.compression_high, gait.compression_low)[stroke]
-        return (f"compression to {level:.4g}: the lattice's B1 must lie between compression_low and compression_high "
-                "(global_gait_for derives them from the law)")
-    if gait.bellow_control == "displacement":
-        target = (gait.stroke_open, gait.stroke_closed)[stroke]
-        return f"hole opening to {1e3 * target:.4g} mm: the stroke must reach the other rest state (local_gait_for)"
-    force = (gait.push_force, -gait.pull_force)[stroke]
-    return (f"bellow {'push' if stroke == 0 else 'pull'} {force:.4g} N: too weak to reach the switching point, or so "
-            "strong it carries the lattice past the opposite state's barrier (local_gait_for derives the forces "
-            "from the law's switching forces)")
 
 
 # -- sweeps ------------------------------------------------------------------------------
@@ -534,4 +479,5 @@ def evaluate_point(point: dict[str, Any]) -> dict[str, float | int | bool]:
         gait = global_gait_for(env["law"], direction=direction, **given)
     if "period_s" in point:
         gait = gait.with_period(point["period_s"])
-    return run_gait(gait, n_cycles=point.get("n_cycles", 3), env=env, warmup_cycles=point.get("warmup_cycles", 1)).summary()
+    return run_gait(gait, n_cycles=point.get("n_cycles", 3), env=env, warmup_cycles=point.get("warmup_cycles", 1),
+                    keep_trajectory="none").summary()

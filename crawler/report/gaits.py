@@ -170,7 +170,7 @@ def gait_sections(law: Any, out: Path, options: ReportOptions, prov: Provenance)
     for key, (gait, gait_law) in gaits.items():
         law_qs, note, b1 = _law_qs(key, gait, gait_law, lattice)
         law_notes.append(note)
-        results[key] = run_gait(gait, n_cycles=options.n_cycles, env={"law": gait_law})
+        results[key] = run_gait(gait, n_cycles=options.n_cycles, env={"law": gait_law}, keep_trajectory="all")
         studies[key] = convergence_study(gait, gait_law, _ramps(gait, options.convergence_ramps), operating_eps=b1)
         records[key] = gait_record(gait, results[key], studies[key], fe[key], law_qs, CONTROL[key])
     top = headline(records)
