@@ -1,10 +1,13 @@
-"""Stress tests of Crawler-v0 and its scene (issue 7), all with the analytic TEST law
-(crawler.robot.testing.AnalyticTestLaw; the fitted robot law does not exist yet).
+"""Stress tests of Crawler-v0 and its scene (issue 7), with the analytic TEST law
+(crawler.robot.testing.AnalyticTestLaw) unless said otherwise.
 
 * seeded fuzzing with random and adversarial action sequences (1e5 env steps by
   default, at frame_skip 1 to keep it cheap; 1e6 at the default frame_skip under
   `slow`): observations, rewards and the energy ledger stay finite, rewards are the
-  sum of their terms, out-of-range actions are clipped exactly as documented;
+  sum of their terms, out-of-range actions are clipped exactly as documented, and
+  every step outside the law's validity domain is flagged in info (recomputed from
+  the observed states); the same on the shipped fitted laws (Crawler-v0 with the robot
+  law, CrawlerGlobal-v0 with the baseline law: 1e4 steps each, 1e5 under `slow`);
 * invalid input of any shape and dtype raises ValueError, never half-applies;
 * long holds at the actuator limits (bellow fully open or closed, both pads on or
   both off): finite, stable, and at the analytic static equilibrium;
@@ -15,8 +18,10 @@
 """
 
 import dataclasses
+import inspect
 import math
 
+import gymnasium
 import mujoco
 import numpy as np
 import pytest
@@ -29,6 +34,7 @@ from crawler.robot.scene import CrawlerScene
 from crawler.robot.testing import AnalyticTestLaw
 from envs import lease
 from envs.crawler_v0 import CrawlerEnv
+from fe_surrogate.law.force_law import ASSETS_DIR, ForceLaw
 
 LAW = AnalyticTestLaw()
 DEFAULT_STEPS = 100_000  # env steps of the default fuzzing run (issue 7)
@@ -62,18 +68,34 @@ def _actions(kind: str, n: int, low: np.ndarray, high: np.ndarray, rng: np.rando
 KINDS = ("uniform", "out_of_range", "bang_bang", "sticky")
 
 
-def _fuzz(env: CrawlerEnv, n_steps: int, seed: int) -> dict:
-    """Run n_steps env steps over all KINDS; check every step; return counters."""
+def _fuzz(env: CrawlerEnv, n_steps: int, seed: int, inside=None) -> dict:
+    """Run n_steps env steps over all KINDS; check every step; return counters.
+
+    inside: None, or a function (m, 3) (eps, gamma, delta_bar) -> (m,) bool, the law's validity domain
+    recomputed independently of the env: every step's info["law_outside_domain"] is checked against
+    it from the states at the step's start and end (the observations). At frame_skip 1 with the
+    Euler integrator these are the only states the law is evaluated at in the step, so the flag
+    must equal "start or end outside", step by step; at a larger frame_skip the substeps in
+    between are not observed and every step starting or ending outside must be flagged.
+    """
     rng = np.random.default_rng(seed)
     low, high = env.action_space.low.astype(float), env.action_space.high.astype(float)
     scene, ctrl = env.scene, env.data.ctrl
     index = [scene.actuators[n] for n in (env._drive, "pad_top", "pad_bottom")]
+    reduced = [env.obs_names.index(n) for n in ("eps", "gamma", "delta_bar")]
     counts = {"terminated": 0, "clipped": 0, "outside": 0}
-    env.reset(seed=seed)
     per_kind = n_steps // len(KINDS)
+    states = np.empty((len(KINDS) * per_kind, 2, 3))  # per step: reduced coordinates at its start, at its end
+    flags, ended = np.zeros(len(states), dtype=bool), np.zeros(len(states), dtype=bool)
+    obs, _ = env.reset(seed=seed)
+    k = 0
     for kind in KINDS:
         for action in _actions(kind, per_kind, low, high, rng):
+            states[k, 0] = obs[reduced]
             obs, reward, terminated, truncated, info = env.step(action)
+            states[k, 1] = obs[reduced]
+            flags[k], ended[k] = info["law_outside_domain"], terminated
+            k += 1
             assert np.isfinite(obs).all() and math.isfinite(reward), info["instability"]
             assert reward == info["reward_forward"] + info["reward_drive_energy"] + info["reward_pad_energy"]
             clipped = np.clip(action, low, high)
@@ -84,7 +106,7 @@ def _fuzz(env: CrawlerEnv, n_steps: int, seed: int) -> dict:
             if terminated:
                 assert info["instability"]
                 counts["terminated"] += 1
-                env.reset()
+                obs, _ = env.reset()
             else:
                 assert info["instability"] == "" and not truncated
     ledger = info["ledger"]
@@ -92,15 +114,32 @@ def _fuzz(env: CrawlerEnv, n_steps: int, seed: int) -> dict:
               *ledger.actuator_work_positive, *ledger.actuator_work_net]
     assert all(math.isfinite(v) for v in values)
     assert ledger.dissipated >= 0.0 and np.all(ledger.actuator_work_positive >= 0.0)
+    if inside is not None:
+        out = ~inside(states.reshape(-1, 3)).reshape(-1, 2).all(axis=1)  # the start or the end outside
+        checked = ~ended  # a terminated step may return the last finite observation instead of its end
+        missed = np.flatnonzero(checked & out & ~flags)
+        assert missed.size == 0, f"{missed.size} steps outside the domain not flagged, first {missed[:5]}"
+        if env.frame_skip == 1 and env.options.scene.integrator == "Euler":
+            extra = np.flatnonzero(checked & flags & ~out)
+            assert extra.size == 0, f"{extra.size} steps flagged with every evaluated state inside, first {extra[:5]}"
+        counts["recomputed_outside"] = int(np.sum(out & checked))
     return counts
 
 
-@pytest.mark.timeout(120)
+def _test_law_box(points: np.ndarray) -> np.ndarray:
+    """Inside the analytic TEST law's validity box (its eps_range, gamma_range, dbar_range)."""
+    lo = np.array([LAW.eps_range[0], LAW.gamma_range[0], LAW.dbar_range[0]])
+    hi = np.array([LAW.eps_range[1], LAW.gamma_range[1], LAW.dbar_range[1]])
+    return np.all((points >= lo) & (points <= hi), axis=1)
+
+
+@pytest.mark.timeout(300)
 def test_fuzzed_actions_never_produce_non_finite_numbers():
     env = CrawlerEnv(law=LAW, frame_skip=1)
-    counts = _fuzz(env, DEFAULT_STEPS, seed=1)
+    counts = _fuzz(env, DEFAULT_STEPS, seed=1, inside=_test_law_box)
     env.close()
-    # the analytic law is stiff enough and the actuators bounded: nothing ever goes unstable
+    # the analytic law is stiff enough and the actuators bounded: nothing ever goes unstable (nor leaves
+    # the law's box: the fitted-law fuzz below is the one that exercises the domain flag)
     assert counts["terminated"] == 0
     assert counts["clipped"] > DEFAULT_STEPS // 8  # the out_of_range family exercised clipping
 
@@ -108,9 +147,52 @@ def test_fuzzed_actions_never_produce_non_finite_numbers():
 @pytest.mark.timeout(120)
 def test_fuzzed_global_gait_never_produces_non_finite_numbers():
     env = CrawlerEnv(law=LAW, gait="global", frame_skip=5)
-    counts = _fuzz(env, 20_000, seed=2)
+    counts = _fuzz(env, 20_000, seed=2, inside=_test_law_box)
     env.close()
     assert counts["terminated"] == 0
+
+
+# The shipped fitted laws on the registered envs. CrawlerGlobal-v0's servo reaches eps 0.12, the top of
+# the baseline law's box; a servo range to 0.16 drives it outside as well.
+FITTED_ENVS = {
+    "local-robot": ("Crawler-v0", "robot", {}),
+    "global-baseline": ("CrawlerGlobal-v0", "baseline", {"robot": RobotParams(
+        compression_drive=dataclasses.replace(RobotParams().compression_drive, max_compression=0.16))}),
+}
+FITTED_STEPS, FITTED_SLOW_STEPS = 10_000, 100_000
+
+
+def _fuzz_fitted(key: str, n_steps: int, frame_skip: int = 1) -> dict:
+    env_id, law, kwargs = FITTED_ENVS[key]
+    env = gymnasium.make(env_id, frame_skip=frame_skip, **kwargs).unwrapped
+    domain = ForceLaw.load(ASSETS_DIR / f"force_law_{law}.json").domain  # box and occupancy, numpy
+    try:
+        counts = _fuzz(env, n_steps, seed=4, inside=domain.contains)
+    finally:
+        env.close()
+    print(key, counts)
+    assert counts["recomputed_outside"] > n_steps // 100  # the fuzz left the law's domain often
+    return counts
+
+
+@pytest.mark.faults
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("key", sorted(FITTED_ENVS))
+def test_fuzzed_fitted_law_envs_flag_every_step_outside_the_law(key):
+    _fuzz_fitted(key, FITTED_STEPS)
+
+
+@pytest.mark.faults
+@pytest.mark.timeout(120)
+def test_at_the_default_frame_skip_every_step_that_starts_or_ends_outside_is_flagged():
+    _fuzz_fitted("local-robot", 1000, frame_skip=inspect.signature(CrawlerEnv).parameters["frame_skip"].default)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+@pytest.mark.parametrize("key", sorted(FITTED_ENVS))
+def test_a_hundred_thousand_fuzzed_fitted_law_steps_flag_every_step_outside_the_law(key):
+    _fuzz_fitted(key, FITTED_SLOW_STEPS)
 
 
 @pytest.mark.slow
@@ -118,7 +200,7 @@ def test_fuzzed_global_gait_never_produces_non_finite_numbers():
 @pytest.mark.parametrize("gait", ["local", "global"])
 def test_a_million_fuzzed_steps_at_the_default_frame_skip(gait):
     env = CrawlerEnv(law=LAW, gait=gait)
-    counts = _fuzz(env, SLOW_STEPS // 2, seed=3)
+    counts = _fuzz(env, SLOW_STEPS // 2, seed=3, inside=_test_law_box)
     env.close()
     assert counts["terminated"] == 0
 
