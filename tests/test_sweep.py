@@ -326,6 +326,7 @@ def test_cli_sweep_prints_the_summary_and_best_rows(tmp_path, capsys):
     assert "METRIC:min" in capsys.readouterr().err
 
 
+@pytest.mark.faults
 def test_killed_sweep_process_loses_nothing_and_a_rerun_completes(tmp_path):
     log, out = tmp_path / "calls", tmp_path / "r.csv"
     xs = [i / 10 for i in range(12)]
