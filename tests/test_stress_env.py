@@ -175,24 +175,17 @@ def _fuzz_fitted(key: str, n_steps: int, frame_skip: int = 1) -> dict:
     return counts
 
 
-@pytest.mark.faults
-@pytest.mark.timeout(300)
-@pytest.mark.parametrize("key", sorted(FITTED_ENVS))
-def test_fuzzed_fitted_law_envs_flag_every_step_outside_the_law(key):
-    _fuzz_fitted(key, FITTED_STEPS)
+@pytest.mark.timeout(1800)
+@pytest.mark.parametrize("key, n_steps", [pytest.param(k, FITTED_STEPS, marks=pytest.mark.faults) for k in sorted(FITTED_ENVS)]
+                         + [pytest.param(k, FITTED_SLOW_STEPS, marks=pytest.mark.slow) for k in sorted(FITTED_ENVS)])
+def test_fuzzed_fitted_law_envs_flag_every_step_outside_the_law(key, n_steps):
+    _fuzz_fitted(key, n_steps)
 
 
 @pytest.mark.faults
 @pytest.mark.timeout(120)
 def test_at_the_default_frame_skip_every_step_that_starts_or_ends_outside_is_flagged():
     _fuzz_fitted("local-robot", 1000, frame_skip=inspect.signature(CrawlerEnv).parameters["frame_skip"].default)
-
-
-@pytest.mark.slow
-@pytest.mark.timeout(1800)
-@pytest.mark.parametrize("key", sorted(FITTED_ENVS))
-def test_a_hundred_thousand_fuzzed_fitted_law_steps_flag_every_step_outside_the_law(key):
-    _fuzz_fitted(key, FITTED_SLOW_STEPS)
 
 
 @pytest.mark.slow
