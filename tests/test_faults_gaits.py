@@ -7,6 +7,7 @@ the analytic TEST law (crawler.robot.testing) for speed.
 """
 from __future__ import annotations
 
+import dataclasses
 import tracemalloc
 
 import numpy as np
@@ -33,10 +34,9 @@ def env():
 
 
 def _nbytes(result) -> tuple[int, int]:
-    """(bytes of the kept series, bytes of the per-cycle arrays) of a result."""
-    per_cycle = ("stride", "energy_positive", "energy_net", "switched", "slip", "law_outside_domain",
-                 "steps_outside_domain", "drive_energy")
-    return (sum(v.nbytes for v in result.series.values()), sum(getattr(result, k).nbytes for k in per_cycle))
+    """(bytes of the kept series, bytes of the per-cycle arrays: every other array field) of a result."""
+    arrays = [getattr(result, f.name) for f in dataclasses.fields(result) if f.name != "series"]
+    return (sum(v.nbytes for v in result.series.values()), sum(a.nbytes for a in arrays if isinstance(a, np.ndarray)))
 
 
 def _measured(env, n_cycles: int, **kwargs):
