@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -160,41 +162,37 @@ def test_both_command_lines_give_the_same_one_line_output_error_before_any_work(
 
 
 # -- two reports into one folder (they interleaved silently) -----------------------------------------
-HOLD_REPORT_LOCK = """
-import sys
-from pathlib import Path
-from crawler.report.build import report_lock
-with report_lock(Path(sys.argv[1]).resolve()):
-    print("held", flush=True)
-    sys.stdin.read()
-"""
+def _wait_for_lock(lock: Path, proc: subprocess.Popen, timeout: float = 180.0) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and proc.poll() is None:
+        if lock.exists() and lock.read_text().strip() == str(proc.pid):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the first report (pid {proc.pid}, exit {proc.poll()}) never took {lock}")
 
 
-def test_a_report_refuses_a_folder_another_running_report_writes_naming_its_pid(tmp_path, capsys):
+def test_a_second_report_into_a_running_reports_folder_stops_at_once_and_a_killed_ones_lock_is_taken_over(
+        tmp_path, capsys):
+    """Two real `crawler report` runs into one folder: the second stops (exit 2, one line naming the
+    first's pid), also through a symlink; the first killed with SIGKILL leaves a stale lock, taken over."""
+    from crawler.report.build import LOCK_NAME, report_lock
+
     folder, link = tmp_path / "r", tmp_path / "link"
-    folder.mkdir()
-    link.symlink_to(folder)
-    holder = subprocess.Popen([sys.executable, "-c", HOLD_REPORT_LOCK, str(folder)], cwd=ROOT, text=True,
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    link.symlink_to(folder, target_is_directory=True)
+    first = subprocess.Popen([sys.executable, "-m", "crawler", "report", "--out", str(folder), "--law", "test",
+                              "--no-render", "--workers", "1"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    lock = folder / LOCK_NAME
     try:
-        assert holder.stdout.readline().strip() == "held"
+        _wait_for_lock(lock, first)
         for out in (folder, link):  # the lock is on the folder's real path
             assert main(["report", "--out", str(out), "--law", "test", "--no-render"]) == 2
             err = capsys.readouterr().err.strip()
-            assert len(err.splitlines()) == 1 and f"another report (pid {holder.pid}) is writing" in err, err
-        assert not (folder / "report.json").exists()  # refused before any work
+            assert len(err.splitlines()) == 1 and f"another report (pid {first.pid}) is writing" in err, err
     finally:
-        holder.communicate("", timeout=60)
-    assert holder.returncode == 0 and not (folder / ".report.lock").exists()
-
-
-def test_a_killed_reports_stale_lock_is_taken_over(tmp_path):
-    from crawler.report.build import LOCK_NAME, report_lock
-
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
-    lock = tmp_path / LOCK_NAME
-    lock.write_text(f"{dead.pid}\n")  # what a SIGKILLed report leaves: its pid, no holder of the flock
-    with report_lock(tmp_path):
+        first.send_signal(signal.SIGKILL)
+        first.wait(timeout=60)
+    assert lock.read_text().strip() == str(first.pid)  # left behind by the killed report: a stale lock
+    with report_lock(folder.resolve()):
         assert lock.read_text().strip() == str(os.getpid())
     assert not lock.exists()
