@@ -175,14 +175,12 @@ def test_a_second_report_into_a_running_reports_folder_stops_at_once_and_a_kille
         tmp_path, capsys):
     """Two real `crawler report` runs into one folder: the second stops (exit 2, one line naming the
     first's pid), also through a symlink; the first killed with SIGKILL leaves a stale lock, taken over."""
-    from crawler.report.build import LOCK_NAME, report_lock
-
     folder, link = tmp_path / "r", tmp_path / "link"
     link.symlink_to(folder, target_is_directory=True)
     first = subprocess.Popen([sys.executable, "-m", "crawler", "report", "--out", str(folder), "--law", "test",
                               "--no-render", "--workers", "1"], cwd=ROOT, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)
-    lock = folder / LOCK_NAME
+    lock = folder / ".report.lock"  # crawler.report.build.LOCK_NAME (docs/cli.md)
     try:
         _wait_for_lock(lock, first)
         for out in (folder, link):  # the lock is on the folder's real path
@@ -193,6 +191,9 @@ def test_a_second_report_into_a_running_reports_folder_stops_at_once_and_a_kille
         first.send_signal(signal.SIGKILL)
         first.wait(timeout=60)
     assert lock.read_text().strip() == str(first.pid)  # left behind by the killed report: a stale lock
+    from crawler.report.build import LOCK_NAME, report_lock
+
+    assert lock.name == LOCK_NAME
     with report_lock(folder.resolve()):
         assert lock.read_text().strip() == str(os.getpid())
     assert not lock.exists()
