@@ -2,6 +2,7 @@
 counts give clear errors or the right file, never a runaway read, a replaced symlink or a crash."""
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import re
@@ -14,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from crawler.cli import main
-from crawler.experiments.sweep import SweepError, _locked, results_path, run_sweep
+from crawler.experiments.sweep import SweepError, results_path, run_sweep
 from crawler.experiments.sweep_spec import SweepSpec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,16 +51,22 @@ def test_cli_sweep_into_a_device_is_one_line_exit_2():
     assert not Path("/dev/full.lock").exists()
 
 
+def square_and_cube(point):
+    return {"y": point["x"] ** 2, "z": point["x"] ** 3}
+
+
 def test_a_symlinked_table_stays_a_symlink_and_shares_its_lock(tmp_path):
     table, link = tmp_path / "table.csv", tmp_path / "link.csv"
     run_sweep(SweepSpec(grid={"x": [1.0]}), square, table, workers=1, progress=None)
     link.symlink_to(table)
-    rows = run_sweep(SweepSpec(grid={"x": [1.0, 2.0]}), square, link, workers=1, progress=None)
-    assert [r["y"] for r in rows] == [1.0, 4.0]
+    # a new metric column: the table is rewritten (temporary file + os.replace) through the link
+    rows = run_sweep(SweepSpec(grid={"x": [1.0, 2.0]}), square_and_cube, link, workers=1, progress=None)
+    assert [r["y"] for r in rows] == [1.0, 4.0] and rows[1]["z"] == 8.0
     assert link.is_symlink() and link.resolve() == table.resolve()
-    assert "4.0" in table.read_text()
-    with _locked(results_path(table)):  # a sweep through the link must see the table's lock
-        with pytest.raises(SweepError, match="another sweep"):
+    assert "8.0" in table.read_text()
+    with open(tmp_path / "table.csv.lock", "a") as handle:  # what a sweep writing the table itself holds
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        with pytest.raises(SweepError, match="another sweep"):  # a sweep through the link must see it
             run_sweep(SweepSpec(grid={"x": [3.0]}), square, link, workers=1, progress=None)
 
 
