@@ -80,6 +80,7 @@ class KeptRows:
         self.last: tuple[int, dict[str, np.ndarray]] | None = None
 
     def offer(self, cycle: int, first_step: int, rows: dict[str, np.ndarray]) -> None:
+        """Cycle `cycle` ended with `rows` (row 0 at env step `first_step`): keep them if asked."""
         if self.keep == "all" or (self.keep == "ends" and cycle == 0):
             self.first.append((first_step, rows))
         elif self.keep == "ends":
