@@ -204,9 +204,11 @@ def test_importing_the_report_does_not_import_the_fe_stack():
             "print(sorted(m for m in sys.modules if m.startswith('fe_surrogate')))")
     found = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                            cwd=Path(__file__).resolve().parents[1]).stdout
-    # the contract of docs/architecture.md: the evaluator, its bases, its kernel and the law's equilibrium solver
+    # the contract of docs/architecture.md: the evaluator, its bases, its kernel and the law's equilibrium solver,
+    # and the stdlib-only output-path checks and locks
     assert set(eval(found)) <= {"fe_surrogate", "fe_surrogate.law", "fe_surrogate.law.force_law", "fe_surrogate.law.basis",
-                                "fe_surrogate.law.kernel", "fe_surrogate.law.equilibrium"}
+                                "fe_surrogate.law.kernel", "fe_surrogate.law.equilibrium", "fe_surrogate.numerics",
+                                "fe_surrogate.numerics.paths"}
 
 
 @pytest.mark.slow
