@@ -100,16 +100,16 @@ import os
 import sys
 import time
 import traceback
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from crawler.experiments.cluster import SweepError, run_dask
 from crawler.experiments.sweep_spec import METRIC_PREFIX, RESERVED, SweepSpec, point_id
+from fe_surrogate.numerics.paths import exclusive_lock, output_file
 
 DEFAULT_EVALUATOR = "crawler.gaits.run:evaluate_point"
 Evaluator = Callable[[dict], Mapping[str, Any]]
@@ -322,40 +322,16 @@ class ResultsTable:
         _fsync_dir(self.path.parent)
 
 
-@contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    """Hold an exclusive advisory lock on `path`.lock while the sweep writes `path` (POSIX only);
-    the lock file is removed on the way out (normal end, error or Ctrl-C).
-
-    The file is unlinked while still locked; a sweep that opened it just before takes the lock
-    only on the unlinked file, sees that the path no longer names it, and opens the path anew.
-    """
-    try:
-        import fcntl
-    except ImportError:  # Windows: no lock
-        yield
-        return
+def _locked(path: Path):
+    """Context manager: an exclusive lock on `path`.lock while the sweep writes `path`
+    (fe_surrogate.numerics.paths.exclusive_lock: removed on the way out, a killed sweep's lock taken over)."""
     lock = path.with_name(path.name + ".lock")
-    while True:
-        handle = open(lock, "a")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.close()
-            raise SweepError(f"another sweep is writing {path} (it holds {lock}); wait for it or "
-                             "choose another --out") from None
-        try:
-            current = os.stat(lock).st_ino
-        except FileNotFoundError:
-            current = None
-        if current == os.fstat(handle.fileno()).st_ino:
-            break
-        handle.close()  # closing releases the lock on the removed file
-    try:
-        yield
-    finally:
-        lock.unlink(missing_ok=True)
-        handle.close()
+
+    def busy(pid: int | None) -> SweepError:
+        holder = f"pid {pid} holds" if pid else "it holds"
+        return SweepError(f"another sweep is writing {path} ({holder} {lock}); wait for it or choose another --out")
+
+    return exclusive_lock(lock, busy)
 
 
 # --------------------------------------------------------------------------- progress
@@ -417,17 +393,14 @@ def _run_serial(todo: list[tuple[str, dict]], evaluate: Evaluator, record: Calla
 def results_path(out: str | Path) -> Path:
     """The results table's real path: symlinks resolved (so the lock and the rewrites go to the file
     itself, and two sweeps through different links to one table exclude each other), and a regular
-    file or a new name (a folder, device or pipe is refused: a sweep reads its table whole on resume).
+    file or a new name (a folder, device or pipe is refused: a sweep reads its table whole on resume);
+    fe_surrogate.numerics.paths.output_file.
 
     Raises:
-        ValueError: an empty name, or an existing path that is not a regular file.
+        ValueError: an empty name, an existing path that is not a regular file, or a place this
+            process cannot write.
     """
-    if not str(out).strip():
-        raise ValueError("out must name a results file, got an empty string")
-    path = Path(os.path.realpath(out))
-    if path.exists() and not path.is_file():
-        raise ValueError(f"out {out}: not a regular file (a folder, device or pipe); give a .csv file name")
-    return path
+    return output_file(out, "out")
 
 
 def run_sweep(spec: SweepSpec, evaluate: str | Evaluator = DEFAULT_EVALUATOR, out: str | Path = "sweep.csv",
