@@ -35,10 +35,18 @@ LATTICE_LINE_RADIUS = 1.0e-3  # radius of the capsules drawing the lattice outli
 LATTICE_RGBA = np.array([0.85, 0.35, 0.2, 1.0])
 
 
+# SceneParams fields CrawlerEnv takes as keyword-only arguments besides timestep and integrator (None:
+# SceneParams' default): the contact's and the constraint solver's constants
+SOLVER_ARGUMENTS = ("contact_time_constant", "contact_damping_ratio", "contact_impedance", "friction_impedance_ratio",
+                    "solver_iterations", "solver_tolerance", "noslip_iterations")
+
+
 def _physics_options(model: mujoco.MjModel) -> dict:
     """The MjOption fields the scene, the energy ledger and the reward depend on."""
     opt = model.opt
-    return {"timestep": float(opt.timestep), "integrator": int(opt.integrator), "gravity": tuple(opt.gravity.tolist())}
+    return {"timestep": float(opt.timestep), "integrator": int(opt.integrator), "gravity": tuple(opt.gravity.tolist()),
+            "impratio": float(opt.impratio), "iterations": int(opt.iterations), "tolerance": float(opt.tolerance),
+            "noslip_iterations": int(opt.noslip_iterations)}
 
 
 class CrawlerEnv(gym.Env, utils.EzPickle):
@@ -165,7 +173,12 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     | `compression` | float | `0.06` | eps set by the glide spacing (the global gait's servo starts there) |
     | `robot` | RobotParams or None | None | robot design (masses, pads, bellows, lattice damping); None: defaults; `compression` overrides its lattice compression |
     | `timestep` | float | `1e-3` | physics time step (s) |
-    | `integrator` | str | `"Euler"` | `"Euler"` (ledger exact) or `"implicitfast"` |
+    | `integrator` | str | `"Euler"` | `"Euler"`, `"implicitfast"` or `"RK4"` (the ledger books each) |
+    | `contact_time_constant` | float or None | None | pad-worktop contact solref time constant (s), >= 2 `timestep`; None: SceneParams' (2e-3) |
+    | `contact_damping_ratio` | float or None | None | its solref damping ratio; None: SceneParams' (1) |
+    | `contact_impedance` | float or None | None | its solimp impedance, in (0, 1); None: SceneParams' (0.99) |
+    | `friction_impedance_ratio` | float or None | None | MuJoCo impratio of the pad friction (>= 1); None: SceneParams' (1000) |
+    | `solver_iterations`, `solver_tolerance`, `noslip_iterations` | int, float, int or None | None | MuJoCo's constraint solver settings; None: SceneParams' (100, 1e-8, 0) |
     | `frame_skip` | int | `20` | physics steps per env step |
     | `forward_direction` | int | `1` | +1 rewards motion towards +x, -1 towards -x |
     | `forward_reward_weight` | float | `1e3` | w_forward (s/m) |
@@ -229,12 +242,22 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         width: int = DEFAULT_SIZE,
         height: int = DEFAULT_SIZE,
         default_camera_config: dict[str, Any] | None = None,
+        *,
+        contact_time_constant: float | None = None,
+        contact_damping_ratio: float | None = None,
+        contact_impedance: float | None = None,
+        friction_impedance_ratio: float | None = None,
+        solver_iterations: int | None = None,
+        solver_tolerance: float | None = None,
+        noslip_iterations: int | None = None,
     ) -> None:
+        given = locals()
+        solver = {name: given[name] for name in SOLVER_ARGUMENTS if given[name] is not None}
         utils.EzPickle.__init__(
             self, law, gait, compression, robot, timestep, integrator, frame_skip, forward_direction,
             forward_reward_weight, drive_energy_cost_weight, pad_energy_cost_weight, reset_noise_scale,
             max_speed, mode_thresholds, exclude_current_positions_from_observation, xml_file, render_mode, width,
-            height, default_camera_config,
+            height, default_camera_config, **solver,
         )  # fmt: skip
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
@@ -249,7 +272,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         robot = robot if robot is not None else RobotParams()
         robot = dataclasses.replace(robot, lattice=dataclasses.replace(robot.lattice, compression=compression))
         self.options = EnvOptions(
-            scene=SceneParams(robot=robot, gait=gait, timestep=timestep, integrator=integrator),
+            scene=SceneParams(robot=robot, gait=gait, timestep=timestep, integrator=integrator, **solver),
             frame_skip=frame_skip,
             forward_direction=forward_direction,
             reward=RewardWeights(forward_reward_weight, drive_energy_cost_weight, pad_energy_cost_weight),

@@ -59,7 +59,13 @@ def test_lattice_dynamics_defaults_trace_to_the_fe_modal_asset():
         (lambda: PadParams(lift_force=0.1), "weight"),
         (lambda: PadParams(stiffness=100.0), "press_force"),
         (lambda: SceneParams(gait="walk"), "gait"),
-        (lambda: SceneParams(integrator="RK4"), "integrator"),
+        (lambda: SceneParams(integrator="implicit"), "integrator"),
+        (lambda: SceneParams(contact_damping_ratio=0.0), "contact_damping_ratio"),
+        (lambda: SceneParams(solver_iterations=0), "solver_iterations"),
+        (lambda: SceneParams(solver_iterations=2.5), "solver_iterations"),
+        (lambda: SceneParams(noslip_iterations=-1), "noslip_iterations"),
+        (lambda: SceneParams(solver_tolerance=float("nan")), "solver_tolerance"),
+        (lambda: SceneParams(contact_time_constant=float("inf")), "contact_time_constant"),
         (lambda: SceneParams(timestep=2e-3), "contact_time_constant"),
         (lambda: SceneParams(timestep=4e-3, contact_time_constant=1e-2), "pad bellows"),
         (lambda: RobotParams(lattice=LatticeParams(compression=0.2)), "compression drive"),
@@ -68,3 +74,32 @@ def test_lattice_dynamics_defaults_trace_to_the_fe_modal_asset():
 def test_bad_parameters_raise_clear_errors(build, message):
     with pytest.raises(ValueError, match=message):
         build()
+
+
+def test_the_time_step_check_says_which_constant_to_change_and_to_what():
+    with pytest.raises(ValueError, match=r"timestep 0\.003 s needs contact_time_constant >= 0\.006 s .*pass "
+                                         r"contact_time_constant=0\.006"):
+        SceneParams(timestep=3e-3, contact_time_constant=2e-3)
+    with pytest.raises(ValueError, match=r"CompressionParams\.stiffness < 9\.\d+e\+05 N/m"):
+        SceneParams(gait="global", timestep=2e-3, contact_time_constant=4e-3)
+    with pytest.raises(ValueError, match=r"sqrt\(mass/stiffness\) = 0\.002 s"):
+        SceneParams(timestep=2.5e-3, contact_time_constant=5e-3)
+    assert SceneParams(timestep=2e-3, contact_time_constant=4e-3).contact_time_constant == 4e-3
+
+
+def test_the_solver_constants_reach_the_compiled_model():
+    import mujoco
+
+    from crawler.robot.mjcf import HomePose, scene_mjcf
+
+    params = SceneParams(timestep=5e-4, integrator="RK4", contact_time_constant=3e-3, contact_damping_ratio=0.7,
+                         contact_impedance=0.95, friction_impedance_ratio=50.0, solver_iterations=17,
+                         solver_tolerance=1e-6, noslip_iterations=3)
+    model = mujoco.MjModel.from_xml_string(*scene_mjcf(params, HomePose(0.0, 0.0), 1))
+    opt = model.opt
+    assert (opt.timestep, opt.integrator, opt.impratio) == (5e-4, mujoco.mjtIntegrator.mjINT_RK4, 50.0)
+    assert (opt.iterations, opt.tolerance, opt.noslip_iterations) == (17, 1e-6, 3)
+    assert model.npair == 2
+    for k in range(model.npair):
+        assert model.pair_solref[k].tolist() == [3e-3, 0.7]
+        assert model.pair_solimp[k][:2].tolist() == [0.95, 0.95]

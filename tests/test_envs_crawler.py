@@ -239,7 +239,11 @@ def test_mode_thresholds_classify_and_check():
 
 @pytest.mark.parametrize("kwargs, match", [({"frame_skip": 0}, "frame_skip"), ({"forward_direction": 2}, "forward_direction"),
                                            ({"gait": "walk"}, "gait"), ({"forward_reward_weight": -1.0}, "forward"),
-                                           ({"render_mode": "movie"}, "render_mode"), ({"law": 3}, "law")])  # fmt: skip
+                                           ({"render_mode": "movie"}, "render_mode"), ({"law": 3}, "law"),
+                                           ({"timestep": 2e-3}, "pass contact_time_constant=0.004"),
+                                           ({"contact_impedance": 1.0}, "contact_impedance"),
+                                           ({"solver_iterations": 0}, "solver_iterations"),
+                                           ({"contact_time_constant": -1.0}, "contact_time_constant")])  # fmt: skip
 def test_bad_options_raise(kwargs, match):
     with pytest.raises((ValueError, TypeError), match=match):
         CrawlerEnv(**{"law": LAW, **kwargs})
@@ -277,3 +281,24 @@ def test_a_fitted_law_without_a_switching_cycle_or_beyond_the_bellow_warns():
     weak = RobotParams(bellow=BellowParams(open_force=1.0, close_force=1.0))  # the TEST law switches at 2.7 N
     with pytest.warns(UserWarning, match="beyond the bellow's range"):
         CrawlerEnv(law=LAW.lattice_law(), robot=weak).close()
+
+
+def test_solver_constants_are_env_arguments_and_pickle():
+    """gymnasium.make passes the contact and solver constants like `timestep`; a coarser step than the
+    default contact constant allows runs once the contact constant is given, and the ledger closes."""
+    kwargs = dict(law=LAW, timestep=2e-3, contact_time_constant=4e-3, contact_damping_ratio=0.8, solver_iterations=30)
+    env = gym.make("Crawler-v0", **kwargs)
+    try:
+        model = env.unwrapped.model
+        assert model.opt.timestep == 2e-3 and model.opt.iterations == 30
+        assert model.pair_solref[0].tolist() == [4e-3, 0.8]
+        assert env.unwrapped.options.scene.contact_time_constant == 4e-3
+        env.reset(seed=0)
+        for _ in range(20):
+            *_, info = env.step(np.array([1.0, 1.0, 0.0]))
+        assert abs(info["ledger"].balance_error) < 1e-6
+        copy = pickle.loads(pickle.dumps(env.unwrapped))
+        assert copy.options == env.unwrapped.options
+        copy.close()
+    finally:
+        env.close()

@@ -20,8 +20,9 @@ from crawler.robot.params import STANDARD_GRAVITY, RobotParams, SceneParams
 ROBOT_FILE = "crawler_robot.xml"
 SCENE_FILE = "crawler_scene.xml"
 HOME_KEY = "home"
-# Width (m) of the solimp transition from dmin to dmax; dmin = dmax here, so unused.
-_SOLIMP_WIDTH = 0.001
+# solimp width (m), midpoint and power of the transition from dmin to dmax: no effect, as dmin = dmax
+# (SceneParams.contact_impedance)
+_SOLIMP_SHAPE = (0.001, 0.5, 2.0)
 
 
 @dataclass(frozen=True)
@@ -183,13 +184,16 @@ def scene_mjcf(params: SceneParams, home: HomePose, nuserdata: int) -> tuple[str
     option.set("integrator", params.integrator)
     option.set("gravity", _fmt(0.0, 0.0, -STANDARD_GRAVITY))
     option.set("impratio", _fmt(params.friction_impedance_ratio))
+    option.set("iterations", str(params.solver_iterations))
+    option.set("tolerance", _fmt(params.solver_tolerance))
+    option.set("noslip_iterations", str(params.noslip_iterations))
     _one(root, "size").set("nuserdata", str(int(nuserdata)))
     mu = params.robot.pad.friction
     imp = params.contact_impedance
     for pair in root.findall("contact/pair"):
         pair.set("friction", _fmt(mu, mu, 0.005, 1e-4, 1e-4))
-        pair.set("solref", _fmt(params.contact_time_constant, 1.0))
-        pair.set("solimp", _fmt(imp, imp, _SOLIMP_WIDTH, 0.5, 2.0))
+        pair.set("solref", _fmt(params.contact_time_constant, params.contact_damping_ratio))
+        pair.set("solimp", _fmt(imp, imp, *_SOLIMP_SHAPE))
     keyframe = ET.SubElement(root, "keyframe")
     keyframe.append(_home_key(ET.fromstring(robot_xml), params.robot, home))
     return ET.tostring(root, encoding="unicode"), {ROBOT_FILE: robot_xml.encode()}

@@ -27,7 +27,7 @@ MODES_ASSET = ASSETS_DIR / "fe" / "modes" / "modes.json"  # python -m fe_surroga
 STANDARD_GRAVITY = 9.81  # (m/s^2), along -z in every scene
 
 GAITS = ("local", "global")
-INTEGRATORS = ("Euler", "implicitfast")
+INTEGRATORS = ("Euler", "implicitfast", "RK4")
 
 
 def _require_positive(obj, non_negative: tuple[str, ...] = (), signed: tuple[str, ...] = ()) -> None:
@@ -423,13 +423,17 @@ class SceneParams:
         gait: "local" (active nudging: pads and the central bellow) or "global"
             (pads and the compression drive; the central bellow is absent).
         timestep: physics time step (s).
-        integrator: "Euler" (default) or "implicitfast" (the energy ledger
+        integrator: "Euler" (default), "implicitfast" or "RK4" (the energy ledger
             books each step's forces against the centred displacement
-            h (v_k + v_k+1) / 2, so it closes for both; see crawler.robot.ledger).
+            h (v_k + v_k+1) / 2, RK4's with its stage weights, so it closes for
+            all three; see crawler.robot.ledger).
         contact_time_constant: solref time constant of the pad-worktop contact
-            (s), at least twice the time step.
+            (s), at least twice the time step (MuJoCo would clamp it to 2 h).
+        contact_damping_ratio: solref damping ratio of the pad-worktop contact
+            (> 0; 1 is critical damping).
         contact_impedance: solimp impedance of the pad-worktop contact, in (0, 1);
-            close to 1 makes the contact stiff.
+            close to 1 makes the contact stiff. It is constant (solimp dmin = dmax),
+            so solimp's width, midpoint and power have no effect and stay fixed.
         friction_impedance_ratio: MuJoCo impratio, the ratio of the friction to the
             normal constraint impedance of the pad-worktop contacts (elliptic cones),
             >= 1. MuJoCo friction is regularized: a pressed pad under a tangential
@@ -437,6 +441,13 @@ class SceneParams:
             softness, which this ratio divides. Default 1000: creep below 3.2e-4 mm/s
             at 90% of the capacity (0.97 mm/s with pyramidal cones at 1); sliding
             above the capacity is unchanged. Measured in tests/test_stress_env.py.
+        solver_iterations: most iterations of MuJoCo's constraint solver per step
+            (integer >= 1; MuJoCo's default 100).
+        solver_tolerance: the solver's early-termination tolerance (>= 0, 0: run
+            every iteration; MuJoCo's default 1e-8).
+        noslip_iterations: iterations of MuJoCo's noslip post-solver (integer >= 0,
+            default 0: off; measured, it does not stop the pads' creep with
+            elliptic cones, see assets/crawler_scene.xml).
     """
 
     robot: RobotParams = field(default_factory=RobotParams)
@@ -444,42 +455,55 @@ class SceneParams:
     timestep: float = 1e-3  # (s)
     integrator: str = "Euler"
     contact_time_constant: float = 2e-3  # (s)
+    contact_damping_ratio: float = 1.0
     contact_impedance: float = 0.99
     friction_impedance_ratio: float = 1000.0
+    solver_iterations: int = 100
+    solver_tolerance: float = 1e-8
+    noslip_iterations: int = 0
 
     def __post_init__(self) -> None:
         if self.gait not in GAITS:
             raise ValueError(f"SceneParams.gait must be one of {GAITS}, got {self.gait!r}")
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"SceneParams.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
-        if not (math.isfinite(self.timestep) and self.timestep > 0.0):
-            raise ValueError(f"SceneParams.timestep must be positive, got {self.timestep}")
-        if not self.contact_time_constant >= 2.0 * self.timestep:
+        _require_positive(self, non_negative=("solver_tolerance", "noslip_iterations"))
+        for name, least in (("solver_iterations", 1), ("noslip_iterations", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ValueError(f"SceneParams.{name} must be an integer >= {least}, got {value!r}")
+        h = self.timestep
+        if not self.contact_time_constant >= 2.0 * h:
             raise ValueError(
-                f"SceneParams.contact_time_constant ({self.contact_time_constant} s) must be at least "
-                f"twice the time step ({self.timestep} s)"
+                f"SceneParams: timestep {h:g} s needs contact_time_constant >= {2.0 * h:g} s (twice the step), got "
+                f"{self.contact_time_constant:g} s: pass contact_time_constant={2.0 * h:g} (a softer contact) or a "
+                f"timestep <= {0.5 * self.contact_time_constant:g} s"
             )
         pad = self.robot.pad
-        if self.timestep * math.sqrt(pad.stiffness / pad.mass) > 1.0 or self.timestep * pad.damping / pad.mass > 1.0:
+        pad_limit = min(math.sqrt(pad.mass / pad.stiffness), pad.mass / pad.damping)
+        if h > pad_limit * (1.0 + 1e-12):
             raise ValueError(
-                "SceneParams.timestep too large for the pad bellows (explicit actuator): need "
-                "timestep * sqrt(stiffness/mass) <= 1 and timestep * damping/mass <= 1"
+                f"SceneParams: timestep {h:g} s too large for the pad bellows (explicit actuator): need timestep "
+                f"<= sqrt(mass/stiffness) = {math.sqrt(pad.mass / pad.stiffness):g} s and <= mass/damping = "
+                f"{pad.mass / pad.damping:g} s (PadParams.mass, stiffness, damping)"
             )
         bellow, m_delta = self.robot.bellow, self.robot.lattice.delta_mass
         if self.gait == "local" and bellow.control == "displacement" and (
-            self.timestep**2 * bellow.stiffness / m_delta >= 4.0 or self.timestep * bellow.damping / m_delta >= 1.0
+            h**2 * bellow.stiffness / m_delta >= 4.0 or h * bellow.damping / m_delta >= 1.0
         ):
             raise ValueError(
-                "SceneParams.timestep too large for the displacement-controlled bellow (explicit servo): need "
-                "timestep^2 stiffness / delta_mass < 4 and timestep damping / delta_mass < 1"
+                f"SceneParams: timestep {h:g} s too large for the displacement-controlled bellow (explicit servo): "
+                f"need timestep < 2 sqrt(delta_mass/stiffness) = {2.0 * math.sqrt(m_delta / bellow.stiffness):g} s and "
+                f"< delta_mass/damping = {m_delta / bellow.damping:g} s (BellowParams.stiffness, damping)"
             )
         if self.gait == "global":
-            drive, h = self.robot.compression_drive, self.timestep
-            mass = self.robot.compression_slide_mass
+            drive, mass = self.robot.compression_drive, self.robot.compression_slide_mass
             if h * h * drive.stiffness / mass >= 4.0 + 2.0 * h * drive.damping / mass:
+                most = (4.0 * mass + 2.0 * h * drive.damping) / (h * h)
                 raise ValueError(
-                    "SceneParams.timestep too large for the compression servo (stiffness explicit, damping "
-                    "implicit): need timestep^2 stiffness/mass < 4 + 2 timestep damping/mass"
+                    f"SceneParams: timestep {h:g} s too large for the compression servo (stiffness explicit, damping "
+                    f"implicit): need timestep^2 stiffness/mass < 4 + 2 timestep damping/mass, i.e. "
+                    f"CompressionParams.stiffness < {most:.4g} N/m at this step (it is {drive.stiffness:g})"
                 )
         if not 0.0 < self.contact_impedance < 1.0:
             raise ValueError(f"SceneParams.contact_impedance must be in (0, 1), got {self.contact_impedance}")
