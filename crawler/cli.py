@@ -192,11 +192,18 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _accuracy(args: argparse.Namespace) -> int:
-    from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, table
+    from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, shipped_cases, table
+    from crawler.report.laws import law_object
 
     _check_law(args.law)
-    options = AccuracyOptions(timesteps=tuple(args.timesteps), integrators=tuple(args.integrators))
-    result = accuracy_table(_law(args.law), options)
+    _check_law(args.global_law, "--global-law")
+    if args.json:
+        _check_writable(args.json, "--json")
+    contact = {} if args.contact_time_constant is None else {"contact_time_constant": args.contact_time_constant}
+    options = AccuracyOptions(timesteps=tuple(args.timesteps), integrators=tuple(args.integrators),
+                              reference_timestep=args.reference_timestep, **contact)
+    cases = [case for case in shipped_cases(law_object(args.law), law_object(args.global_law)) if case.name in args.gaits]
+    result = accuracy_table(tuple(cases), options)
     print(table(result))
     if args.json:
         Path(args.json).write_text(json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n")
@@ -224,13 +231,23 @@ def _parser() -> argparse.ArgumentParser:
     stability.add_argument("--duration", type=_positive(float), default=2.0, help="simulated seconds per trial (default 2)")
     stability.add_argument("--rtol", type=_positive(float), default=0.02, help="relative bracket width (default 0.02)")
     stability.set_defaults(handler=_stability)
-    accuracy = commands.add_parser("accuracy", help="time step and integrator against error of one gait cycle")
+    accuracy = commands.add_parser("accuracy", help="time step and integrator against the error of a whole cycle of "
+                                   "the shipped gaits")
     accuracy.add_argument("--json", metavar="FILE", help="also save the result as JSON")
-    accuracy.add_argument("--law", default="robot", help=_LAW_HELP)
-    accuracy.add_argument("--timesteps", nargs="+", type=_positive(float), default=[2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3],
-                          help="physics time steps in s (default 2.5e-4 5e-4 1e-3 2e-3 4e-3)")
+    accuracy.add_argument("--law", default="robot", help="the local gait's " + _LAW_HELP)
+    accuracy.add_argument("--global-law", default="baseline", help="the global gait's force law (default 'baseline')")
+    accuracy.add_argument("--gaits", nargs="+", choices=["local", "global"], default=["local", "global"],
+                          help="gaits to run (default local global)")
+    accuracy.add_argument("--timesteps", nargs="+", type=_positive(float), default=[5e-4, 1e-3, 1.25e-3, 2e-3, 2.5e-3],
+                          help="physics time steps in s, each dividing the 20 ms env step (default 5e-4 1e-3 1.25e-3 "
+                               "2e-3 2.5e-3)")
     accuracy.add_argument("--integrators", nargs="+", default=["Euler", "implicitfast", "RK4"],
-                          choices=["Euler", "RK4", "implicit", "implicitfast"], help="integrators (default Euler implicitfast RK4)")
+                          choices=["Euler", "implicitfast", "RK4"], help="integrators (default Euler implicitfast RK4)")
+    accuracy.add_argument("--reference-timestep", type=_positive(float), default=6.25e-5,
+                          help="the Euler reference's time step in s (default 6.25e-5; also run at half of it)")
+    accuracy.add_argument("--contact-time-constant", type=_positive(float),
+                          help="the pad contact's time constant c in s where the step allows it; a run at h uses "
+                               "max(c, 2 h) (default: SceneParams', 4e-3)")
     accuracy.set_defaults(handler=_accuracy)
     sweep = commands.add_parser(
         "sweep", help="run a gait evaluator over a parameter grid or random design, resumably, in parallel",

@@ -11,7 +11,7 @@ from gymnasium.envs.registration import register, registry
 
 ENV_ID = "Crawler-v0"
 GLOBAL_ENV_ID = "CrawlerGlobal-v0"
-MAX_EPISODE_STEPS = 3000  # 60 s at the default dt = 20 x 1 ms
+MAX_EPISODE_STEPS = 3000  # 60 s at the default dt = 10 x 2 ms
 
 #: CrawlerGlobal-v0's defaults: the baseline (not nudged) lattice, which global switching is made
 #: for, starting unbuckled at eps = 0.03 (the report's global gait runs 0.03 -> 0.0845).

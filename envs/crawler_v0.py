@@ -22,7 +22,8 @@ from envs import lease
 from envs.laws import resolve_law
 from envs.modes import ModeThresholds
 from envs.observations import OBSERVATION_NAMES, POSITION_NAMES, observation_map, observation_names
-from envs.options import EnvOptions, RewardWeights, global_mode_thresholds, is_fitted_law, law_mode_thresholds
+from envs.options import (EnvOptions, RewardWeights, default_frame_skip, global_mode_thresholds, is_fitted_law,
+                          law_mode_thresholds)
 from envs.rendering import OffscreenRenderer, WindowRenderer, display_available, require_display
 from envs.scenes import shared_scene
 from envs.sketch import capsule_frames, lattice_segments
@@ -172,14 +173,14 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
     | `gait` | str | `"local"` | `"local"` (central bellow) or `"global"` (compression servo) |
     | `compression` | float | `0.06` | eps set by the glide spacing (the global gait's servo starts there) |
     | `robot` | RobotParams or None | None | robot design (masses, pads, bellows, lattice damping); None: defaults; `compression` overrides its lattice compression |
-    | `timestep` | float | `1e-3` | physics time step (s) |
+    | `timestep` | float | `2e-3` | physics time step (s); SceneParams' default, the fastest within 0.5 % of a converged run on the shipped gaits (docs/physics.md) |
     | `integrator` | str | `"Euler"` | `"Euler"`, `"implicitfast"` or `"RK4"` (the ledger books each) |
-    | `contact_time_constant` | float or None | None | pad-worktop contact solref time constant (s), >= 2 `timestep`; None: SceneParams' (2e-3) |
+    | `contact_time_constant` | float or None | None | pad-worktop contact solref time constant (s), >= 2 `timestep`; None: SceneParams' (4e-3) |
     | `contact_damping_ratio` | float or None | None | its solref damping ratio; None: SceneParams' (1) |
     | `contact_impedance` | float or None | None | its solimp impedance, in (0, 1); None: SceneParams' (0.99) |
     | `friction_impedance_ratio` | float or None | None | MuJoCo impratio of the pad friction (>= 1); None: SceneParams' (1000) |
     | `solver_iterations`, `solver_tolerance`, `noslip_iterations` | int, float, int or None | None | MuJoCo's constraint solver settings; None: SceneParams' (100, 1e-8, 0) |
-    | `frame_skip` | int | `20` | physics steps per env step |
+    | `frame_skip` | int or None | None | physics steps per env step; None: round(20 ms / `timestep`), so dt = 20 ms at the default step |
     | `forward_direction` | int | `1` | +1 rewards motion towards +x, -1 towards -x |
     | `forward_reward_weight` | float | `1e3` | w_forward (s/m) |
     | `drive_energy_cost_weight` | float | `1e2` | w_drive (1/W) |
@@ -226,9 +227,9 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         gait: str = "local",
         compression: float = 0.06,
         robot: RobotParams | None = None,
-        timestep: float = 1e-3,
+        timestep: float = SceneParams.timestep,
         integrator: str = "Euler",
-        frame_skip: int = 20,
+        frame_skip: int | None = None,
         forward_direction: int = 1,
         forward_reward_weight: float = 1e3,
         drive_energy_cost_weight: float = 1e2,
@@ -273,7 +274,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         robot = dataclasses.replace(robot, lattice=dataclasses.replace(robot.lattice, compression=compression))
         self.options = EnvOptions(
             scene=SceneParams(robot=robot, gait=gait, timestep=timestep, integrator=integrator, **solver),
-            frame_skip=frame_skip,
+            frame_skip=frame_skip if frame_skip is not None else default_frame_skip(timestep),  # timestep checked above
             forward_direction=forward_direction,
             reward=RewardWeights(forward_reward_weight, drive_energy_cost_weight, pad_energy_cost_weight),
             reset_noise_scale=reset_noise_scale,
@@ -287,7 +288,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self.scene: CrawlerScene = shared_scene(self.options.scene, resolved, _read_xml(xml_file))
         self.model = self.scene.model
         self.data = self.scene.make_data()
-        self.frame_skip = frame_skip
+        self.frame_skip = self.options.frame_skip
         modes = [m for m in self.metadata["render_modes"] if m != "human" or display_available()]
         self.metadata = {**self.metadata, "render_modes": modes, "render_fps": int(round(1.0 / self.dt))}
         self._callback = lattice_callback(self.scene.law.kernel, self.model)

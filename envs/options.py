@@ -49,13 +49,22 @@ class RewardWeights:
                 raise ValueError(f"RewardWeights.{name} must be a finite number >= 0, got {value!r}")
 
 
+ENV_STEP = 0.02  # default env step dt (s): frame_skip = round(ENV_STEP / timestep) unless given
+
+
+def default_frame_skip(timestep: float) -> int:
+    """Physics steps per env step that make dt closest to ENV_STEP (at least 1) at `timestep` (s)."""
+    return max(1, round(ENV_STEP / timestep))
+
+
 @dataclass(frozen=True)
 class EnvOptions:
     """Everything a CrawlerEnv is, besides its force law and rendering.
 
     Attributes:
         scene: the MuJoCo scene (robot, gait, time step, integrator).
-        frame_skip: physics steps per env step; dt = frame_skip * timestep (s).
+        frame_skip: physics steps per env step; dt = frame_skip * timestep (s); default
+            `default_frame_skip` of the default time step (10: dt = 20 ms).
         forward_direction: +1 rewards motion towards +x, -1 towards -x.
         reward: reward weights.
         reset_noise_scale: half width (m) of the uniform noise added on reset to
@@ -66,7 +75,7 @@ class EnvOptions:
     """
 
     scene: SceneParams = field(default_factory=SceneParams)
-    frame_skip: int = 20
+    frame_skip: int = default_frame_skip(SceneParams.timestep)
     forward_direction: int = 1
     reward: RewardWeights = field(default_factory=RewardWeights)
     reset_noise_scale: float = 0.0

@@ -21,7 +21,7 @@ from crawler.robot.testing import AnalyticTestLaw
 
 LAW = AnalyticTestLaw()
 SMALL = ReportOptions(n_cycles=1, sweep_compressions=(0.05, 0.06), sweep_force_factors=(1.5,), sweep_cycles=1,
-                      timesteps=(5e-4, 1e-3), reference_timestep=2.5e-4, accuracy_hold=1.0, accuracy_ramp=0.5,
+                      timesteps=(1e-3, 2e-3), reference_timestep=5e-4,
                       convergence_ramps=(0.5, 1.0, 2.0), workers=1)
 
 

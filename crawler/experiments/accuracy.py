@@ -1,30 +1,29 @@
-"""Run time against error of the physics time step and integrator (a benchmark, issue 5).
+"""Run time against error of the physics time step and integrator on the shipped gaits (a benchmark).
 
-One scripted local gait cycle (crawler.gaits.definitions.switch_cycle from home, with the bellow
-forces of the measured law's own gait unless given (crawler.gaits.run.local_gait_for), commands
-from `control_table` updated every `control_period` s) is run at each time step
-h and integrator, and compared with a converged small-step reference run
-(Euler at `reference_timestep`; converged is checked by rerunning it at half
-that step and reporting the change). Per run:
+A case is a gait on its force law: by default (`shipped_cases`) the robot law's local gait,
+crawler.gaits.for_law.local_gait_for("robot"), and the baseline law's global gait,
+global_gait_for("baseline"). For each case and each (time step h, integrator) one whole gait
+cycle (after `warmup_cycles` more) runs through crawler.gaits.run.run_gait on a CrawlerEnv with
+that timestep and integrator and frame_skip = env_step / h, so every run gets the same command
+per env step, and is compared with a converged small-step reference:
 
-* stride: displacement of the fixtures' mean x over the cycle (m), the robot's
-  progress as CrawlerEnv's `x_position` measures it;
-* energy: positive actuation work over the cycle, pads and central bellow,
-  from the in-step energy ledger (J), and its drive part (the central
-  bellow alone: the pads' part, ~1% of it, comes from the landing transients
-  and converges more slowly, roughly like h^(1/2)). The ledger books Euler
-  and implicit steps and, with the RK4 stage weights, RK4 steps
-  (crawler.robot.ledger); a run whose ledger did not book every step has no energy
-  (NaN, noted);
-* wall time of the cycle (s, `mj_step` in chunks of one control period, no
-  Python per substep) and its ratio to the reference run's.
+* stride: GaitResult.stride of the cycle (m, along the gait's direction);
+* energy: positive actuation work of the cycle, all actuators, from the in-step energy ledger
+  (J), and its drive part (central bellow or compression servo). The ledger books Euler,
+  implicitfast and RK4 steps (crawler.robot.ledger);
+* speed: simulated seconds per wall second of the physics alone: the cycle's controls, recorded
+  from the env, replayed by `mj_step` in chunks of frame_skip with the lattice callback installed
+  (no env overhead), best of `repeats`; and its ratio to the (speed_baseline) row of the same
+  case, timed in the same run.
 
-Each time step gets its own scene (`SceneParams(timestep=h)`, so the ledger
-knows h); the contact time constant is max(default, 2 h), which MuJoCo would
-clamp it to anyway. Time steps that SceneParams rejects (e.g. above the pad
-bellows' explicit limit) are reported as rejected rows, as are runs that end
-with MuJoCo warnings or non-finite state. The integrator is switched on the
-compiled model, as crawler.experiments.stability does.
+Contact time constant. MuJoCo's soft contact needs a solref time constant c >= 2 h (it clamps it
+otherwise), so a run at h uses c(h) = max(contact_time_constant, 2 h). A change of c changes the
+physics (a softer pad contact), not only its discretization: every run is compared with the
+reference of the SAME c(h) and every other constant (Euler at reference_timestep; converged is
+checked by rerunning it at half that step and reporting the change), so its error is the time
+step's alone, and the table reports apart how much each c(h) != contact_time_constant moves the
+converged stride and energy ("contact model change"). Time steps the scene rejects (its stability
+limits, crawler.robot.params.SceneParams) are rejected rows, as are runs that end unstable.
 """
 
 from __future__ import annotations
@@ -32,16 +31,18 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass, field, replace
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from crawler.gaits.definitions import control_table, switch_cycle
-from crawler.gaits.run import local_gait_for
-from crawler.robot.law import LatticeLaw
-from crawler.robot.params import SceneParams
-from crawler.robot.scene import CrawlerScene
-from crawler.experiments.stability import INTEGRATORS
+from crawler.gaits.definitions import Gait
+from crawler.gaits.for_law import global_gait_for, local_gait_for
+from crawler.gaits.run import gait_env, run_gait
+from crawler.robot.params import INTEGRATORS, SceneParams
+from envs.laws import resolve_law
+
+TOLERANCE = 5e-3  # stride and energy error (relative) the default time step must meet on every case
 
 
 def _positive(value) -> bool:
@@ -50,37 +51,65 @@ def _positive(value) -> bool:
 
 
 @dataclass(frozen=True)
+class GaitCase:
+    """A gait on its force law, as run_gait runs it.
+
+    Attributes:
+        name: the case's label ("local", "global").
+        gait: the gait (crawler.gaits.definitions).
+        env: CrawlerEnv keyword arguments besides timestep, integrator, frame_skip and the contact
+            time constant, which the study sets (e.g. {"law": "robot"}).
+    """
+
+    name: str
+    gait: Gait
+    env: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        fixed = sorted({"timestep", "integrator", "frame_skip", "contact_time_constant"} & set(self.env))
+        if fixed:
+            raise ValueError(f"GaitCase.env must not set {fixed}: the accuracy study sets them per run")
+
+
+def shipped_cases(local_law: Any = "robot", global_law: Any = "baseline") -> tuple[GaitCase, ...]:
+    """The shipped gaits: local_gait_for(local_law) and global_gait_for(global_law), each on its law."""
+    return (GaitCase("local", local_gait_for(local_law), {"law": local_law}),
+            GaitCase("global", global_gait_for(global_law), {"law": global_law}))
+
+
+@dataclass(frozen=True)
 class AccuracyOptions:
     """What the table measures.
 
     Attributes:
-        timesteps: physics time steps to compare (s); each must divide control_period.
-        integrators: MuJoCo integrators to compare (crawler.experiments.stability.INTEGRATORS).
-        reference_timestep: time step of the Euler reference run (s); also run at half of it.
-        control_period: how often the scripted commands change (s).
-        push_force, pull_force: central bellow force opening and closing the hole (N); None (default):
-            those of the gait of the law being measured (crawler.gaits.run.local_gait_for(law)).
-        hold, ramp, pads: switch_cycle phase lengths (s): settling after each bellow ramp,
-            the ramp itself, and each pad change.
-        scene: the scene all runs share besides time step, integrator and contact time constant.
+        timesteps: physics time steps to compare (s); each must divide env_step.
+        integrators: MuJoCo integrators to compare (crawler.robot.params.INTEGRATORS).
+        reference_timestep: time step of the Euler reference runs (s); also run at half of it.
+        env_step: the env step dt = frame_skip h of every run (s); the gait's commands change per env step.
+        warmup_cycles: gait cycles run before the measured one (>= 0).
+        contact_time_constant: the pad contact's time constant c (s) where 2 h allows it; runs at
+            h > c/2 use 2 h (and a reference of that c).
+        repeats: timed replays of each run's physics (best kept).
+        speed_baseline: (time step, integrator) whose speed the others' are divided by, when compared.
     """
 
-    timesteps: tuple[float, ...] = (2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3)
+    timesteps: tuple[float, ...] = (5e-4, 1e-3, 1.25e-3, 2e-3, 2.5e-3)
     integrators: tuple[str, ...] = ("Euler", "implicitfast", "RK4")
     reference_timestep: float = 6.25e-5
-    control_period: float = 4e-3
-    push_force: float | None = None
-    pull_force: float | None = None
-    hold: float = 4.0
-    ramp: float = 1.0
-    pads: float = 0.5
-    scene: SceneParams = field(default_factory=SceneParams)
+    env_step: float = 0.02
+    warmup_cycles: int = 0
+    contact_time_constant: float = SceneParams().contact_time_constant
+    repeats: int = 3
+    speed_baseline: tuple[float, str] = (1e-3, "Euler")
 
     def __post_init__(self) -> None:
-        for name in ("reference_timestep", "control_period", "push_force", "pull_force", "hold", "ramp", "pads"):
+        for name in ("reference_timestep", "env_step", "contact_time_constant"):
+            if not _positive(getattr(self, name)):
+                raise ValueError(f"AccuracyOptions.{name} must be a positive finite number, got {getattr(self, name)!r}")
+        for name, least in (("warmup_cycles", 0), ("repeats", 1)):
             value = getattr(self, name)
-            if not (_positive(value) or (value is None and name in ("push_force", "pull_force"))):
-                raise ValueError(f"AccuracyOptions.{name} must be a positive finite number, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ValueError(f"AccuracyOptions.{name} must be an integer >= {least}, got {value!r}")
         if not self.timesteps or not self.integrators:
             raise ValueError("AccuracyOptions needs at least one time step and one integrator")
         for name in self.integrators:
@@ -89,61 +118,99 @@ class AccuracyOptions:
         for h in (*self.timesteps, self.reference_timestep, 0.5 * self.reference_timestep):
             if not _positive(h):
                 raise ValueError(f"AccuracyOptions: time steps must be positive finite numbers, got {h!r}")
-            if abs(self.control_period / h - round(self.control_period / h)) > 1e-9 * self.control_period / h:
-                raise ValueError(f"AccuracyOptions: time step {h} s does not divide control_period {self.control_period} s")
+            if abs(self.env_step / h - round(self.env_step / h)) > 1e-9 * self.env_step / h:
+                raise ValueError(f"AccuracyOptions: time step {h} s does not divide env_step {self.env_step} s")
         if self.reference_timestep >= min(self.timesteps):
             raise ValueError(
                 f"AccuracyOptions.reference_timestep ({self.reference_timestep} s) must be below every compared time step"
             )
-        if self.scene.gait != "local":
-            raise ValueError("AccuracyOptions.scene must be a local-gait scene (the switch cycle drives the central bellow)")
+
+    def contact_for(self, timestep: float) -> float:
+        """The contact time constant c(h) = max(contact_time_constant, 2 h) of a run at `timestep` (s)."""
+        return max(self.contact_time_constant, 2.0 * timestep)
 
 
 @dataclass(frozen=True)
 class CycleRun:
-    """One gait cycle at one (time step, integrator).
+    """One gait cycle at one (time step, integrator, contact time constant).
 
     Attributes:
-        timestep: h (s); integrator: MuJoCo integrator name.
-        stride: fixtures' mean x displacement over the cycle (m); NaN if rejected.
-        energy: positive actuation work over the cycle (J); NaN if the ledger missed steps or if rejected.
-        drive_energy: the central bellow's part of it (J).
-        wall: wall-clock time of the cycle (s); NaN if rejected.
-        note: why the run is rejected or has no energy ("" otherwise).
+        timestep: h (s); integrator: MuJoCo integrator name; contact_time_constant: c (s).
+        stride: the cycle's stride (m); NaN if rejected or unstable.
+        energy: positive actuation work over the cycle (J); drive_energy: the drive's part (J).
+        sim_per_wall: simulated seconds per wall second of the physics (NaN: not timed).
+        note: why the run is rejected or unstable ("" otherwise).
     """
 
     timestep: float
     integrator: str
+    contact_time_constant: float
     stride: float
     energy: float
     drive_energy: float
-    wall: float
+    sim_per_wall: float
     note: str = ""
 
 
 @dataclass(frozen=True)
 class AccuracyRow:
-    """A run compared with the reference: relative errors (signed, dimensionless) and cost ratio."""
+    """A run against the reference of its contact time constant: relative errors (signed) and speed ratio."""
 
     run: CycleRun
     stride_error: float
     energy_error: float
     drive_energy_error: float
-    cost_ratio: float
+    speed_ratio: float  # sim_per_wall / that of the speed_baseline row (NaN without one)
+
+    def within(self, tolerance: float = TOLERANCE) -> bool:
+        """Whether both the stride and the energy error are within `tolerance` (relative)."""
+        return abs(self.stride_error) <= tolerance and abs(self.energy_error) <= tolerance
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The converged reference of one contact time constant and its half-step check."""
+
+    run: CycleRun
+    check: CycleRun
+
+    @property
+    def change(self) -> tuple[float, float, float]:
+        """Relative change (stride, energy, drive energy) when the reference's step is halved."""
+        return _errors(self.check, self.run)
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """One case's table: its references by contact time constant, and its rows."""
+
+    name: str
+    law: str
+    period: float  # (s)
+    references: tuple[Reference, ...]
+    rows: tuple[AccuracyRow, ...]
+
+    def reference(self, contact_time_constant: float) -> Reference:
+        """The reference of contact time constant `contact_time_constant` (s)."""
+        return next(r for r in self.references if r.run.contact_time_constant == contact_time_constant)
+
+    @property
+    def contact_change(self) -> tuple[tuple[float, float, float, float], ...]:
+        """Per reference of a c other than the first reference's: (c, stride, energy, drive energy changes, relative
+        to the first), the physics change of the softer contact."""
+        base = self.references[0].run
+        return tuple((r.run.contact_time_constant, *_errors(r.run, base)) for r in self.references[1:])
 
 
 @dataclass(frozen=True)
 class AccuracyResult:
-    """The reference run, its half-step check and the compared rows."""
+    """Every case's table."""
 
-    law: str
-    cycle_duration: float  # (s)
-    reference: CycleRun
-    check: CycleRun
-    rows: tuple[AccuracyRow, ...]
+    cases: tuple[CaseResult, ...]
+    env_step: float  # (s)
 
     def as_dict(self) -> dict:
-        """Plain data for JSON: NaN (rejected runs, missing energies) becomes None."""
+        """Plain data for JSON: NaN (rejected runs, missing speeds) becomes None."""
 
         def clean(value):
             if isinstance(value, dict):
@@ -154,10 +221,17 @@ class AccuracyResult:
 
         return clean(asdict(self))
 
-    @property
-    def reference_change(self) -> tuple[float, float, float]:
-        """Relative change (stride, energy, drive energy) of the reference when its step is halved."""
-        return _errors(self.check, self.reference)
+    def fastest_within(self, tolerance: float = TOLERANCE) -> tuple[float, str] | None:
+        """The (time step, integrator) within `tolerance` on every case with the highest speed, the mean over the
+        cases of its sim_per_wall over the case's fastest run (None if no setting is within it on every case)."""
+        speeds: dict[tuple[float, str], list[float]] = {}
+        for case in self.cases:
+            fastest = max((row.run.sim_per_wall for row in case.rows if math.isfinite(row.run.sim_per_wall)), default=1.0)
+            for row in case.rows:
+                if row.within(tolerance) and math.isfinite(row.run.sim_per_wall):
+                    speeds.setdefault((row.run.timestep, row.run.integrator), []).append(row.run.sim_per_wall / fastest)
+        passing = {setting: float(np.mean(v)) for setting, v in speeds.items() if len(v) == len(self.cases)}
+        return max(passing, key=passing.get) if passing else None
 
 
 def _errors(run: CycleRun, reference: CycleRun) -> tuple[float, float, float]:
@@ -166,118 +240,111 @@ def _errors(run: CycleRun, reference: CycleRun) -> tuple[float, float, float]:
                  for k in ("stride", "energy", "drive_energy"))
 
 
-def _scene(options: AccuracyOptions, law: LatticeLaw, timestep: float) -> CrawlerScene:
-    params = options.scene
-    contact = max(params.contact_time_constant, 2.0 * timestep)
-    return CrawlerScene(replace(params, timestep=timestep, contact_time_constant=contact), law)
+def _failed(h: float, integrator: str, contact: float, note: str) -> CycleRun:
+    return CycleRun(h, integrator, contact, math.nan, math.nan, math.nan, math.nan, note)
 
 
-def run_cycle(scene: CrawlerScene, integrator: str, options: AccuracyOptions) -> CycleRun:
-    """One switch cycle from home on `scene` with `integrator` (its model's own time step)."""
-    options = with_law_forces(options, scene.law)
-    if integrator not in INTEGRATORS:
-        raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
-    model = scene.model
-    h = model.opt.timestep
-    saved = model.opt.integrator
-    model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+def run_cycle(case: GaitCase, timestep: float, integrator: str, options: AccuracyOptions, timed: bool = True) -> CycleRun:
+    """The measured cycle of `case` at (timestep, integrator) with contact time constant c(timestep)."""
+    contact = options.contact_for(timestep)
+    kwargs = {**case.env, "timestep": timestep, "integrator": integrator, "contact_time_constant": contact,
+              "frame_skip": round(options.env_step / timestep)}
     try:
-        data = scene.make_data()
-        phases = switch_cycle(options.push_force, options.pull_force, options.hold, options.ramp, options.pads)
-        commands = control_table(scene.actuator_names, data.ctrl.copy(), phases, options.control_period)
-        per_update = round(options.control_period / h)
-        glides = [scene.joints[name].qpos for name in ("glide_top", "glide_bottom")]
-        start = float(np.mean(data.qpos[glides]))
+        env, _ = gait_env(case.gait, kwargs)
+    except ValueError as error:
+        return _failed(timestep, integrator, contact, f"rejected: {error}")
+    try:
+        result = run_gait(case.gait, n_cycles=1, env=env, warmup_cycles=options.warmup_cycles)
+        if result.instability:
+            return _failed(timestep, integrator, contact, f"unstable: {result.instability}")
+        speed = _physics_speed(env, case.gait, options.repeats) if timed else math.nan
+    finally:
+        env.close()
+    positive = result.energy_positive[-1]
+    return CycleRun(timestep, integrator, contact, float(result.stride[-1]), float(positive.sum()), float(positive[0]), speed)
+
+
+def _physics_speed(env, gait: Gait, repeats: int) -> float:
+    """Simulated seconds per wall second of the physics of one gait cycle on `env`: its controls recorded
+    through env.step from reset, replayed from reset by mj_step (frame_skip steps per env step), best of `repeats`."""
+    env.reset(seed=0)
+    controls = []
+    for action in gait.cycle_actions(env.dt):
+        env.step(action)
+        controls.append(env.data.ctrl.copy())
+    model, data, scene = env.model, env.data, env.scene
+    best = math.inf
+    for _ in range(repeats):
+        scene.reset(data)
         with scene.lattice():
             began = time.perf_counter()
-            for row in commands:
-                data.ctrl[:] = row
-                mujoco.mj_step(model, data, per_update)
-            wall = time.perf_counter() - began
-    finally:
-        model.opt.integrator = saved
-    warnings = scene.warnings(data)
-    if warnings or not np.isfinite(np.concatenate((data.qpos, data.qvel, data.act))).all():
-        return CycleRun(h, integrator, math.nan, math.nan, math.nan, math.nan, f"unstable: warnings {warnings}, finite state "
-                        f"{bool(np.isfinite(data.qpos).all())}")
-    stride = float(np.mean(data.qpos[glides])) - start
-    ledger = scene.ledger(data)
-    if ledger.steps != len(commands) * per_update:
-        return CycleRun(h, integrator, stride, math.nan, math.nan, wall, f"no energy: ledger booked {ledger.steps:.0f} of "
-                        f"{len(commands) * per_update} steps")
-    return CycleRun(h, integrator, stride, ledger.actuation_work_positive, ledger.drive_work_positive, wall)
+            for ctrl in controls:
+                data.ctrl[:] = ctrl
+                mujoco.mj_step(model, data, env.frame_skip)
+            best = min(best, time.perf_counter() - began)
+    return len(controls) * env.dt / best
 
 
-def with_law_forces(options: AccuracyOptions, law: LatticeLaw) -> AccuracyOptions:
-    """`options` with the bellow forces it leaves None set to those of the law's own gait,
-    crawler.gaits.run.local_gait_for(law, options.scene.robot.lattice) (N).
+def case_table(case: GaitCase, options: AccuracyOptions = AccuracyOptions()) -> CaseResult:
+    """Every (time step, integrator) of a case and the references they need: one per contact time constant of a
+    run that was not rejected, and one of `options.contact_time_constant` (the first), which the others' physics
+    change is measured against.
 
     Raises:
-        ValueError: a force is needed and the law has no local switching cycle at the scene's compression.
+        RuntimeError: a reference run is rejected or unstable.
     """
-    if options.push_force is not None and options.pull_force is not None:
-        return options
-    gait = local_gait_for(law, options.scene.robot.lattice)
-    return replace(options, push_force=gait.push_force if options.push_force is None else options.push_force,
-                   pull_force=gait.pull_force if options.pull_force is None else options.pull_force)
+    runs = [run_cycle(case, h, name, options) for h in options.timesteps for name in options.integrators]
+    references: dict[float, Reference] = {}
+    for contact in sorted({options.contact_time_constant} | {r.contact_time_constant for r in runs if not r.note}):
+        h = options.reference_timestep
+        with_contact = replace(options, contact_time_constant=contact)
+        ref, check = (run_cycle(case, step, "Euler", with_contact, timed=False) for step in (h, 0.5 * h))
+        for run in (ref, check):
+            if run.note:
+                raise RuntimeError(f"{case.name}: reference run at {run.timestep} s failed: {run.note}")
+        references[contact] = Reference(ref, check)
+    base = next((r.sim_per_wall for r in runs if (r.timestep, r.integrator) == tuple(options.speed_baseline)), math.nan)
+    rows = tuple(AccuracyRow(run, *_errors(run, references[run.contact_time_constant].run), run.sim_per_wall / base)
+                 if not run.note else AccuracyRow(run, *(math.nan,) * 4) for run in runs)
+    law = resolve_law(case.env.get("law", "robot")).name
+    return CaseResult(case.name, law, case.gait.period, tuple(references.values()), rows)
 
 
-def _rejected(timestep: float, integrator: str, why: str) -> CycleRun:
-    return CycleRun(timestep, integrator, math.nan, math.nan, math.nan, math.nan, f"rejected: {why}")
+def accuracy_table(cases: tuple[GaitCase, ...] | None = None, options: AccuracyOptions = AccuracyOptions()) -> AccuracyResult:
+    """`case_table` of every case (None: `shipped_cases()`)."""
+    cases = shipped_cases() if cases is None else cases
+    return AccuracyResult(tuple(case_table(case, options) for case in cases), options.env_step)
 
 
-def accuracy_table(law: LatticeLaw, options: AccuracyOptions = AccuracyOptions()) -> AccuracyResult:
-    """Run the reference, its half-step check and every (time step, integrator) of `options`.
-
-    Bellow forces not given in `options` are those of the law's own gait (`local_gait_for(law)`).
-
-    Raises:
-        RuntimeError: the reference run itself is unstable or has no energy.
-        ValueError: the forces are not given and the law has no local switching cycle at the
-            scene's compression.
-    """
-    options = with_law_forces(options, law)
-    reference, check = (run_cycle(_scene(options, law, h), "Euler", options)
-                        for h in (options.reference_timestep, 0.5 * options.reference_timestep))
-    for run in (reference, check):
-        if run.note:
-            raise RuntimeError(f"reference run at {run.timestep} s failed: {run.note}")
-    rows = []
-    for h in options.timesteps:
-        try:
-            scene = _scene(options, law, h)
-        except ValueError as error:
-            rows += [AccuracyRow(_rejected(h, name, str(error)), *(math.nan,) * 4) for name in options.integrators]
-            continue
-        for name in options.integrators:
-            run = run_cycle(scene, name, options)
-            rows.append(AccuracyRow(run, *_errors(run, reference), run.wall / reference.wall))
-    duration = sum(p.duration for p in switch_cycle(options.push_force, options.pull_force, options.hold, options.ramp,
-                                                    options.pads))
-    return AccuracyResult(law.name, duration, reference, check, tuple(rows))
-
-
-def table(result: AccuracyResult) -> str:
-    """The result as text: one line per run, errors relative to the reference."""
-    ref, check = result.reference, result.check
-    d_stride, d_energy, d_drive = result.reference_change
-    lines = [
-        f"law: {result.law}; one local switch cycle ({result.cycle_duration:g} s simulated)",
-        f"reference: Euler h = {ref.timestep:.4g} s: stride {ref.stride * 1e3:.5f} mm, positive actuation work "
-        f"{ref.energy * 1e3:.5f} mJ (drive {ref.drive_energy * 1e3:.5f} mJ), {ref.wall * 1e3:.0f} ms wall",
-        f"reference check at h = {check.timestep:.4g} s: stride changes {d_stride:+.2e}, energy {d_energy:+.2e}, "
-        f"drive energy {d_drive:+.2e} (relative)",
-        f"{'h (ms)':>7s} {'integrator':13s} {'stride (mm)':>12s} {'stride err':>11s} {'energy (mJ)':>12s} "
-        f"{'energy err':>11s} {'drive err':>10s} {'wall ms/cycle':>14s} {'x ref cost':>10s}  note",
-    ]
-    for row in result.rows:
-        run = row.run
-        lines.append(
-            f"{run.timestep * 1e3:7.4g} {run.integrator:13s} {run.stride * 1e3:12.5f} {row.stride_error:+11.2e} "
-            f"{run.energy * 1e3:12.5f} {row.energy_error:+11.2e} {row.drive_energy_error:+10.2e} {run.wall * 1e3:14.1f} "
-            f"{row.cost_ratio:10.4f}  {run.note}"
-        )
+def table(result: AccuracyResult, tolerance: float = TOLERANCE) -> str:
+    """The result as text: per case its references and one line per run; then the fastest setting within `tolerance`."""
+    lines = []
+    for case in result.cases:
+        lines.append(f"{case.name} gait on {case.law}: one gait cycle ({case.period:g} s simulated), env step "
+                     f"{result.env_step * 1e3:g} ms")
+        for ref in case.references:
+            run, (d_stride, d_energy, d_drive) = ref.run, ref.change
+            lines.append(f"  reference (contact {run.contact_time_constant * 1e3:g} ms): Euler h = {run.timestep * 1e3:g} ms: "
+                         f"stride {run.stride * 1e3:.5f} mm, positive actuation work {run.energy * 1e3:.5f} mJ (drive "
+                         f"{run.drive_energy * 1e3:.5f} mJ); at h/2 they change {d_stride:+.1e}, {d_energy:+.1e}, {d_drive:+.1e}")
+        for c, d_stride, d_energy, d_drive in case.contact_change:
+            lines.append(f"  contact model change {case.references[0].run.contact_time_constant * 1e3:g} -> "
+                         f"{c * 1e3:g} ms (converged): stride {d_stride:+.2e}, energy {d_energy:+.2e}, drive {d_drive:+.2e}")
+        lines.append(f"  {'h (ms)':>6s} {'integrator':12s} {'c (ms)':>6s} {'stride (mm)':>12s} {'stride err':>10s} "
+                     f"{'energy (mJ)':>12s} {'energy err':>10s} {'drive err':>10s} {'sim s/wall s':>12s} {'speed':>6s}  note")
+        for row in case.rows:
+            run = row.run
+            mark = " <= tol" if row.within(tolerance) else ""
+            lines.append(
+                f"  {run.timestep * 1e3:6.4g} {run.integrator:12s} {run.contact_time_constant * 1e3:6.3g} "
+                f"{run.stride * 1e3:12.5f} {row.stride_error:+10.2e} {run.energy * 1e3:12.5f} {row.energy_error:+10.2e} "
+                f"{row.drive_energy_error:+10.2e} {run.sim_per_wall:12.1f} {row.speed_ratio:6.2f}  {run.note[:100]}{mark}"
+            )
+    best = result.fastest_within(tolerance)
+    lines.append(f"fastest setting with stride and energy within {tolerance:.1%} on every case: "
+                 + ("none" if best is None else f"h = {best[0] * 1e3:g} ms, {best[1]}"))
     return "\n".join(lines)
 
 
-__all__ = ["AccuracyOptions", "AccuracyResult", "AccuracyRow", "CycleRun", "accuracy_table", "run_cycle", "table"]
+__all__ = ["AccuracyOptions", "AccuracyResult", "AccuracyRow", "CaseResult", "CycleRun", "GaitCase", "Reference",
+           "TOLERANCE", "accuracy_table", "case_table", "run_cycle", "shipped_cases", "table"]

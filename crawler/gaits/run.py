@@ -260,8 +260,12 @@ class GaitResult:
         )
 
 
-def _make_env(gait: Gait, env: CrawlerEnv | dict | None) -> tuple[CrawlerEnv, bool]:
-    """(the env to run on, whether run_gait made it and must close it)."""
+def gait_env(gait: Gait, env: CrawlerEnv | dict | None) -> tuple[CrawlerEnv, bool]:
+    """(the env `run_gait(gait, env=env)` runs on, whether it was made here and must be closed).
+
+    A CrawlerEnv is used as it is; keyword arguments (None: {}) make one with the gait's `gait`,
+    `forward_direction`, bellow control (local) and `compression=compression_low` (global) unless given.
+    """
     if isinstance(env, CrawlerEnv):
         return env, False
     kwargs = dict(env or {})
@@ -353,7 +357,7 @@ def run_gait(
     for name, value, least in (("n_cycles", n_cycles, 1), ("warmup_cycles", warmup_cycles, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < least:
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
-    env, owned = _make_env(gait, env)
+    env, owned = gait_env(gait, env)
     try:
         table = gait.cycle_actions(env.dt)
         _check_env(gait, env, table)

@@ -17,10 +17,9 @@ class ReportOptions:
             k |F_ret|, F_fwd > 0 and F_ret < 0 the law's forward and return switching forces (N) at
             the robot's compression (LatticeParams().compression), so k < 1 does not switch there.
         sweep_cycles: measured cycles per sweep point (after 1 warm-up).
-        timesteps: physics time steps (s) of the run-time-against-error study; each divides 4 ms.
+        timesteps: physics time steps (s) of the run-time-against-error study; each divides the 20 ms env step.
         reference_timestep: its small-step Euler reference (s).
-        accuracy_hold, accuracy_ramp: bellow hold and ramp times of its switch cycle (s);
-            None: crawler.experiments.accuracy.AccuracyOptions' defaults.
+        accuracy_period: the period of its local gait (s, every phase scaled); None: the law's own gait's.
         convergence_ramps: drive ramp times (s) of the quasi-static convergence study
             (crawler.gaits.quasi_static): each gait rerun, one cycle, with its bellow force or stroke
             ramps (local) or compression ramps (global) this long, holds unchanged; the gait's own
@@ -34,10 +33,9 @@ class ReportOptions:
     sweep_compressions: tuple[float, ...] = (0.05, 0.06, 0.07)
     sweep_force_factors: tuple[float, ...] = (0.75, 1.25, 1.75)
     sweep_cycles: int = 2
-    timesteps: tuple[float, ...] = (2.5e-4, 5e-4, 1e-3, 2e-3)
+    timesteps: tuple[float, ...] = (5e-4, 1e-3, 2e-3)
     reference_timestep: float = 6.25e-5
-    accuracy_hold: float | None = None
-    accuracy_ramp: float | None = None
+    accuracy_period: float | None = None
     convergence_ramps: tuple[float, ...] = (1.0, 4.0, 16.0, 32.0, 64.0, 128.0)
     render: bool = True
     workers: int | None = None
@@ -53,4 +51,8 @@ class ReportOptions:
                 raise ValueError(f"ReportOptions.{name} must be a non-empty tuple of positive numbers, got {values!r}")
         if len(self.timesteps) < 2:
             raise ValueError("ReportOptions.timesteps needs at least two time steps")
+        period = self.accuracy_period
+        if period is not None and (isinstance(period, bool) or not isinstance(period, int | float)
+                                   or not (math.isfinite(period) and period > 0)):
+            raise ValueError(f"ReportOptions.accuracy_period must be a positive number of seconds or None, got {period!r}")
 

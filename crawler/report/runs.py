@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import replace
 from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from crawler.experiments.accuracy import AccuracyOptions, accuracy_table
+from crawler.experiments.accuracy import AccuracyOptions, GaitCase, case_table
 from crawler.experiments.sweep import run_sweep
 from crawler.experiments.sweep_spec import SweepSpec
 from crawler.gaits.run import evaluate_point, local_gait_for
@@ -122,48 +121,46 @@ def _scaled(value: Any, factor: float) -> Any:
 
 def accuracy_section(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, Any],
                      fe_costs: Mapping[str, float]) -> Section:
-    """Run time against error: FE reference cost (asset wall times) and the force law in MuJoCo per time step."""
+    """Run time against error: FE reference cost (asset wall times) and the force law's local gait in MuJoCo per
+    time step and integrator (crawler.experiments.accuracy; `crawler accuracy` also runs the global gait)."""
     sec = Section("sim_accuracy", "Run time against error")
     gait = local_gait_for(law)
-    defaults = AccuracyOptions(push_force=gait.push_force, pull_force=gait.pull_force)
-    accuracy = accuracy_table(resolve_law(law), replace_accuracy(defaults, options))
-    ref = accuracy.reference
+    if options.accuracy_period is not None:
+        gait = gait.with_period(options.accuracy_period)
+    study = AccuracyOptions(timesteps=tuple(options.timesteps), reference_timestep=options.reference_timestep)
+    case = case_table(GaitCase("local", gait, {"law": law}), study)
+    ref = case.references[0]
     fe_stride = fe["stride_mm"].get("local")
-    sec.sources.append("this run: crawler.experiments.accuracy.accuracy_table (one scripted local switch cycle per time step "
-                       f"and integrator, against a small-step Euler reference; bellow forces of the "
-                       f"{local_gait_label(law, gait)})")
+    sec.sources.append("this run: crawler.experiments.accuracy.case_table (one whole cycle of the "
+                       f"{local_gait_label(law, gait)} per time step and integrator, against a converged small-step "
+                       "Euler reference of the same contact time constant)")
     sec.sources += [f"FE cost: {k} wall time {v:.0f} s" for k, v in fe_costs.items()]
-    sec.put("cycle_duration", accuracy.cycle_duration, "s")
-    sec.put("reference_timestep", ref.timestep, "s")
-    sec.put("reference_stride", 1e3 * abs(ref.stride), "mm")
-    sec.put("reference_wall_per_cycle", ref.wall, "s")
-    sec.put("reference_half_step_stride_change", accuracy.reference_change[0])
-    sec.put("reference_stride_rel_err_vs_fe", rel_err(1e3 * abs(ref.stride), fe_stride))
+    sec.put("cycle_duration", case.period, "s")
+    sec.put("reference_timestep", ref.run.timestep, "s")
+    sec.put("reference_stride", 1e3 * abs(ref.run.stride), "mm")
+    sec.put("reference_half_step_stride_change", ref.change[0])
+    sec.put("reference_half_step_energy_change", ref.change[1])
+    sec.put("reference_stride_rel_err_vs_fe", rel_err(1e3 * abs(ref.run.stride), fe_stride))
     rows, points = [], []
-    for row in accuracy.rows:
+    for row in case.rows:
         run = row.run
+        wall = case.period / run.sim_per_wall  # wall time per cycle of the physics (s)
         vs_fe = rel_err(1e3 * abs(run.stride), fe_stride) if math.isfinite(run.stride) else None
-        rows.append([1e3 * run.timestep, run.integrator, 1e3 * abs(run.stride), row.stride_error, row.energy_error,
-                     vs_fe, run.wall, run.note])
-        if math.isfinite(run.wall):
-            points.append({"label": f"{run.integrator} {1e3 * run.timestep:g} ms", "cost_s": run.wall,
-                           "error": abs(row.stride_error)})
-    sec.data["tables"] = [{"columns": ["h (ms)", "integrator", "stride (mm)", "stride err vs reference",
-                                       "energy err vs reference", "stride err vs FE", "wall per cycle (s)", "note"],
+        rows.append([1e3 * run.timestep, run.integrator, 1e3 * run.contact_time_constant, 1e3 * abs(run.stride),
+                     row.stride_error, row.energy_error, vs_fe, run.sim_per_wall, wall, run.note])
+        if math.isfinite(wall):
+            points.append({"label": f"{run.integrator} {1e3 * run.timestep:g} ms", "cost_s": wall,
+                           "error": max(abs(row.stride_error), abs(row.energy_error))})
+    sec.data["tables"] = [{"columns": ["h (ms)", "integrator", "contact (ms)", "stride (mm)", "stride err vs reference",
+                                       "energy err vs reference", "stride err vs FE", "sim s per wall s",
+                                       "wall per cycle (s)", "note"],
                            "rows": rows}]
     for k, v in fe_costs.items():
         sec.put(f"fe_wall_{k}", v, "s")
     sec.notes.append("FE reference: the quasi-static FE computation of the switching (wall times read from the "
                      "assets) costs the time shown per cycle; its stride is the FE stride")
+    sec.notes.append("wall per cycle: the physics alone (mj_step with the lattice callback), best of 3 replays; "
+                     "error: the larger of the stride and energy errors")
     sec.figures.append(figs.cost_error_figure(out / "sim_accuracy.png", points, fe_costs,
                                               "wall time per gait cycle against the time-step error").name)
     return sec
-
-
-def replace_accuracy(accuracy, options: ReportOptions):
-    """The accuracy study's options with the report's time steps, reference step and (if set) phase times."""
-    phases = {k: v for k, v in (("hold", options.accuracy_hold), ("ramp", options.accuracy_ramp)) if v is not None}
-    return replace(accuracy, timesteps=tuple(options.timesteps), reference_timestep=options.reference_timestep,
-                   **phases)
-
-

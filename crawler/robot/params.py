@@ -46,6 +46,24 @@ def _require_positive(obj, non_negative: tuple[str, ...] = (), signed: tuple[str
                 raise ValueError(f"{type(obj).__name__}.{f.name} must be a positive finite number, got {value!r}")
 
 
+def largest_stable_step(stiffness: float, damping: float, mass: float, implicit_damping: bool) -> float:
+    """Largest time step (s) at which MuJoCo's step of a spring-damper m x'' = -k x - c x' is stable.
+
+    Semi-implicit Euler (velocity first, position with the new velocity), the stiffness k (N/m)
+    explicit, the damping c (N s/m) explicit (actuator bias terms with "Euler"; also the bound used
+    for RK4, whose stability region contains Euler's on both axes) or implicit (joint damping with
+    Euler and implicitfast, actuator velocity terms with implicitfast). With a = k/m and g = c/m the
+    step matrix's eigenvalues lie in the unit circle iff h^2 a + 2 h g < 4 (explicit) or
+    h^2 a < 4 + 2 h g (implicit); the bound is the positive root (inf for an undamped implicit mass
+    without stiffness).
+    """
+    a, g = stiffness / mass, damping / mass
+    if a == 0.0:
+        return math.inf if implicit_damping or g == 0.0 else 2.0 / g
+    root = math.sqrt(g * g + 4.0 * a)
+    return (root + g) / a if implicit_damping else (root - g) / a
+
+
 @functools.lru_cache(maxsize=None)
 def fe_dynamics(design: str = "robot") -> dict:
     """The robot-layer block (`sim_parameters`) of one design in the shipped FE modal study
@@ -311,7 +329,7 @@ class CompressionParams:
     damping is the slide's joint damping, which MuJoCo's Euler and implicitfast
     integrators treat implicitly, so a stiff servo stays stable at the default
     time step (SceneParams checks it). Quasi-static tracking error: the lattice's
-    compressive force / stiffness (about 1 um per N at the default 1e6 N/m,
+    compressive force / stiffness (1.25 um per N at the default 8e5 N/m,
     against a 7.5 mm stroke for eps 0.02 -> 0.08).
 
     Shear bias: a constant force pair between the fixtures along x,
@@ -329,9 +347,11 @@ class CompressionParams:
     Attributes:
         rail_mass: moving mass of the servo's slide, which carries the top fixture
             (kg); it moves with the fixture along x and y.
-        stiffness: servo stiffness kp (N/m).
+        stiffness: servo stiffness kp (N/m). Default 8e5: stable up to a 2.24 ms
+            time step with Euler (1e6 stops at 1.98 ms, below the 2 ms default step);
+            the baseline law's global gait then strides 0.04 % less (servo compliance).
         damping: servo damping (N s/m), the compress slide's joint damping, >= 0.
-            Default 190: damping ratio 0.1 for the default masses (transients
+            Default 190: damping ratio 0.12 for the default masses (transients
             decay in ~10 ms).
         command_time_constant: time constant of the target filter (s); default
             0.1, five env steps at the default time step and frame skip (a
@@ -344,7 +364,7 @@ class CompressionParams:
     """
 
     rail_mass: float = 0.2
-    stiffness: float = 1e6
+    stiffness: float = 8e5
     damping: float = 190.0
     command_time_constant: float = 0.1
     min_compression: float = 1e-3
@@ -422,13 +442,17 @@ class SceneParams:
         robot: the robot.
         gait: "local" (active nudging: pads and the central bellow) or "global"
             (pads and the compression drive; the central bellow is absent).
-        timestep: physics time step (s).
+        timestep: physics time step (s). Default 2 ms: the fastest setting whose
+            stride and energy per cycle of the shipped gaits are within 0.5 % of a
+            converged small-step run (docs/physics.md, "Time step and accuracy").
         integrator: "Euler" (default), "implicitfast" or "RK4" (the energy ledger
             books each step's forces against the centred displacement
             h (v_k + v_k+1) / 2, RK4's with its stage weights, so it closes for
             all three; see crawler.robot.ledger).
         contact_time_constant: solref time constant of the pad-worktop contact
             (s), at least twice the time step (MuJoCo would clamp it to 2 h).
+            Default 4 ms, twice the default step; a smaller step keeps it, so the
+            contact's physics does not change with the step.
         contact_damping_ratio: solref damping ratio of the pad-worktop contact
             (> 0; 1 is critical damping).
         contact_impedance: solimp impedance of the pad-worktop contact, in (0, 1);
@@ -452,9 +476,9 @@ class SceneParams:
 
     robot: RobotParams = field(default_factory=RobotParams)
     gait: str = "local"
-    timestep: float = 1e-3  # (s)
+    timestep: float = 2e-3  # (s)
     integrator: str = "Euler"
-    contact_time_constant: float = 2e-3  # (s)
+    contact_time_constant: float = 4e-3  # (s)
     contact_damping_ratio: float = 1.0
     contact_impedance: float = 0.99
     friction_impedance_ratio: float = 1000.0
@@ -479,31 +503,33 @@ class SceneParams:
                 f"{self.contact_time_constant:g} s: pass contact_time_constant={2.0 * h:g} (a softer contact) or a "
                 f"timestep <= {0.5 * self.contact_time_constant:g} s"
             )
+        implicit = self.integrator != "RK4"  # Euler and implicitfast integrate joint damping implicitly
         pad = self.robot.pad
-        pad_limit = min(math.sqrt(pad.mass / pad.stiffness), pad.mass / pad.damping)
-        if h > pad_limit * (1.0 + 1e-12):
+        most = largest_stable_step(pad.stiffness, pad.damping, pad.mass, self.integrator == "implicitfast")
+        if h >= most:
             raise ValueError(
-                f"SceneParams: timestep {h:g} s too large for the pad bellows (explicit actuator): need timestep "
-                f"<= sqrt(mass/stiffness) = {math.sqrt(pad.mass / pad.stiffness):g} s and <= mass/damping = "
-                f"{pad.mass / pad.damping:g} s (PadParams.mass, stiffness, damping)"
+                f"SceneParams: timestep {h:g} s too large for the pad bellows (stiffness explicit, damping "
+                f"{'implicit' if self.integrator == 'implicitfast' else 'explicit'} with {self.integrator}): need "
+                f"timestep < {most:.4g} s, or a softer or lighter-damped bellow (PadParams.stiffness, damping, mass)"
+                + ("" if self.integrator == "implicitfast" else ", or integrator='implicitfast'")
             )
         bellow, m_delta = self.robot.bellow, self.robot.lattice.delta_mass
-        if self.gait == "local" and bellow.control == "displacement" and (
-            h**2 * bellow.stiffness / m_delta >= 4.0 or h * bellow.damping / m_delta >= 1.0
-        ):
-            raise ValueError(
-                f"SceneParams: timestep {h:g} s too large for the displacement-controlled bellow (explicit servo): "
-                f"need timestep < 2 sqrt(delta_mass/stiffness) = {2.0 * math.sqrt(m_delta / bellow.stiffness):g} s and "
-                f"< delta_mass/damping = {m_delta / bellow.damping:g} s (BellowParams.stiffness, damping)"
-            )
+        if self.gait == "local" and bellow.control == "displacement":
+            most = largest_stable_step(bellow.stiffness, bellow.damping, m_delta, self.integrator == "implicitfast")
+            if h >= most:
+                raise ValueError(
+                    f"SceneParams: timestep {h:g} s too large for the displacement-controlled bellow (explicit "
+                    f"servo): need timestep < {most:.4g} s, or a softer servo (BellowParams.stiffness, damping)"
+                )
         if self.gait == "global":
             drive, mass = self.robot.compression_drive, self.robot.compression_slide_mass
-            if h * h * drive.stiffness / mass >= 4.0 + 2.0 * h * drive.damping / mass:
-                most = (4.0 * mass + 2.0 * h * drive.damping) / (h * h)
+            most = largest_stable_step(drive.stiffness, drive.damping, mass, implicit)
+            if h >= most:
+                stiffest = (4.0 * mass + (2.0 if implicit else -2.0) * h * drive.damping) / (h * h)
                 raise ValueError(
                     f"SceneParams: timestep {h:g} s too large for the compression servo (stiffness explicit, damping "
-                    f"implicit): need timestep^2 stiffness/mass < 4 + 2 timestep damping/mass, i.e. "
-                    f"CompressionParams.stiffness < {most:.4g} N/m at this step (it is {drive.stiffness:g})"
+                    f"{'implicit' if implicit else 'explicit'} with {self.integrator}): need timestep < {most:.4g} s, "
+                    f"or CompressionParams.stiffness < {stiffest:.4g} N/m at this step (it is {drive.stiffness:g})"
                 )
         if not 0.0 < self.contact_impedance < 1.0:
             raise ValueError(f"SceneParams.contact_impedance must be in (0, 1), got {self.contact_impedance}")
