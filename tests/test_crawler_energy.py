@@ -1,5 +1,6 @@
 """The in-step energy ledger: each term against an independent per-step sum, and the
-energy balance over a scripted switch cycle at the default time step, for Euler and RK4."""
+energy balance over a scripted switch cycle at the default time step, for Euler and RK4, and its
+order in the time step."""
 
 from contextlib import contextmanager
 
@@ -70,17 +71,23 @@ def test_ledger_terms_equal_independent_per_step_sums(scene, cycle):
     assert ledger.actuator("bellow")[0] > 1e-3  # the push did work (J)
 
 
-@pytest.mark.parametrize("name", ["Euler", "RK4"])
-def test_energy_balance_closes_over_a_switch_cycle(scene, cycle, name):
-    """The kinetic energy closes exactly; what is left is the elastic quadrature error (measured 2.6e-5)."""
+def _switch_cycle_ledger(scene, cycle, name):
     data = scene.make_data()
     with scene.lattice(), integrator(scene, name):
         for ctrl in cycle:
             data.ctrl[:] = ctrl
             mujoco.mj_step(scene.model, data)
-    ledger = scene.ledger(data)
+    return scene.ledger(data)
+
+
+@pytest.mark.parametrize("name", ["Euler", "RK4"])
+def test_energy_balance_closes_over_a_switch_cycle(scene, cycle, name):
+    """The kinetic energy closes exactly; what is left is the elastic quadrature error, O(h^2): measured
+    3.5e-5 of the positive actuation work at 1 ms, 1.42e-4 at the default 2 ms (both integrators)."""
+    ledger = _switch_cycle_ledger(scene, cycle, name)
     assert ledger.steps == len(cycle)
-    assert abs(ledger.balance_error) < 1e-4 * ledger.actuation_work_positive
+    h_ms = scene.model.opt.timestep / 1e-3
+    assert abs(ledger.balance_error) < 4e-5 * h_ms**2 * ledger.actuation_work_positive
     # a full cycle returns to the symmetric rest state: the net drive work was dissipated
     assert ledger.elastic_energy == pytest.approx(ledger.elastic_energy_start, rel=1e-6)
     assert ledger.kinetic_energy < 1e-9
@@ -112,3 +119,13 @@ def test_ledger_restarts_on_reset(scene, cycle):
     ledger = scene.ledger(data)
     assert ledger.steps == 0 and ledger.actuation_work_positive == 0.0
     assert ledger.elastic_energy == ledger.elastic_energy_start == pytest.approx(scene.elastic_energy(data))
+
+
+@pytest.mark.parametrize("name", ["Euler", "RK4"])
+def test_the_balance_error_is_second_order_in_the_time_step(scene, cycle, name):
+    """Halving the step quarters what is left of the balance (the elastic work's quadrature error)."""
+    h = scene.model.opt.timestep
+    fine = CrawlerScene(SceneParams(timestep=0.5 * h), LAW.lattice_law())
+    fine_cycle = control_table(fine.actuator_names, fine.make_data().ctrl.copy(), switch_cycle(6.0, 6.0), 0.5 * h)
+    coarse, halved = _switch_cycle_ledger(scene, cycle, name), _switch_cycle_ledger(fine, fine_cycle, name)
+    assert 3.5 < coarse.balance_error / halved.balance_error < 4.5

@@ -66,7 +66,7 @@ def test_lattice_dynamics_defaults_trace_to_the_fe_modal_asset():
         (lambda: SceneParams(noslip_iterations=-1), "noslip_iterations"),
         (lambda: SceneParams(solver_tolerance=float("nan")), "solver_tolerance"),
         (lambda: SceneParams(contact_time_constant=float("inf")), "contact_time_constant"),
-        (lambda: SceneParams(timestep=2e-3), "contact_time_constant"),
+        (lambda: SceneParams(timestep=3e-3), "contact_time_constant"),
         (lambda: SceneParams(timestep=4e-3, contact_time_constant=1e-2), "pad bellows"),
         (lambda: RobotParams(lattice=LatticeParams(compression=0.2)), "compression drive"),
     ],
@@ -80,11 +80,31 @@ def test_the_time_step_check_says_which_constant_to_change_and_to_what():
     with pytest.raises(ValueError, match=r"timestep 0\.003 s needs contact_time_constant >= 0\.006 s .*pass "
                                          r"contact_time_constant=0\.006"):
         SceneParams(timestep=3e-3, contact_time_constant=2e-3)
-    with pytest.raises(ValueError, match=r"CompressionParams\.stiffness < 9\.\d+e\+05 N/m"):
-        SceneParams(gait="global", timestep=2e-3, contact_time_constant=4e-3)
-    with pytest.raises(ValueError, match=r"sqrt\(mass/stiffness\) = 0\.002 s"):
+    with pytest.raises(ValueError, match=r"need timestep < 0\.002242 s, or CompressionParams\.stiffness < 6\.\d+e\+05 N/m"):
+        SceneParams(gait="global", timestep=2.5e-3, contact_time_constant=5e-3, integrator="implicitfast")
+    with pytest.raises(ValueError, match=r"pad bellows .* need timestep < 0\.002472 s.*integrator='implicitfast'"):
         SceneParams(timestep=2.5e-3, contact_time_constant=5e-3)
-    assert SceneParams(timestep=2e-3, contact_time_constant=4e-3).contact_time_constant == 4e-3
+    assert SceneParams(timestep=2.5e-3, contact_time_constant=5e-3, integrator="implicitfast").timestep == 2.5e-3
+    assert SceneParams(gait="global").timestep == 2e-3  # the default step suits the compression servo
+
+
+def test_the_stability_limits_are_those_of_mujocos_step():
+    """largest_stable_step against the spectral radius of the semi-implicit Euler step matrix."""
+    import numpy as np
+
+    from crawler.robot.params import largest_stable_step
+
+    def radius(h, a, g, implicit):
+        if implicit:  # v+ = (v - h a x) / (1 + h g), x+ = x + h v+
+            step = np.array([[1.0 - h * h * a / (1 + h * g), h / (1 + h * g)], [-h * a / (1 + h * g), 1 / (1 + h * g)]])
+        else:  # v+ = v - h (a x + g v)
+            step = np.array([[1.0 - h * h * a, h * (1.0 - h * g)], [-h * a, 1.0 - h * g]])
+        return max(abs(np.linalg.eigvals(step)))
+
+    for k, c, m in ((5e3, 10.0, 0.02), (8e5, 190.0, 0.79), (2e4, 5.0, 0.058)):
+        for implicit in (False, True):
+            h = largest_stable_step(k, c, m, implicit)
+            assert radius(0.999 * h, k / m, c / m, implicit) < 1.0 < radius(1.001 * h, k / m, c / m, implicit)
 
 
 def test_the_solver_constants_reach_the_compiled_model():

@@ -29,7 +29,7 @@ def test_step_and_reset_after_close_raise(env):
         env.reset()
 
 
-@pytest.mark.parametrize("field, value", [("timestep", 2e-3), ("timestep", 1e-2), ("integrator", 1)])
+@pytest.mark.parametrize("field, value", [("timestep", 4e-3), ("timestep", 2e-2), ("integrator", 1)])  # 2x, 10x the default step
 def test_a_changed_model_option_is_refused_at_the_next_step(env, field, value):
     """Changing model.opt after make gave 0 J energies (2x step) or no switching (10x) with no flag."""
     setattr(env.unwrapped.model.opt, field, value)

@@ -34,7 +34,6 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import mujoco
-import numpy as np
 
 from crawler.gaits.definitions import Gait
 from crawler.gaits.for_law import global_gait_for, local_gait_for
@@ -43,6 +42,7 @@ from crawler.robot.params import INTEGRATORS, SceneParams
 from envs.laws import resolve_law
 
 TOLERANCE = 5e-3  # stride and energy error (relative) the default time step must meet on every case
+STAGES = {"RK4": 4}  # force evaluations per step (others: 1)
 
 
 def _positive(value) -> bool:
@@ -222,16 +222,21 @@ class AccuracyResult:
         return clean(asdict(self))
 
     def fastest_within(self, tolerance: float = TOLERANCE) -> tuple[float, str] | None:
-        """The (time step, integrator) within `tolerance` on every case with the highest speed, the mean over the
-        cases of its sim_per_wall over the case's fastest run (None if no setting is within it on every case)."""
-        speeds: dict[tuple[float, str], list[float]] = {}
+        """The cheapest (time step, integrator) within `tolerance` on every case (None if none is).
+
+        Cheapest: fewest force evaluations per simulated second, stages / h (RK4 evaluates four times per
+        step, Euler and implicitfast once); of equal ones the smaller largest error wins. The measured
+        speeds (sim_per_wall) follow this order up to their scatter, which on a shared machine exceeds
+        the cost difference of Euler and implicitfast at one step.
+        """
+        errors: dict[tuple[float, str], list[float]] = {}
         for case in self.cases:
-            fastest = max((row.run.sim_per_wall for row in case.rows if math.isfinite(row.run.sim_per_wall)), default=1.0)
             for row in case.rows:
-                if row.within(tolerance) and math.isfinite(row.run.sim_per_wall):
-                    speeds.setdefault((row.run.timestep, row.run.integrator), []).append(row.run.sim_per_wall / fastest)
-        passing = {setting: float(np.mean(v)) for setting, v in speeds.items() if len(v) == len(self.cases)}
-        return max(passing, key=passing.get) if passing else None
+                if row.within(tolerance):
+                    errors.setdefault((row.run.timestep, row.run.integrator), []).append(
+                        max(abs(row.stride_error), abs(row.energy_error)))
+        passing = {s: max(e) for s, e in errors.items() if len(e) == len(self.cases)}
+        return min(passing, key=lambda s: (STAGES.get(s[1], 1) / s[0], passing[s])) if passing else None
 
 
 def _errors(run: CycleRun, reference: CycleRun) -> tuple[float, float, float]:
@@ -341,7 +346,8 @@ def table(result: AccuracyResult, tolerance: float = TOLERANCE) -> str:
                 f"{row.drive_energy_error:+10.2e} {run.sim_per_wall:12.1f} {row.speed_ratio:6.2f}  {run.note[:100]}{mark}"
             )
     best = result.fastest_within(tolerance)
-    lines.append(f"fastest setting with stride and energy within {tolerance:.1%} on every case: "
+    lines.append(f"fastest setting with stride and energy within {tolerance:.1%} on every case (fewest force "
+                 "evaluations per simulated second, then the smaller error): "
                  + ("none" if best is None else f"h = {best[0] * 1e3:g} ms, {best[1]}"))
     return "\n".join(lines)
 
