@@ -217,6 +217,9 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
       `obs_names`, `exclude_current_positions_from_observation`, the info keys
       `distance_travelled` and `energy_used`, `CrawlerGlobal-v0`, `xml_file`; "human"
       rendering without a display raises NoDisplayError.
+    * v0, issues 18 and 19 (same id): default `timestep` 2 ms (was 1 ms) with `frame_skip=None`,
+      round(20 ms / timestep), so dt stays 20 ms; the contact and solver constants
+      (`contact_time_constant`, ...) are arguments; `integrator="RK4"`.
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 50}

@@ -240,7 +240,7 @@ def test_mode_thresholds_classify_and_check():
 @pytest.mark.parametrize("kwargs, match", [({"frame_skip": 0}, "frame_skip"), ({"forward_direction": 2}, "forward_direction"),
                                            ({"gait": "walk"}, "gait"), ({"forward_reward_weight": -1.0}, "forward"),
                                            ({"render_mode": "movie"}, "render_mode"), ({"law": 3}, "law"),
-                                           ({"timestep": 2e-3}, "pass contact_time_constant=0.004"),
+                                           ({"timestep": 3e-3}, "pass contact_time_constant=0.006"),
                                            ({"contact_impedance": 1.0}, "contact_impedance"),
                                            ({"solver_iterations": 0}, "solver_iterations"),
                                            ({"contact_time_constant": -1.0}, "contact_time_constant")])  # fmt: skip
@@ -286,13 +286,15 @@ def test_a_fitted_law_without_a_switching_cycle_or_beyond_the_bellow_warns():
 def test_solver_constants_are_env_arguments_and_pickle():
     """gymnasium.make passes the contact and solver constants like `timestep`; a coarser step than the
     default contact constant allows runs once the contact constant is given, and the ledger closes."""
-    kwargs = dict(law=LAW, timestep=2e-3, contact_time_constant=4e-3, contact_damping_ratio=0.8, solver_iterations=30)
+    kwargs = dict(law=LAW, timestep=3e-3, integrator="implicitfast", contact_time_constant=6e-3,
+                  contact_damping_ratio=0.8, solver_iterations=30)
     env = gym.make("Crawler-v0", **kwargs)
     try:
         model = env.unwrapped.model
-        assert model.opt.timestep == 2e-3 and model.opt.iterations == 30
-        assert model.pair_solref[0].tolist() == [4e-3, 0.8]
-        assert env.unwrapped.options.scene.contact_time_constant == 4e-3
+        assert model.opt.timestep == 3e-3 and model.opt.iterations == 30
+        assert model.pair_solref[0].tolist() == [6e-3, 0.8]
+        assert env.unwrapped.options.scene.contact_time_constant == 6e-3
+        assert env.unwrapped.frame_skip == 7  # round(20 ms / 3 ms)
         env.reset(seed=0)
         for _ in range(20):
             *_, info = env.step(np.array([1.0, 1.0, 0.0]))
@@ -302,3 +304,14 @@ def test_solver_constants_are_env_arguments_and_pickle():
         copy.close()
     finally:
         env.close()
+
+
+def test_the_default_env_step_is_20_ms_at_any_time_step():
+    """frame_skip=None: round(20 ms / timestep) (10 at the default 2 ms, 20 at 1 ms); an explicit one wins."""
+    for kwargs, frame_skip in (({}, 10), ({"timestep": 1e-3}, 20), ({"timestep": 1e-3, "frame_skip": 3}, 3)):
+        env = CrawlerEnv(law=LAW, **kwargs)
+        try:
+            assert env.frame_skip == env.options.frame_skip == frame_skip
+            assert env.dt == pytest.approx(frame_skip * env.model.opt.timestep)
+        finally:
+            env.close()
