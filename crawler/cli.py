@@ -201,7 +201,7 @@ def _accuracy(args: argparse.Namespace) -> int:
         _check_writable(args.json, "--json")
     contact = {} if args.contact_time_constant is None else {"contact_time_constant": args.contact_time_constant}
     options = AccuracyOptions(timesteps=tuple(args.timesteps), integrators=tuple(args.integrators),
-                              reference_timestep=args.reference_timestep, **contact)
+                              reference_timestep=args.reference_timestep, repeats=args.repeats, **contact)
     cases = [case for case in shipped_cases(law_object(args.law), law_object(args.global_law)) if case.name in args.gaits]
     result = accuracy_table(tuple(cases), options)
     print(table(result))
@@ -245,6 +245,8 @@ def _parser() -> argparse.ArgumentParser:
                           choices=["Euler", "implicitfast", "RK4"], help="integrators (default Euler implicitfast RK4)")
     accuracy.add_argument("--reference-timestep", type=_positive(float), default=6.25e-5,
                           help="the Euler reference's time step in s (default 6.25e-5; also run at half of it)")
+    accuracy.add_argument("--repeats", type=_positive(int), default=3, help="timed replays of each run's physics, best "
+                          "kept (default 3)")
     accuracy.add_argument("--contact-time-constant", type=_positive(float),
                           help="the pad contact's time constant c in s where the step allows it; a run at h uses "
                                "max(c, 2 h) (default: SceneParams', 4e-3)")

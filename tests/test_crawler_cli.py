@@ -30,6 +30,18 @@ def test_bench_writes_json(tmp_path, capsys):
     assert mujoco.get_mjcb_passive() is None
 
 
+def test_accuracy_writes_the_table_and_json(tmp_path, capsys):
+    out = tmp_path / "accuracy.json"
+    argv = ["accuracy", "--law", "test", "--gaits", "local", "--timesteps", "1e-3", "2e-3", "--integrators", "Euler",
+            "--reference-timestep", "5e-4", "--repeats", "1", "--json", str(out)]
+    assert main(argv) == 0
+    (case,) = json.loads(out.read_text())["cases"]
+    assert case["name"] == "local" and [row["run"]["timestep"] for row in case["rows"]] == [1e-3, 2e-3]
+    assert all(abs(row["stride_error"]) < 5e-3 and abs(row["energy_error"]) < 5e-3 for row in case["rows"])
+    assert "fastest setting with stride and energy within 0.5% on every case" in capsys.readouterr().out
+    assert mujoco.get_mjcb_passive() is None
+
+
 # -- bad input: one line on stderr, exit status 2, no traceback ----------------------------------
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -139,3 +151,10 @@ def test_ctrl_c_keeps_the_rows_removes_the_lock_and_exits_130(tmp_path):
     assert 3 <= len(kept) < len(xs) and f"interrupted; {len(kept)} finished rows kept in {out}" in stderr
     assert all(row["status"] == "ok" for row in kept.values())
     assert not Path(str(out) + ".lock").exists()
+
+
+def test_accuracy_bad_input_is_refused_before_any_run(tmp_path, capsys):
+    _one_line_error(["accuracy", "--timesteps", "3e-4"], capsys, "time step 0.0003 s does not divide env_step 0.02 s")
+    _one_line_error(["accuracy", "--global-law", str(tmp_path / "nope.json")], capsys, "--global-law", "nope.json")
+    (tmp_path / "file.txt").write_text("")
+    _one_line_error(["accuracy", "--json", str(tmp_path / "file.txt" / "a.json")], capsys, "--json", "cannot write there")
