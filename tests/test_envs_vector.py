@@ -10,6 +10,7 @@ import envs  # noqa: F401  (registers Crawler-v0)
 from crawler.robot.testing import AnalyticTestLaw
 from envs import lease
 from envs.crawler_v0 import CrawlerEnv
+from envs.options import EnvOptions
 
 LAW = AnalyticTestLaw()
 OTHER = AnalyticTestLaw(k_g=4.0)
@@ -82,4 +83,4 @@ def test_async_vector_env_matches_single_envs():
     obs = np.array(obs)
     np.testing.assert_array_equal(obs[:, 0], _single(LAW, actions, seed=5))
     np.testing.assert_array_equal(obs[:, 0], obs[:, 1])  # no reset noise: the seed does not matter
-    assert infos[-1]["ledger"][0].steps == NSTEP * 20
+    assert infos[-1]["ledger"][0].steps == NSTEP * EnvOptions().frame_skip  # physics steps: env steps x the default frame_skip
