@@ -13,8 +13,9 @@ per env step, and is compared with a converged small-step reference:
   implicitfast and RK4 steps (crawler.robot.ledger);
 * speed: simulated seconds per wall second of the physics alone: the cycle's controls, recorded
   from the env, replayed by `mj_step` in chunks of frame_skip with the lattice callback installed
-  (no env overhead), best of `repeats`; and its ratio to the (speed_baseline) row of the same
-  case, timed in the same run.
+  (no env overhead), best of `repeats` rounds in which every run of the case is replayed in turn
+  (so a change of the machine's load does not bias their ratios); and its ratio to the
+  (speed_baseline) row of the same case.
 
 Contact time constant. MuJoCo's soft contact needs a solref time constant c >= 2 h (it clamps it
 otherwise), so a run at h uses c(h) = max(contact_time_constant, 2 h). A change of c changes the
@@ -249,45 +250,84 @@ def _failed(h: float, integrator: str, contact: float, note: str) -> CycleRun:
     return CycleRun(h, integrator, contact, math.nan, math.nan, math.nan, math.nan, note)
 
 
-def run_cycle(case: GaitCase, timestep: float, integrator: str, options: AccuracyOptions, timed: bool = True) -> CycleRun:
-    """The measured cycle of `case` at (timestep, integrator) with contact time constant c(timestep)."""
+@dataclass
+class _Replay:
+    """A run's env (open) and the controls of its cycle, for timing its physics."""
+
+    env: Any
+    controls: list
+
+    def time(self) -> float:
+        """Wall time (s) of the cycle's physics from reset: mj_step, frame_skip steps per env step, lattice installed."""
+        env = self.env
+        model, data, scene = env.model, env.data, env.scene
+        scene.reset(data)
+        with scene.lattice():
+            began = time.perf_counter()
+            for ctrl in self.controls:
+                data.ctrl[:] = ctrl
+                mujoco.mj_step(model, data, env.frame_skip)
+            return time.perf_counter() - began
+
+
+def _measure(case: GaitCase, timestep: float, integrator: str, options: AccuracyOptions,
+             timed: bool) -> tuple[CycleRun, _Replay | None]:
+    """The measured cycle of `case` at (timestep, integrator) with contact time constant c(timestep), and (if
+    `timed` and it ran) its replay, whose env the caller closes. sim_per_wall is NaN here."""
     contact = options.contact_for(timestep)
     kwargs = {**case.env, "timestep": timestep, "integrator": integrator, "contact_time_constant": contact,
               "frame_skip": round(options.env_step / timestep)}
     try:
         env, _ = gait_env(case.gait, kwargs)
     except ValueError as error:
-        return _failed(timestep, integrator, contact, f"rejected: {error}")
+        return _failed(timestep, integrator, contact, f"rejected: {error}"), None
+    replay = None
     try:
         result = run_gait(case.gait, n_cycles=1, env=env, warmup_cycles=options.warmup_cycles)
         if result.instability:
-            return _failed(timestep, integrator, contact, f"unstable: {result.instability}")
-        speed = _physics_speed(env, case.gait, options.repeats) if timed else math.nan
+            return _failed(timestep, integrator, contact, f"unstable: {result.instability}"), None
+        if timed:  # the controls the env applied over one cycle from reset
+            env.reset(seed=0)
+            controls = []
+            for action in case.gait.cycle_actions(env.dt):
+                env.step(action)
+                controls.append(env.data.ctrl.copy())
+            replay = _Replay(env, controls)
     finally:
-        env.close()
+        if replay is None:
+            env.close()
     positive = result.energy_positive[-1]
-    return CycleRun(timestep, integrator, contact, float(result.stride[-1]), float(positive.sum()), float(positive[0]), speed)
+    run = CycleRun(timestep, integrator, contact, float(result.stride[-1]), float(positive.sum()), float(positive[0]),
+                   math.nan)
+    return run, replay
 
 
-def _physics_speed(env, gait: Gait, repeats: int) -> float:
-    """Simulated seconds per wall second of the physics of one gait cycle on `env`: its controls recorded
-    through env.step from reset, replayed from reset by mj_step (frame_skip steps per env step), best of `repeats`."""
-    env.reset(seed=0)
-    controls = []
-    for action in gait.cycle_actions(env.dt):
-        env.step(action)
-        controls.append(env.data.ctrl.copy())
-    model, data, scene = env.model, env.data, env.scene
-    best = math.inf
-    for _ in range(repeats):
-        scene.reset(data)
-        with scene.lattice():
-            began = time.perf_counter()
-            for ctrl in controls:
-                data.ctrl[:] = ctrl
-                mujoco.mj_step(model, data, env.frame_skip)
-            best = min(best, time.perf_counter() - began)
-    return len(controls) * env.dt / best
+def run_cycle(case: GaitCase, timestep: float, integrator: str, options: AccuracyOptions, timed: bool = True) -> CycleRun:
+    """The measured cycle of `case` at (timestep, integrator) with contact time constant c(timestep), its physics
+    timed (if `timed`) best of options.repeats."""
+    run, replay = _measure(case, timestep, integrator, options, timed)
+    if replay is None:
+        return run
+    try:
+        return replace(run, sim_per_wall=case.gait.period / min(replay.time() for _ in range(options.repeats)))
+    finally:
+        replay.env.close()
+
+
+def _timed(runs: list[CycleRun], replays: list[_Replay | None], period: float, repeats: int) -> list[CycleRun]:
+    """`runs` with their speeds, the replays timed in turn, `repeats` rounds, best of each (so a change of the
+    machine's load between runs does not bias their ratios); closes the replays' envs."""
+    best = [math.inf] * len(runs)
+    try:
+        for _ in range(repeats):
+            for k, replay in enumerate(replays):
+                if replay is not None:
+                    best[k] = min(best[k], replay.time())
+    finally:
+        for replay in replays:
+            if replay is not None:
+                replay.env.close()
+    return [replace(run, sim_per_wall=period / t) if math.isfinite(t) else run for run, t in zip(runs, best, strict=True)]
 
 
 def case_table(case: GaitCase, options: AccuracyOptions = AccuracyOptions()) -> CaseResult:
@@ -298,7 +338,8 @@ def case_table(case: GaitCase, options: AccuracyOptions = AccuracyOptions()) -> 
     Raises:
         RuntimeError: a reference run is rejected or unstable.
     """
-    runs = [run_cycle(case, h, name, options) for h in options.timesteps for name in options.integrators]
+    measured = [_measure(case, h, name, options, True) for h in options.timesteps for name in options.integrators]
+    runs = _timed([run for run, _ in measured], [replay for _, replay in measured], case.gait.period, options.repeats)
     references: dict[float, Reference] = {}
     for contact in sorted({options.contact_time_constant} | {r.contact_time_constant for r in runs if not r.note}):
         h = options.reference_timestep
