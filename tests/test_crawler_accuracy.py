@@ -123,7 +123,7 @@ def test_a_case_may_not_set_what_the_study_sets():
 def test_the_default_time_step_is_within_half_a_percent_on_the_shipped_gaits():
     """SceneParams' default step and integrator: stride and energy of a whole cycle of each shipped gait
     within 0.5 % of the converged Euler reference at 62.5 us with the same contact constant (measured,
-    docs/physics.md: local -0.37 % energy, global +0.05 %; strides within 1e-4)."""
+    docs/physics.md: energy -0.30 % local, -0.005 % global; strides within 2e-5)."""
     default = SceneParams()
     options = AccuracyOptions(timesteps=(default.timestep,), integrators=(default.integrator,), repeats=1)
     for case in shipped_cases():
