@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from crawler.experiments.accuracy import (TOLERANCE, AccuracyOptions, AccuracyResult, GaitCase, accuracy_table, case_table, run_cycle,
+from crawler.experiments.accuracy import (TOLERANCE, AccuracyOptions, AccuracyResult, GaitCase, case_table, run_cycle,
                                           shipped_cases, table)
 from crawler.gaits.for_law import local_gait_for
 from crawler.robot.params import SceneParams
@@ -85,10 +85,12 @@ def test_rk4_and_implicitfast_cycles_have_ledger_energies_close_to_euler():
     assert rk4.stride == pytest.approx(euler.stride, rel=1e-3)
 
 
-def test_the_fastest_setting_within_tolerance_and_json():
-    result = accuracy_table((LOCAL,), AccuracyOptions(timesteps=(1e-3, 2e-3), integrators=("Euler",), **FAST))
-    assert all(row.within(TOLERANCE) for row in result.cases[0].rows)
-    assert result.fastest_within() in {(1e-3, "Euler"), (2e-3, "Euler")}
+def test_the_fastest_setting_within_tolerance_and_json(euler_case):
+    result = AccuracyResult((euler_case,), 0.02)
+    assert [row.within(TOLERANCE) for row in euler_case.rows] == [True, True, True, False]  # 2.5 ms: rejected
+    assert result.fastest_within() == (2e-3, "Euler")  # fewest steps per simulated second
+    finest = euler_case.rows[0]  # 0.5 ms: the only one within its own largest error (errors grow with h)
+    assert result.fastest_within(tolerance=max(abs(finest.stride_error), abs(finest.energy_error))) == (5e-4, "Euler")
     assert result.fastest_within(tolerance=1e-9) is None
     record = json.loads(json.dumps(result.as_dict(), allow_nan=False))
     assert record["cases"][0]["rows"][0]["run"]["integrator"] == "Euler"
