@@ -95,7 +95,7 @@ def _bench(args: argparse.Namespace) -> int:
 
     _check_law(args.law)
     json_out = output_file(args.json, "--json")
-    scene = CrawlerScene(SceneParams(timestep=args.timestep), _law(args.law))
+    scene = CrawlerScene(SceneParams() if args.timestep is None else SceneParams(timestep=args.timestep), _law(args.law))
     result = run_bench(scene, nstep=args.steps, frame_skip=args.frame_skip, repeats=args.repeats,
                        sweep_points=args.sweep_points, fe_record=args.fe_record)
     print(result.table())
@@ -185,12 +185,17 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _accuracy(args: argparse.Namespace) -> int:
-    from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, table
+    from crawler.experiments.accuracy import AccuracyOptions, accuracy_table, shipped_cases, table
+    from crawler.report.laws import law_object
 
     _check_law(args.law)
+    _check_law(args.global_law, "--global-law")
     json_out = output_file(args.json, "--json")
-    options = AccuracyOptions(timesteps=tuple(args.timesteps), integrators=tuple(args.integrators))
-    result = accuracy_table(_law(args.law), options)
+    contact = {} if args.contact_time_constant is None else {"contact_time_constant": args.contact_time_constant}
+    options = AccuracyOptions(timesteps=tuple(args.timesteps), integrators=tuple(args.integrators),
+                              reference_timestep=args.reference_timestep, repeats=args.repeats, **contact)
+    cases = [case for case in shipped_cases(law_object(args.law), law_object(args.global_law)) if case.name in args.gaits]
+    result = accuracy_table(tuple(cases), options)
     print(table(result))
     if json_out:
         json_out.write_text(json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n")
@@ -212,7 +217,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="points of the sweep benchmark, serial, on a LocalCluster and batched (default 8; 0 skips it)")
     bench.add_argument("--fe-record", metavar="FILE", default=None,
                        help="a saved `python benchmarks/fe_in_the_loop.py --json FILE` record to report")
-    bench.add_argument("--timestep", type=_positive(float), default=1e-3, help="physics time step in s (default 1e-3)")
+    bench.add_argument("--timestep", type=_positive(float), default=None,
+                       help="physics time step in s (default: the scene's, SceneParams.timestep)")
     bench.set_defaults(handler=_bench)
     stability = commands.add_parser("stability", help="largest stable time step per integrator, by bisection")
     stability.add_argument("--json", metavar="FILE", help="also save the rows as JSON")
@@ -223,13 +229,25 @@ def _parser() -> argparse.ArgumentParser:
     stability.add_argument("--duration", type=_positive(float), default=2.0, help="simulated seconds per trial (default 2)")
     stability.add_argument("--rtol", type=_positive(float), default=0.02, help="relative bracket width (default 0.02)")
     stability.set_defaults(handler=_stability)
-    accuracy = commands.add_parser("accuracy", help="time step and integrator against error of one gait cycle")
+    accuracy = commands.add_parser("accuracy", help="time step and integrator against the error of a whole cycle of "
+                                   "the shipped gaits")
     accuracy.add_argument("--json", metavar="FILE", help="also save the result as JSON")
-    accuracy.add_argument("--law", default="robot", help=_LAW_HELP)
-    accuracy.add_argument("--timesteps", nargs="+", type=_positive(float), default=[2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3],
-                          help="physics time steps in s (default 2.5e-4 5e-4 1e-3 2e-3 4e-3)")
+    accuracy.add_argument("--law", default="robot", help="the local gait's " + _LAW_HELP)
+    accuracy.add_argument("--global-law", default="baseline", help="the global gait's force law (default 'baseline')")
+    accuracy.add_argument("--gaits", nargs="+", choices=["local", "global"], default=["local", "global"],
+                          help="gaits to run (default local global)")
+    accuracy.add_argument("--timesteps", nargs="+", type=_positive(float), default=[5e-4, 1e-3, 1.25e-3, 2e-3, 2.5e-3],
+                          help="physics time steps in s, each dividing the 20 ms env step (default 5e-4 1e-3 1.25e-3 "
+                               "2e-3 2.5e-3)")
     accuracy.add_argument("--integrators", nargs="+", default=["Euler", "implicitfast", "RK4"],
-                          choices=["Euler", "RK4", "implicit", "implicitfast"], help="integrators (default Euler implicitfast RK4)")
+                          choices=["Euler", "implicitfast", "RK4"], help="integrators (default Euler implicitfast RK4)")
+    accuracy.add_argument("--reference-timestep", type=_positive(float), default=6.25e-5,
+                          help="the Euler reference's time step in s (default 6.25e-5; also run at half of it)")
+    accuracy.add_argument("--repeats", type=_positive(int), default=3, help="timed replays of each run's physics, best "
+                          "kept (default 3)")
+    accuracy.add_argument("--contact-time-constant", type=_positive(float),
+                          help="the pad contact's time constant c in s where the step allows it; a run at h uses "
+                               "max(c, 2 h) (default: SceneParams', 4e-3)")
     accuracy.set_defaults(handler=_accuracy)
     sweep = commands.add_parser(
         "sweep", help="run a gait evaluator over a parameter grid or random design, resumably, in parallel",

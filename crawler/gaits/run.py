@@ -262,8 +262,12 @@ class GaitResult:
         )
 
 
-def _make_env(gait: Gait, env: CrawlerEnv | dict | None) -> tuple[CrawlerEnv, bool]:
-    """(the env to run on, whether run_gait made it and must close it)."""
+def gait_env(gait: Gait, env: CrawlerEnv | dict | None) -> tuple[CrawlerEnv, bool]:
+    """(the env `run_gait(gait, env=env)` runs on, whether it was made here and must be closed).
+
+    A CrawlerEnv is used as it is; keyword arguments (None: {}) make one with the gait's `gait`,
+    `forward_direction`, bellow control (local) and `compression=compression_low` (global) unless given.
+    """
     if isinstance(env, CrawlerEnv):
         return env, False
     kwargs = dict(env or {})
@@ -361,7 +365,7 @@ def run_gait(
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
     if keep_trajectory not in TRAJECTORIES:
         raise ValueError(f"keep_trajectory must be one of {TRAJECTORIES}, got {keep_trajectory!r}")
-    env, owned = _make_env(gait, env)
+    env, owned = gait_env(gait, env)
     try:
         table = gait.cycle_actions(env.dt)
         _check_env(gait, env, table)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from pathlib import Path
 
 from fe_surrogate.law.force_law import ASSETS_DIR as ASSETS
 from crawler.robot.params import STANDARD_GRAVITY, RobotParams, SceneParams
@@ -21,8 +20,9 @@ from crawler.robot.params import STANDARD_GRAVITY, RobotParams, SceneParams
 ROBOT_FILE = "crawler_robot.xml"
 SCENE_FILE = "crawler_scene.xml"
 HOME_KEY = "home"
-# Width (m) of the solimp transition from dmin to dmax; dmin = dmax here, so unused.
-_SOLIMP_WIDTH = 0.001
+# solimp width (m), midpoint and power of the transition from dmin to dmax: no effect, as dmin = dmax
+# (SceneParams.contact_impedance)
+_SOLIMP_SHAPE = (0.001, 0.5, 2.0)
 PADS = ("pad_top", "pad_bottom")
 
 
@@ -238,6 +238,9 @@ def scene_mjcf(params: SceneParams, home: HomePose, nuserdata: int, content: Sce
     option.set("integrator", params.integrator)
     option.set("gravity", _fmt(0.0, 0.0, -STANDARD_GRAVITY))
     option.set("impratio", _fmt(params.friction_impedance_ratio))
+    option.set("iterations", str(params.solver_iterations))
+    option.set("tolerance", _fmt(params.solver_tolerance))
+    option.set("noslip_iterations", str(params.noslip_iterations))
     _one(root, "size").set("nuserdata", str(int(nuserdata)))
     mu = params.robot.pad.friction
     imp = params.contact_impedance
@@ -247,8 +250,8 @@ def scene_mjcf(params: SceneParams, home: HomePose, nuserdata: int, content: Sce
             contact.remove(pair)
             continue
         pair.set("friction", _fmt(mu, mu, 0.005, 1e-4, 1e-4))
-        pair.set("solref", _fmt(params.contact_time_constant, 1.0))
-        pair.set("solimp", _fmt(imp, imp, _SOLIMP_WIDTH, 0.5, 2.0))
+        pair.set("solref", _fmt(params.contact_time_constant, params.contact_damping_ratio))
+        pair.set("solimp", _fmt(imp, imp, *_SOLIMP_SHAPE))
     if not content.pad_contacts:
         root.remove(contact)
         if not content.visuals:  # the worktop only shows, and is touched by no pad

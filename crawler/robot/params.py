@@ -27,7 +27,7 @@ MODES_ASSET = ASSETS_DIR / "fe" / "modes" / "modes.json"  # python -m fe_surroga
 STANDARD_GRAVITY = 9.81  # (m/s^2), along -z in every scene
 
 GAITS = ("local", "global")
-INTEGRATORS = ("Euler", "implicitfast")
+INTEGRATORS = ("Euler", "implicitfast", "RK4")
 
 
 def _require_positive(obj, non_negative: tuple[str, ...] = (), signed: tuple[str, ...] = ()) -> None:
@@ -44,6 +44,24 @@ def _require_positive(obj, non_negative: tuple[str, ...] = (), signed: tuple[str
                     raise ValueError(f"{type(obj).__name__}.{f.name} must be a finite number >= 0, got {value!r}")
             elif not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{type(obj).__name__}.{f.name} must be a positive finite number, got {value!r}")
+
+
+def largest_stable_step(stiffness: float, damping: float, mass: float, implicit_damping: bool) -> float:
+    """Largest time step (s) at which MuJoCo's step of a spring-damper m x'' = -k x - c x' is stable.
+
+    Semi-implicit Euler (velocity first, position with the new velocity), the stiffness k (N/m)
+    explicit, the damping c (N s/m) explicit (actuator bias terms with "Euler"; also the bound used
+    for RK4, whose stability region contains Euler's on both axes) or implicit (joint damping with
+    Euler and implicitfast, actuator velocity terms with implicitfast). With a = k/m and g = c/m the
+    step matrix's eigenvalues lie in the unit circle iff h^2 a + 2 h g < 4 (explicit) or
+    h^2 a < 4 + 2 h g (implicit); the bound is the positive root (inf for an undamped implicit mass
+    without stiffness).
+    """
+    a, g = stiffness / mass, damping / mass
+    if a == 0.0:
+        return math.inf if implicit_damping or g == 0.0 else 2.0 / g
+    root = math.sqrt(g * g + 4.0 * a)
+    return (root + g) / a if implicit_damping else (root - g) / a
 
 
 @functools.lru_cache(maxsize=None)
@@ -319,7 +337,7 @@ class CompressionParams:
     damping is the slide's joint damping, which MuJoCo's Euler and implicitfast
     integrators treat implicitly, so a stiff servo stays stable at the default
     time step (SceneParams checks it). Quasi-static tracking error: the lattice's
-    compressive force / stiffness (about 1 um per N at the default 1e6 N/m,
+    compressive force / stiffness (1.25 um per N at the default 8e5 N/m,
     against a 7.5 mm stroke for eps 0.02 -> 0.08).
 
     Shear bias: a constant force pair between the fixtures along x,
@@ -337,9 +355,11 @@ class CompressionParams:
     Attributes:
         rail_mass: moving mass of the servo's slide, which carries the top fixture
             (kg); it moves with the fixture along x and y.
-        stiffness: servo stiffness kp (N/m).
+        stiffness: servo stiffness kp (N/m). Default 8e5: stable up to a 2.24 ms
+            time step with Euler (1e6 stops at 1.98 ms, below the 2 ms default step);
+            the baseline law's global gait then strides 0.04 % less (servo compliance).
         damping: servo damping (N s/m), the compress slide's joint damping, >= 0.
-            Default 190: damping ratio 0.1 for the default masses (transients
+            Default 190: damping ratio 0.12 for the default masses (transients
             decay in ~10 ms).
         command_time_constant: time constant of the target filter (s); default
             0.1, five env steps at the default time step and frame skip (a
@@ -355,7 +375,7 @@ class CompressionParams:
     """
 
     rail_mass: float = 0.2
-    stiffness: float = 1e6
+    stiffness: float = 8e5
     damping: float = 190.0
     command_time_constant: float = 0.1
     min_compression: float = 1e-3
@@ -437,14 +457,22 @@ class SceneParams:
         robot: the robot.
         gait: "local" (active nudging: pads and the central bellow) or "global"
             (pads and the compression drive; the central bellow is absent).
-        timestep: physics time step (s).
-        integrator: "Euler" (default) or "implicitfast" (the energy ledger
+        timestep: physics time step (s). Default 2 ms: the fastest setting whose
+            stride and energy per cycle of the shipped gaits are within 0.5 % of a
+            converged small-step run (docs/physics.md, "Time step and accuracy").
+        integrator: "Euler" (default), "implicitfast" or "RK4" (the energy ledger
             books each step's forces against the centred displacement
-            h (v_k + v_k+1) / 2, so it closes for both; see crawler.robot.ledger).
+            h (v_k + v_k+1) / 2, RK4's with its stage weights, so it closes for
+            all three; see crawler.robot.ledger).
         contact_time_constant: solref time constant of the pad-worktop contact
-            (s), at least twice the time step.
+            (s), at least twice the time step (MuJoCo would clamp it to 2 h).
+            Default 4 ms, twice the default step; a smaller step keeps it, so the
+            contact's physics does not change with the step.
+        contact_damping_ratio: solref damping ratio of the pad-worktop contact
+            (> 0; 1 is critical damping).
         contact_impedance: solimp impedance of the pad-worktop contact, in (0, 1);
-            close to 1 makes the contact stiff.
+            close to 1 makes the contact stiff. It is constant (solimp dmin = dmax),
+            so solimp's width, midpoint and power have no effect and stay fixed.
         friction_impedance_ratio: MuJoCo impratio, the ratio of the friction to the
             normal constraint impedance of the pad-worktop contacts (elliptic cones),
             >= 1. MuJoCo friction is regularized: a pressed pad under a tangential
@@ -452,49 +480,71 @@ class SceneParams:
             softness, which this ratio divides. Default 1000: creep below 3.2e-4 mm/s
             at 90% of the capacity (0.97 mm/s with pyramidal cones at 1); sliding
             above the capacity is unchanged. Measured in tests/test_stress_env.py.
+        solver_iterations: most iterations of MuJoCo's constraint solver per step
+            (integer >= 1; MuJoCo's default 100).
+        solver_tolerance: the solver's early-termination tolerance (>= 0, 0: run
+            every iteration; MuJoCo's default 1e-8).
+        noslip_iterations: iterations of MuJoCo's noslip post-solver (integer >= 0,
+            default 0: off; measured, it does not stop the pads' creep with
+            elliptic cones, see assets/crawler_scene.xml).
     """
 
     robot: RobotParams = field(default_factory=RobotParams)
     gait: str = "local"
-    timestep: float = 1e-3  # (s)
+    timestep: float = 2e-3  # (s)
     integrator: str = "Euler"
-    contact_time_constant: float = 2e-3  # (s)
+    contact_time_constant: float = 4e-3  # (s)
+    contact_damping_ratio: float = 1.0
     contact_impedance: float = 0.99
     friction_impedance_ratio: float = 1000.0
+    solver_iterations: int = 100
+    solver_tolerance: float = 1e-8
+    noslip_iterations: int = 0
 
     def __post_init__(self) -> None:
         if self.gait not in GAITS:
             raise ValueError(f"SceneParams.gait must be one of {GAITS}, got {self.gait!r}")
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"SceneParams.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
-        if not (math.isfinite(self.timestep) and self.timestep > 0.0):
-            raise ValueError(f"SceneParams.timestep must be positive, got {self.timestep}")
-        if not self.contact_time_constant >= 2.0 * self.timestep:
+        _require_positive(self, non_negative=("solver_tolerance", "noslip_iterations"))
+        for name, least in (("solver_iterations", 1), ("noslip_iterations", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ValueError(f"SceneParams.{name} must be an integer >= {least}, got {value!r}")
+        h = self.timestep
+        if not self.contact_time_constant >= 2.0 * h:
             raise ValueError(
-                f"SceneParams.contact_time_constant ({self.contact_time_constant} s) must be at least "
-                f"twice the time step ({self.timestep} s)"
+                f"SceneParams: timestep {h:g} s needs contact_time_constant >= {2.0 * h:g} s (twice the step), got "
+                f"{self.contact_time_constant:g} s: pass contact_time_constant={2.0 * h:g} (a softer contact) or a "
+                f"timestep <= {0.5 * self.contact_time_constant:g} s"
             )
+        implicit = self.integrator != "RK4"  # Euler and implicitfast integrate joint damping implicitly
         pad = self.robot.pad
-        if self.timestep * math.sqrt(pad.stiffness / pad.mass) > 1.0 or self.timestep * pad.damping / pad.mass > 1.0:
+        most = largest_stable_step(pad.stiffness, pad.damping, pad.mass, self.integrator == "implicitfast")
+        if h >= most:
             raise ValueError(
-                "SceneParams.timestep too large for the pad bellows (explicit actuator): need "
-                "timestep * sqrt(stiffness/mass) <= 1 and timestep * damping/mass <= 1"
+                f"SceneParams: timestep {h:g} s too large for the pad bellows (stiffness explicit, damping "
+                f"{'implicit' if self.integrator == 'implicitfast' else 'explicit'} with {self.integrator}): need "
+                f"timestep < {most:.4g} s, or a softer or lighter-damped bellow (PadParams.stiffness, damping, mass)"
+                + ("" if self.integrator == "implicitfast" else ", or integrator='implicitfast'")
             )
         bellow, m_delta = self.robot.bellow, self.robot.lattice.delta_mass
-        if self.gait == "local" and bellow.control == "displacement" and (
-            self.timestep**2 * bellow.stiffness / m_delta >= 4.0 or self.timestep * bellow.damping / m_delta >= 1.0
-        ):
-            raise ValueError(
-                "SceneParams.timestep too large for the displacement-controlled bellow (explicit servo): need "
-                "timestep^2 stiffness / delta_mass < 4 and timestep damping / delta_mass < 1"
-            )
-        if self.gait == "global" and self.robot.compression_drive.control == "displacement":
-            drive, h = self.robot.compression_drive, self.timestep
-            mass = self.robot.compression_slide_mass
-            if h * h * drive.stiffness / mass >= 4.0 + 2.0 * h * drive.damping / mass:
+        if self.gait == "local" and bellow.control == "displacement":
+            most = largest_stable_step(bellow.stiffness, bellow.damping, m_delta, self.integrator == "implicitfast")
+            if h >= most:
                 raise ValueError(
-                    "SceneParams.timestep too large for the compression servo (stiffness explicit, damping "
-                    "implicit): need timestep^2 stiffness/mass < 4 + 2 timestep damping/mass"
+                    f"SceneParams: timestep {h:g} s too large for the displacement-controlled bellow (explicit "
+                    f"servo): need timestep < {most:.4g} s, or a softer servo (BellowParams.stiffness, damping)"
+                )
+        if self.gait == "global" and self.robot.compression_drive.control == "displacement":
+            drive, mass = self.robot.compression_drive, self.robot.compression_slide_mass
+            most = largest_stable_step(drive.stiffness, drive.damping, mass, implicit)
+            if h >= most:
+                stiffest = (4.0 * mass + (2.0 if implicit else -2.0) * h * drive.damping) / (h * h)
+                raise ValueError(
+                    f"SceneParams: timestep {h:g} s too large for the compression servo (stiffness explicit, damping "
+                    f"{'implicit' if implicit else 'explicit'} with {self.integrator}): need timestep < {most:.4g} s, "
+                    f"or CompressionParams.stiffness < {stiffest:.4g} N/m at this step (it is {drive.stiffness:g})"
                 )
         if not 0.0 < self.contact_impedance < 1.0:
             raise ValueError(f"SceneParams.contact_impedance must be in (0, 1), got {self.contact_impedance}")
