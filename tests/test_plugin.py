@@ -62,10 +62,10 @@ def _random_states(scene, rng, n):
 
 def _reference_force(scene, qpos, qvel):
     """The lattice's generalized force from the law's numpy evaluator (the reference stepping path)."""
-    c, evaluate = scene.coupling, scene.law.evaluate
+    c, law = scene.coupling, scene.law
     r = c.reduced(qpos)
-    gradient = np.array(evaluate(r[0], r[1], r[2])[1:4], dtype=float)
-    elastic, damping = c.generalized_force(gradient, qvel, c.hessian(evaluate, r, gradient))
+    gradient = np.array(law.evaluate(r[0], r[1], r[2])[1:4], dtype=float)
+    elastic, damping = c.generalized_force(gradient, qvel, np.asarray(law.hessian(r[0], r[1], r[2]), dtype=float))
     return elastic + damping
 
 
@@ -119,8 +119,8 @@ def env_run(scene):
 
 def test_the_plugin_books_the_callbacks_energy_ledger(scene, model, env_run):
     """Stepped like the env (keyframe reset, mj_forward, mj_step, then one more force evaluation at the
-    reached state, which books the last substep: the env calls the callback, here mj_passive runs the
-    plugin), the plugin model's userdata is the env's."""
+    reached state flagged book_only, which books the last substep and applies no force: the env calls
+    the callback, here mj_passive runs the plugin), the plugin model's userdata is the env's."""
     _, controls, _, userdata, frame_skip = env_run
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
@@ -128,7 +128,12 @@ def test_the_plugin_books_the_callbacks_energy_ledger(scene, model, env_run):
     for ctrl in controls[::frame_skip]:
         data.ctrl[:] = ctrl
         mujoco.mj_step(model, data, frame_skip)
+        data.userdata[USERDATA["book_only"]] = 1.0
         mujoco.mj_passive(model, data)
+    assert data.userdata[USERDATA["book_only"]] == 0.0  # the plugin cleared the flag
+    bare = mujoco.MjModel.from_xml_string(scene.xml, scene.assets)
+    own = _passive(bare, mujoco.MjData(bare), data.qpos, data.qvel)  # MuJoCo's own passive forces only
+    np.testing.assert_array_equal(data.qfrc_passive, own)  # the book-only evaluation added no lattice force
     assert userdata[USERDATA["steps"]] == len(controls)
     assert np.abs(userdata[USERDATA["work_lattice_elastic"] : USERDATA["qvel_start"]]).max() > 1e-6  # J: works were booked
     np.testing.assert_allclose(data.userdata, userdata, rtol=0, atol=1e-10 * np.abs(userdata).max())

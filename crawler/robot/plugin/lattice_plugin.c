@@ -8,9 +8,12 @@
 //
 // w is the law's cubic B-spline with its outside extension and occupancy test, minus the
 // scene's linear shear tilt beta gamma (crawler/robot/scene.py, shear_biased); C_hyst is the
-// hysteretic (loss-factor) damping from the forward-difference Hessian of w; and, when the
-// model's nuserdata holds it, the energy ledger is booked into mjData.userdata exactly as the
-// callback books it (crawler/robot/ledger.py).
+// hysteretic (loss-factor) damping from the exact Hessian of w, computed in the same pass as the
+// gradient and turned into the damping matrix by the callback's cyclic Jacobi algorithm
+// (coupling.py, hysteretic_damping_into), operation for operation; and, when the model's
+// nuserdata holds it, the energy ledger is booked into mjData.userdata exactly as the callback
+// books it (crawler/robot/ledger.py), including its book_only flag (set by a reader: this
+// evaluation books the ledger, adds no force and clears the flag).
 //
 // Everything comes from the model: the custom numeric named by the instance's config
 // attribute "numeric" (default "crawler_lattice") holds, as doubles, a header
@@ -33,17 +36,19 @@
 
 #include <mujoco/mujoco.h>
 
-#define LAYOUT_VERSION 2
+#define LAYOUT_VERSION 3
 #define HEADER 42
-#define CURVATURE_STEP 1e-6  // forward-difference step of the gradient in r (coupling.py)
+#define JET_SIZE 10     // w, gradient, Hessian (ee, eg, ed, gg, gd, dd): kernel.py JET_SIZE
+#define JACOBI_SWEEPS 32  // coupling.py _JACOBI_SWEEPS
+#define MAX_DOFS 64       // most dofs of a plugin model (the book-only sink's size)
 #define DEFAULT_NUMERIC "crawler_lattice"
 
 enum Constant { K_NV, K_NU, K_TIMESTEP, K_ENERGY_SCALE, K_OFFSET, K_JACOBIAN, K_DAMPING, K_MODAL_MASS,
                 K_SCALES, K_LOSS_FACTOR, K_MASS, K_DOF_DAMPING, K_DOF_ROLE, K_ACTUATOR_DOF, K_ACTUATOR_GEAR,
                 K_COUNT };
-enum Userdata { U_STATUS, U_TIME_PREV, U_STAGE, U_OUTSIDE_NOW, U_W, U_KE, U_W0, U_KE0, U_STEPS, U_OUTSIDE,
+enum Userdata { U_STATUS, U_BOOK_ONLY, U_TIME_PREV, U_STAGE, U_OUTSIDE_NOW, U_W, U_KE, U_W0, U_KE0, U_STEPS, U_OUTSIDE,
                 U_NONFINITE, U_EL, U_LD, U_JD, U_FR, U_NRM, U_GRAV, U_OTH, U_APOS, U_ANET, U_V0, U_VPREV,
-                U_FEL, U_FLD, U_SCRATCH, S_EL, S_LD, S_JD, S_CON, S_BIAS, S_ACT, S_START, S_STOP,
+                U_FEL, U_FLD, S_EL, S_LD, S_JD, S_CON, S_BIAS, S_ACT, S_START, S_STOP,
                 ACC_START, ACC_STOP, U_COUNT };
 
 static const char* kAttributes[] = {"numeric"};
@@ -59,8 +64,10 @@ typedef struct {
 } Law;
 
 // ---------------------------------------------------------------- the force law (kernel.py)
+// Every sum below runs in the order of kernel.py's evaluate_state, so the results are its bits.
 
-static int span(double x, double origin, double inv_h, int n_int, double b0[4], double b1[4]) {
+// Span start of x; b[order][m] (order 0, 1, 2) the 4 basis values and derivatives on it.
+static int span(double x, double origin, double inv_h, int n_int, double b[3][4]) {
   double u = (x - origin) * inv_h;
   double fi = floor(u);
   long i = (long)fi;
@@ -69,14 +76,19 @@ static int span(double x, double origin, double inv_h, int n_int, double b0[4], 
   double t = u - (double)i;
   double s = 1.0 - t;
   double t2 = t * t;
-  b0[0] = s * s * s / 6.0;
-  b0[1] = (3.0 * t2 * t - 6.0 * t2 + 4.0) / 6.0;
-  b0[2] = (-3.0 * t2 * t + 3.0 * t2 + 3.0 * t + 1.0) / 6.0;
-  b0[3] = t2 * t / 6.0;
-  b1[0] = -0.5 * s * s * inv_h;
-  b1[1] = (1.5 * t2 - 2.0 * t) * inv_h;
-  b1[2] = (-1.5 * t2 + t + 0.5) * inv_h;
-  b1[3] = 0.5 * t2 * inv_h;
+  double h2 = inv_h * inv_h;
+  b[0][0] = s * s * s / 6.0;
+  b[0][1] = (3.0 * t2 * t - 6.0 * t2 + 4.0) / 6.0;
+  b[0][2] = (-3.0 * t2 * t + 3.0 * t2 + 3.0 * t + 1.0) / 6.0;
+  b[0][3] = t2 * t / 6.0;
+  b[1][0] = -0.5 * s * s * inv_h;
+  b[1][1] = (1.5 * t2 - 2.0 * t) * inv_h;
+  b[1][2] = (-1.5 * t2 + t + 0.5) * inv_h;
+  b[1][3] = 0.5 * t2 * inv_h;
+  b[2][0] = s * h2;
+  b[2][1] = (3.0 * t - 2.0) * h2;
+  b[2][2] = (1.0 - 3.0 * t) * h2;
+  b[2][3] = t * h2;
   return (int)i;
 }
 
@@ -89,8 +101,26 @@ static double spring_profile(double x) {
   return a * (0.5 * a - 1.0) + (log(2.0) - log1p(exp(-2.0 * a)));
 }
 
-// w and its gradient at x into out[0..3] (with the shear tilt); returns 1 outside the domain.
-static int evaluate(const Law* law, const double x[3], double out[4]) {
+// Sum of jet[a][b][c] over the free axes' orders {0, 1} weighted by phi^order; an axis given an
+// order >= 0 is held at it (kernel.py _weighted: the outside extension's contraction).
+static double weighted(const double jet[3][3][3], const double phi[3], int o0, int o1, int o2) {
+  double total = 0.0;
+  for (int a = 0; a < (o0 >= 0 ? 1 : 2); a++) {
+    double fa = (o0 >= 0 || a == 0) ? 1.0 : phi[0];
+    for (int b = 0; b < (o1 >= 0 ? 1 : 2); b++) {
+      double fb = (o1 >= 0 || b == 0) ? 1.0 : phi[1];
+      for (int c = 0; c < (o2 >= 0 ? 1 : 2); c++) {
+        double fc = (o2 >= 0 || c == 0) ? 1.0 : phi[2];
+        total += jet[o0 < 0 ? a : o0][o1 < 0 ? b : o1][o2 < 0 ? c : o2] * fa * fb * fc;
+      }
+    }
+  }
+  return total;
+}
+
+// w, its gradient and its exact Hessian at x into out[0..9] (kernel.py's contract, with the shear
+// tilt); returns 1 outside the domain.
+static int evaluate(const Law* law, const double x[3], double out[JET_SIZE]) {
   const mjtNum* h = law->h;
   const mjtNum *origin = h + 9, *inv_h = h + 12, *n_int = h + 15, *lo = h + 18, *hi = h + 21;
   const mjtNum *stiffness = h + 24, *saturation = h + 27;
@@ -111,65 +141,81 @@ static int evaluate(const Law* law, const double x[3], double out[4]) {
     outside = law->occ[(cell[0] * law->o1 + cell[1]) * law->o2 + cell[2]] == 0.0;
   }
 
-  double table[3][2][4];
+  double table[3][3][4];  // [axis][order][basis function]
   int start[3];
-  for (int a = 0; a < 3; a++) {
-    start[a] = span(p[a], origin[a], inv_h[a], (int)n_int[a], table[a][0], table[a][1]);
-  }
-  double t12[4][2][2] = {{{0}}};
+  for (int a = 0; a < 3; a++) start[a] = span(p[a], origin[a], inv_h[a], (int)n_int[a], table[a]);
+  // jet[a][b][c] = d^(a, b, c) w at p, orders 0..2, contracted over axis 2, then 1, then 0
+  double t12[4][3][3] = {{{0}}};
   for (int i = 0; i < 4; i++) {
     for (int j = 0; j < 4; j++) {
       const mjtNum* row = law->coef + ((start[0] + i) * law->n1 + start[1] + j) * law->n2 + start[2];
-      double c0 = 0.0, c1 = 0.0;
+      double k0 = 0.0, k1 = 0.0, k2 = 0.0;
       for (int k = 0; k < 4; k++) {
-        c0 += row[k] * table[2][0][k];
-        c1 += row[k] * table[2][1][k];
+        k0 += row[k] * table[2][0][k];
+        k1 += row[k] * table[2][1][k];
+        k2 += row[k] * table[2][2][k];
       }
-      for (int ob = 0; ob < 2; ob++) {
-        t12[i][ob][0] += table[1][ob][j] * c0;
-        t12[i][ob][1] += table[1][ob][j] * c1;
+      for (int ob = 0; ob < 3; ob++) {
+        double tb = table[1][ob][j];
+        t12[i][ob][0] += tb * k0;
+        t12[i][ob][1] += tb * k1;
+        t12[i][ob][2] += tb * k2;
       }
     }
   }
-  double jet[2][2][2] = {{{0}}};
-  for (int oa = 0; oa < 2; oa++)
-    for (int i = 0; i < 4; i++)
-      for (int ob = 0; ob < 2; ob++)
-        for (int oc = 0; oc < 2; oc++) jet[oa][ob][oc] += table[0][oa][i] * t12[i][ob][oc];
+  double jet[3][3][3] = {{{0}}};
+  for (int oa = 0; oa < 3; oa++)
+    for (int i = 0; i < 4; i++) {
+      double ta = table[0][oa][i];
+      for (int ob = 0; ob < 3; ob++)
+        for (int oc = 0; oc < 3; oc++) jet[oa][ob][oc] += ta * t12[i][ob][oc];
+    }
 
   if (in_box) {
     out[0] = jet[0][0][0];
     out[1] = jet[1][0][0];
     out[2] = jet[0][1][0];
     out[3] = jet[0][0][1];
+    out[4] = jet[2][0][0];
+    out[5] = jet[1][1][0];
+    out[6] = jet[1][0][1];
+    out[7] = jet[0][2][0];
+    out[8] = jet[0][1][1];
+    out[9] = jet[0][0][2];
   } else {  // outside extension (force_law.py): saturated multilinear continuation + springs
-    double phi[3], dphi[3], spring[3], energy = 0.0;
+    double phi[3], dphi[3], ddphi[3], spring[3], energy = 0.0;
     for (int a = 0; a < 3; a++) {
-      double y = d[a] / saturation[a];
+      double length = saturation[a];
+      double y = d[a] / length;
       double th = tanh(y);
-      phi[a] = saturation[a] * th;
+      phi[a] = length * th;
       dphi[a] = 1.0 - th * th;
-      energy += stiffness[a] * (saturation[a] * saturation[a]) * spring_profile(y);
+      ddphi[a] = -2.0 * th * dphi[a] / length;
+      energy += stiffness[a] * (length * length) * spring_profile(y);
       spring[a] = stiffness[a] * (d[a] - phi[a]);
     }
-    double w = 0.0, g0 = 0.0, g1 = 0.0, g2 = 0.0;
-    for (int oa = 0; oa < 2; oa++)
-      for (int ob = 0; ob < 2; ob++)
-        for (int oc = 0; oc < 2; oc++) {
-          double jv = jet[oa][ob][oc];
-          double f0 = oa ? phi[0] : 1.0, f1 = ob ? phi[1] : 1.0, f2 = oc ? phi[2] : 1.0;
-          w += jv * f0 * f1 * f2;
-          if (oa) g0 += jv * f1 * f2;
-          if (ob) g1 += jv * f0 * f2;
-          if (oc) g2 += jv * f0 * f1;
-        }
-    out[0] = w + energy;
-    out[1] = g0 * dphi[0] + spring[0];
-    out[2] = g1 * dphi[1] + spring[1];
-    out[3] = g2 * dphi[2] + spring[2];
+    out[0] = weighted(jet, phi, -1, -1, -1) + energy;
+    out[1] = weighted(jet, phi, 1, -1, -1) * dphi[0] + spring[0];
+    out[2] = weighted(jet, phi, -1, 1, -1) * dphi[1] + spring[1];
+    out[3] = weighted(jet, phi, -1, -1, 1) * dphi[2] + spring[2];
+    static const int diagonal[3] = {4, 7, 9};
+    for (int a = 0; a < 3; a++) {  // curvature of the saturated first-order term and the spring if crossed
+      double curvature;
+      if (phi[a] != 0.0) {
+        double first = weighted(jet, phi, a == 0 ? 1 : -1, a == 1 ? 1 : -1, a == 2 ? 1 : -1);
+        double ratio = phi[a] / saturation[a];
+        curvature = ddphi[a] * first + stiffness[a] * (ratio * ratio);
+      } else {
+        curvature = weighted(jet, phi, a == 0 ? 2 : -1, a == 1 ? 2 : -1, a == 2 ? 2 : -1);
+      }
+      out[diagonal[a]] = curvature;
+    }
+    out[5] = weighted(jet, phi, 1, 1, -1) * dphi[0] * dphi[1];
+    out[6] = weighted(jet, phi, 1, -1, 1) * dphi[0] * dphi[2];
+    out[8] = weighted(jet, phi, -1, 1, 1) * dphi[1] * dphi[2];
   }
   double beta = h[30];
-  if (beta != 0.0) {  // the shear tilt -beta gamma (crawler/robot/scene.py shear_biased)
+  if (beta != 0.0) {  // the shear tilt -beta gamma (crawler/robot/scene.py shear_biased); linear: no curvature
     out[0] -= beta * x[1];
     out[2] -= beta;
   }
@@ -178,66 +224,60 @@ static int evaluate(const Law* law, const double x[3], double out[4]) {
 
 // ------------------------------------------------ hysteretic damping (coupling.py)
 
-// Eigen-decomposition of a symmetric n x n matrix (n <= 3) by cyclic Jacobi rotations:
-// a is overwritten (its diagonal holds the eigenvalues), v receives the eigenvectors (columns).
-static void jacobi_eigen(int n, double a[3][3], double v[3][3]) {
-  for (int i = 0; i < 3; i++)
-    for (int j = 0; j < 3; j++) v[i][j] = (i == j) ? 1.0 : 0.0;
-  for (int sweep = 0; sweep < 64; sweep++) {
-    double off = 0.0, diag = 0.0;
-    for (int i = 0; i < n; i++) {
-      diag += a[i][i] * a[i][i];
-      for (int j = i + 1; j < n; j++) off += a[i][j] * a[i][j];
-    }
-    if (off <= 1e-36 * diag || off == 0.0) return;
-    for (int p = 0; p < n; p++)
-      for (int q = p + 1; q < n; q++) {
-        if (a[p][q] == 0.0) continue;
-        double theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-        double t = (theta >= 0.0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
-        double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
-        for (int k = 0; k < n; k++) {  // a <- a J
-          double akp = a[k][p], akq = a[k][q];
-          a[k][p] = c * akp - s * akq;
-          a[k][q] = s * akp + c * akq;
-        }
-        for (int k = 0; k < n; k++) {  // a <- J^T a
-          double apk = a[p][k], aqk = a[q][k];
-          a[p][k] = c * apk - s * aqk;
-          a[q][k] = s * apk + c * aqk;
-        }
-        for (int k = 0; k < n; k++) {  // v <- v J
-          double vkp = v[k][p], vkq = v[k][q];
-          v[k][p] = c * vkp - s * vkq;
-          v[k][q] = s * vkp + c * vkq;
-        }
-      }
+// One Jacobi rotation zeroing a[p][q] of the symmetric a, in place; v collects the rotations
+// (coupling.py _rotate).
+static void rotate(double a[3][3], double v[3][3], int p, int q) {
+  double apq = a[p][q];
+  if (apq == 0.0) return;
+  double theta = (a[q][q] - a[p][p]) / (2.0 * apq);
+  double t;
+  if (fabs(theta) > 1e150) t = 0.5 / theta;  // theta^2 would overflow: t ~ 1 / (2 theta)
+  else t = copysign(1.0, theta) / (fabs(theta) + sqrt(theta * theta + 1.0));
+  double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
+  for (int k = 0; k < 3; k++) {
+    double akp = a[k][p], akq = a[k][q];
+    a[k][p] = c * akp - s * akq;
+    a[k][q] = s * akp + c * akq;
+  }
+  for (int k = 0; k < 3; k++) {
+    double apk = a[p][k], aqk = a[q][k];
+    a[p][k] = c * apk - s * aqk;
+    a[q][k] = s * apk + c * aqk;
+  }
+  for (int k = 0; k < 3; k++) {
+    double vkp = v[k][p], vkq = v[k][q];
+    v[k][p] = c * vkp - s * vkq;
+    v[k][q] = s * vkp + c * vkq;
   }
 }
 
-// c_bar (3 x 3, N s m) of the loss-factor damping over the coordinates with mass > 0.
-static void hysteretic_damping(const double hess[3][3], const mjtNum mass[3], const mjtNum scales[3],
+// out = c_bar (3 x 3, N s m) of the loss-factor damping over the coordinates with mass > 0, from
+// the Hessian entries hess[0..5] (ee, eg, ed, gg, gd, dd): coupling.py hysteretic_damping_into.
+static void hysteretic_damping(const double hess[6], const mjtNum mass[3], const mjtNum scales[3],
                                double energy_scale, double loss_factor, double out[3][3]) {
-  int idx[3], n = 0;
-  for (int i = 0; i < 3; i++) {
-    if (mass[i] > 0.0) idx[n++] = i;
-    for (int j = 0; j < 3; j++) out[i][j] = 0.0;
+  static const int entry[6][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};  // HESSIAN_ENTRIES
+  double a[3][3], v[3][3], weight[3];  // weight: sqrt(m_i) s_i, 0 outside the matrix
+  for (int i = 0; i < 3; i++) weight[i] = mass[i] > 0.0 ? sqrt(mass[i]) * scales[i] : 0.0;
+  for (int n = 0; n < 6; n++) {
+    int i = entry[n][0], j = entry[n][1];
+    double value = 0.0;
+    if (weight[i] > 0.0 && weight[j] > 0.0) value = energy_scale * hess[n] / (weight[i] * weight[j]);
+    a[i][j] = a[j][i] = value;
   }
-  if (n == 0) return;
-  double a[3][3] = {{0}}, v[3][3];
-  for (int p = 0; p < n; p++)
-    for (int q = 0; q < n; q++) {
-      int i = idx[p], j = idx[q];
-      double w = 0.5 * (hess[i][j] + hess[j][i]);
-      a[p][q] = energy_scale * w / (scales[i] * scales[j] * sqrt(mass[i] * mass[j]));
-    }
-  jacobi_eigen(n, a, v);
-  for (int p = 0; p < n; p++)
-    for (int q = 0; q < n; q++) {
-      double root = 0.0;
-      for (int k = 0; k < n; k++) root += v[p][k] * sqrt(fabs(a[k][k])) * v[q][k];
-      int i = idx[p], j = idx[q];
-      out[i][j] = loss_factor * sqrt(mass[i] * mass[j]) * root * scales[i] * scales[j];
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) v[i][j] = (i == j) ? 1.0 : 0.0;
+  for (int sweep = 0; sweep < JACOBI_SWEEPS; sweep++) {
+    double off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+    if (off <= 1e-32 * (a[0][0] * a[0][0] + a[1][1] * a[1][1] + a[2][2] * a[2][2])) break;
+    rotate(a, v, 0, 1);
+    rotate(a, v, 0, 2);
+    rotate(a, v, 1, 2);
+  }
+  for (int k = 0; k < 3; k++) a[k][k] = sqrt(fabs(a[k][k]));  // |A|^(1/2) = V |L|^(1/2) V^T
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) {
+      double root = v[i][0] * a[0][0] * v[j][0] + v[i][1] * a[1][1] * v[j][1] + v[i][2] * a[2][2] * v[j][2];
+      out[i][j] = loss_factor * weight[i] * weight[j] * root;
     }
 }
 
@@ -258,6 +298,10 @@ static int resolve(const mjModel* m, int instance, Law* law, char* error, int er
   }
   const mjtNum* h = m->numeric_data + m->numeric_adr[id];
   int size = m->numeric_size[id];
+  if (m->nv > MAX_DOFS) {
+    snprintf(error, error_sz, "crawler.lattice: model has %d dofs, at most %d", (int)m->nv, MAX_DOFS);
+    return 0;
+  }
   if (size < HEADER || (int)h[0] != LAYOUT_VERSION || (int)h[1] != m->nv || (int)h[2] != m->nu ||
       (int)h[40] != K_COUNT || (int)h[41] != U_COUNT) {
     snprintf(error, error_sz, "crawler.lattice: numeric '%s' is not a layout-%d law for nv=%d, nu=%d",
@@ -383,8 +427,14 @@ static void lattice_passive(const Law* L, const mjModel* m, mjData* d) {
   int nv = (int)c[k[K_NV]], nu = (int)c[k[K_NU]], nvm = L->nvmax;
   int ledger = m->nuserdata >= (int)L->h[31];
   mjtNum* ud = d->userdata;
-  double scratch[4] = {0.0, 0.0, 0.0, 0.0};
-  double* out = ledger ? ud + u[U_SCRATCH] : scratch;  // the callback's kernel writes into userdata
+  double out[JET_SIZE] = {0.0};  // w, gradient, Hessian: one pass
+  mjtNum* qfrc = d->qfrc_passive;
+  mjtNum sink[MAX_DOFS];  // a book-only evaluation's forces (nv <= MAX_DOFS: resolve)
+  if (ledger && ud[u[U_BOOK_ONLY]] != 0.0) {  // a reader's ledger update at the current state
+    memset(sink, 0, sizeof(sink));
+    qfrc = sink;
+    ud[u[U_BOOK_ONLY]] = 0.0;
+  }
   int restart = ledger ? advance_ledger(L, ud, d, nv, nu) : 0;
 
   const mjtNum* A = c + k[K_JACOBIAN];
@@ -410,22 +460,9 @@ static void lattice_passive(const Law* L, const mjModel* m, mjData* d) {
   const mjtNum *damping = c + k[K_DAMPING], *mm = c + k[K_MODAL_MASS];
   double d0 = damping[0] * v0, d1 = damping[1] * v1, d2 = damping[2] * v2;
   if (finite && ((mm[0] > 0.0 && v0 != 0.0) || (mm[1] > 0.0 && v1 != 0.0) || (mm[2] > 0.0 && v2 != 0.0))) {
-    // hysteretic damping (coupling.py): Hessian columns by forward differences of the gradient
-    double w = out[0], g0 = out[1], g1 = out[2], g2 = out[3], hess[3][3] = {{0}}, cb[3][3];
-    for (int j = 0; j < 3; j++) {
-      if (mm[j] > 0.0) {
-        double x[3] = {r0 + CURVATURE_STEP * (j == 0), r1 + CURVATURE_STEP * (j == 1), r2 + CURVATURE_STEP * (j == 2)};
-        evaluate(L, x, out);
-        hess[0][j] = (out[1] - g0) / CURVATURE_STEP;
-        hess[1][j] = (out[2] - g1) / CURVATURE_STEP;
-        hess[2][j] = (out[3] - g2) / CURVATURE_STEP;
-      }
-    }
-    out[0] = w;
-    out[1] = g0;
-    out[2] = g1;
-    out[3] = g2;
-    hysteretic_damping(hess, mm, c + k[K_SCALES], e, c[k[K_LOSS_FACTOR]], cb);
+    // hysteretic damping (coupling.py) from the Hessian of the same pass
+    double cb[3][3];
+    hysteretic_damping(out + 4, mm, c + k[K_SCALES], e, c[k[K_LOSS_FACTOR]], cb);
     d0 += cb[0][0] * v0 + cb[0][1] * v1 + cb[0][2] * v2;
     d1 += cb[1][0] * v0 + cb[1][1] * v1 + cb[1][2] * v2;
     d2 += cb[2][0] * v0 + cb[2][1] * v1 + cb[2][2] * v2;
@@ -435,7 +472,7 @@ static void lattice_passive(const Law* L, const mjModel* m, mjData* d) {
     double a0 = A[j], a1 = A[nvm + j], a2 = A[2 * nvm + j];
     double fel = finite ? -e * (a0 * out[1] + a1 * out[2] + a2 * out[3]) : 0.0;
     double fld = -(a0 * d0 + a1 * d1 + a2 * d2);
-    d->qfrc_passive[j] += fel + fld;
+    qfrc[j] += fel + fld;
     if (ledger) {
       ud[u[U_FEL] + j] = fel;
       ud[u[U_FLD] + j] = fld;

@@ -31,15 +31,15 @@ from crawler.robot.plugin.build import PLUGIN_NAME, load
 from crawler.robot.scene import CrawlerScene, base_law, shear_tilt
 from fe_surrogate.law.force_law import ForceLaw
 
-LAYOUT_VERSION = 2  # lattice_plugin.c LAYOUT_VERSION
+LAYOUT_VERSION = 3  # lattice_plugin.c LAYOUT_VERSION
 NUMERIC = "crawler_lattice"  # default numeric name (lattice_plugin.c DEFAULT_NUMERIC)
 INSTANCE = "lattice"
 # lattice_plugin.c enum Constant and enum Userdata, in order: the fields whose offsets the numeric carries
 CONSTANT_FIELDS = ("nv", "nu", "timestep", "energy_scale", "offset", "jacobian", "damping", "modal_mass", "scales",
                    "loss_factor", "mass", "dof_damping", "dof_role", "actuator_dof", "actuator_gear")
-USERDATA_FIELDS = ("status", "time_prev", "stage", "outside_now", "elastic_energy", "kinetic_energy",
+USERDATA_FIELDS = ("status", "book_only", "time_prev", "stage", "outside_now", "elastic_energy", "kinetic_energy",
                    "elastic_energy_start", "kinetic_energy_start", *ledger.ACCUMULATORS, "actuator_work_positive",
-                   "actuator_work_net", "qvel_start", "qvel_prev", "force_elastic_prev", "force_damping_prev", "scratch")
+                   "actuator_work_net", "qvel_start", "qvel_prev", "force_elastic_prev", "force_damping_prev")
 _STEP_ROWS = (ledger.STEP_ELASTIC, ledger.STEP_LATTICE_DAMPING, ledger.STEP_JOINT_DAMPING, ledger.STEP_CONSTRAINT,
               ledger.STEP_BIAS, ledger.STEP_ACTUATOR)
 
