@@ -106,3 +106,41 @@ def test_killed_landscape_leaves_no_worker(sig, tmp_path):
             f"landscape workers {sorted(w for w in workers if _alive(w))} outlived their parent ({sig.name})"
     finally:
         proc.kill()
+
+
+def _descendants(pid: int) -> set[int]:
+    found, todo = set(), [pid]
+    while todo:
+        children = _children(todo.pop())
+        found |= children
+        todo.extend(children)
+    return found
+
+
+@pytest.mark.faults
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_killed_cluster_sweep_leaves_no_worker(sig, tmp_path):
+    """`crawler sweep` on its embedded Dask LocalCluster (a nanny and a worker process per worker)
+    killed mid-run leaves none of them behind."""
+    log = tmp_path / "calls"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")])}
+    proc = subprocess.Popen([sys.executable, "-m", "crawler", "sweep", "--grid", "x=" + ",".join(str(i / 10) for i in range(200)),
+                             "--fixed", f"log={log}", "--workers", "2", "--quiet", "--out", str(tmp_path / "r.csv"),
+                             "--evaluator", "test_sweep:slow"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env=env)
+    workers: set[int] = set()
+    try:
+        assert _wait_for(lambda: (log.exists() and len(log.read_text().split()) >= 2) or proc.poll() is not None,
+                         timeout=180)
+        assert proc.poll() is None, "the sweep ended before it could be killed"
+        workers = _descendants(proc.pid)
+        assert len(workers) >= 2, workers  # the cluster's processes are running points
+        proc.send_signal(sig)
+        proc.wait(timeout=30)
+        assert _wait_for(lambda: not any(_alive(w) for w in workers), timeout=20), \
+            f"sweep workers {sorted(w for w in workers if _alive(w))} outlived their parent ({sig.name})"
+    finally:
+        proc.kill()
+        for pid in workers:  # clean up after a failed check, so no orphan outlives the test
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
