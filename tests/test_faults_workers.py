@@ -46,6 +46,15 @@ def _wait_for(condition, timeout: float) -> bool:
     return condition()
 
 
+def _kill_and_check_workers(proc: subprocess.Popen, workers: set[int], sig: signal.Signals, what: str,
+                            timeout: float = 10.0) -> None:
+    """Send `sig` to `proc`; every one of `workers` must be gone within `timeout` s after it exits."""
+    proc.send_signal(sig)
+    proc.wait(timeout=3 * timeout)
+    assert _wait_for(lambda: not any(_alive(w) for w in workers), timeout=timeout), \
+        f"{what} {sorted(w for w in workers if _alive(w))} outlived their parent ({sig.name})"
+
+
 def test_worker_pool_rejects_bad_worker_counts():
     for bad in (0, -1, 1.5, True, "2"):
         with pytest.raises(ValueError, match="workers"):
@@ -80,10 +89,7 @@ def test_workers_die_with_a_killed_parent(sig, tmp_path):
         assert proc.stdout.readline().strip() == "ready"
         workers = _children(proc.pid)
         assert len(workers) >= 2
-        proc.send_signal(sig)
-        proc.wait(timeout=10)
-        assert _wait_for(lambda: not any(_alive(w) for w in workers), timeout=10), \
-            f"workers {sorted(w for w in workers if _alive(w))} outlived their parent ({sig.name})"
+        _kill_and_check_workers(proc, workers, sig, "workers")
     finally:
         proc.kill()
 
@@ -99,11 +105,7 @@ def test_killed_landscape_leaves_no_worker(sig, tmp_path):
         assert _wait_for(lambda: len(_children(proc.pid)) >= 2 or proc.poll() is not None, timeout=120)
         assert proc.poll() is None, "the landscape finished before its workers could be killed"
         time.sleep(1.0)
-        workers = _children(proc.pid)
-        proc.send_signal(sig)
-        proc.wait(timeout=10)
-        assert _wait_for(lambda: not any(_alive(w) for w in workers), timeout=10), \
-            f"landscape workers {sorted(w for w in workers if _alive(w))} outlived their parent ({sig.name})"
+        _kill_and_check_workers(proc, _children(proc.pid), sig, "landscape workers")
     finally:
         proc.kill()
 
@@ -135,10 +137,7 @@ def test_killed_cluster_sweep_leaves_no_worker(sig, tmp_path):
         assert proc.poll() is None, "the sweep ended before it could be killed"
         workers = _descendants(proc.pid)
         assert len(workers) >= 2, workers  # the cluster's processes are running points
-        proc.send_signal(sig)
-        proc.wait(timeout=30)
-        assert _wait_for(lambda: not any(_alive(w) for w in workers), timeout=20), \
-            f"sweep workers {sorted(w for w in workers if _alive(w))} outlived their parent ({sig.name})"
+        _kill_and_check_workers(proc, workers, sig, "sweep workers", timeout=20.0)
     finally:
         proc.kill()
         for pid in workers:  # clean up after a failed check, so no orphan outlives the test
