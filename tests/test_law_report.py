@@ -243,12 +243,14 @@ def test_the_fe_reference_is_reused_only_for_the_same_comparison(tmp_path, monke
 
 
 def test_a_failing_fe_reference_is_reported_and_loses_no_other_design(tmp_path, monkeypatch):
+    import fe_surrogate.law.report as report_module
     import fe_surrogate.law.validation_local as lr
 
     def failing(*args, **kwargs):
         raise RuntimeError("no limit point in delta on the return from ES1 (NDLP2)")
 
     monkeypatch.setattr(lr, "fe_reference", failing)
+    monkeypatch.setattr(report_module, "shipped_local_reference", lambda *args, **kwargs: None)  # FE must run
     result = run_report(["robot"], tmp_path, log=lambda s: None)
     assert "NDLP2" in result["failed"]["robot"] and result["designs"] == {}
     assert "robot: not compared" in (tmp_path / "fit_report.md").read_text()
