@@ -323,7 +323,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         self._ctrl_scale = np.array([lattice.length if by_compression else 1.0, 1.0, 1.0])  # target eps -> servo ctrl (m)
         self._ctrl_offset = np.array([-lattice.compression * lattice.length if by_compression else 0.0, 0.0, 0.0])
         # views into mjData, valid for the life of self.data
-        self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
+        self._qpos, self._ctrl = data.qpos, data.ctrl
         self._userdata = data.userdata
         self._opt = model.opt  # a view of the model's options, valid for the model's life
         self._warnings = data.warning.number

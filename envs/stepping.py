@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 NONFINITE_ACTION = -1  # apply_action's return value for a NaN or infinite action entry

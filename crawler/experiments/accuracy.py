@@ -283,7 +283,8 @@ def _measure(case: GaitCase, timestep: float, integrator: str, options: Accuracy
         return _failed(timestep, integrator, contact, f"rejected: {error}"), None
     replay = None
     try:
-        result = run_gait(case.gait, n_cycles=1, env=env, warmup_cycles=options.warmup_cycles)
+        result = run_gait(case.gait, n_cycles=1, env=env, warmup_cycles=options.warmup_cycles,
+                          keep_trajectory="none")  # only the per-cycle stride and energy are read
         if result.instability:
             return _failed(timestep, integrator, contact, f"unstable: {result.instability}"), None
         if timed:  # the controls the env applied over one cycle from reset
@@ -306,12 +307,7 @@ def run_cycle(case: GaitCase, timestep: float, integrator: str, options: Accurac
     """The measured cycle of `case` at (timestep, integrator) with contact time constant c(timestep), its physics
     timed (if `timed`) best of options.repeats."""
     run, replay = _measure(case, timestep, integrator, options, timed)
-    if replay is None:
-        return run
-    try:
-        return replace(run, sim_per_wall=case.gait.period / min(replay.time() for _ in range(options.repeats)))
-    finally:
-        replay.env.close()
+    return _timed([run], [replay], case.gait.period, options.repeats)[0]
 
 
 def _timed(runs: list[CycleRun], replays: list[_Replay | None], period: float, repeats: int) -> list[CycleRun]:

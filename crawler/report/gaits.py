@@ -321,11 +321,10 @@ def _compare_section(records: Mapping[str, Mapping[str, Any]], out: Path, notes:
         for name in ("quasi_static_limit_J", "fe_same_mode_J", "energy_rel_err_vs_fe", "quasi_static_stride_mm",
                      "fe_stride_mm", "stride_rel_err_vs_fe", "energy_law_qs_per_cycle_J", "energy_rel_err_vs_law"):
             sec.put(f"{key}_{name}", rec[name], "J" if name.endswith("_J") else "mm" if name.endswith("_mm") else "")
-    nan = math.nan
     sec.figures.append(figs.grouped_bars(
         out / "sim_vs_fe.png",
         [("stride per cycle (mm)", {k: {"simulated, slowest": r["quasi_static_stride_mm"],
-                                        "FE": nan if r["fe_stride_mm"] is None else r["fe_stride_mm"]}
+                                        "FE": _or_nan(r["fe_stride_mm"])}
                                     for k, r in records.items()}),
          (f"drive energy per cycle, {HEADLINE_RULE} (J)", {k: {"simulated, default rate": r["energy_per_cycle_J"][HEADLINE_RULE],
                                                              "simulated, quasi-static": r["quasi_static_limit_J"],

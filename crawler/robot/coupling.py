@@ -42,10 +42,9 @@ import numba
 import numpy as np
 
 from crawler.robot.params import LatticeParams
-from fe_surrogate.law.kernel import pin_module, stack_pointer
+from fe_surrogate.law.kernel import HESSIAN_ENTRIES, pin_module, stack_pointer
 
 LATTICE_JOINTS = ("compress", "glide_top", "glide_bottom", "delta")
-HESSIAN_ENTRIES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # the kernel's out[4:10], in order
 _JACOBI_SWEEPS = 32  # cyclic Jacobi sweeps at most (a 3 x 3 converges in about 5)
 _MASSLESS = 0.0  # modal_mass of a coordinate outside the hysteretic matrix
 _COORDINATE_JOINTS = ("compress", "glide_top", "delta")  # the joint whose mass moves with each of u_a, u_s, delta

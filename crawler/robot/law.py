@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 
-_HESSIAN_ENTRIES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # a kernel's out[4:10] (fe_surrogate.law.kernel)
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,6 +71,7 @@ class LatticeLaw:
 
 def _pointwise_hessian(hessian: Callable[..., Any], kernel: Any) -> Callable[..., Any]:
     """`hessian` (numpy, broadcasting), with a single finite state evaluated by the compiled kernel."""
+    from fe_surrogate.law.kernel import HESSIAN_ENTRIES, JET_SIZE  # the kernel's jet layout (lazy, as make_kernel)
 
     def evaluate(eps, gamma, delta_bar):
         if np.ndim(eps) or np.ndim(gamma) or np.ndim(delta_bar):
@@ -79,10 +79,10 @@ def _pointwise_hessian(hessian: Callable[..., Any], kernel: Any) -> Callable[...
         state = (float(eps), float(gamma), float(delta_bar))
         if not all(np.isfinite(state)):
             return hessian(eps, gamma, delta_bar)  # its error names the non-finite coordinate
-        jet = np.empty(10)
+        jet = np.empty(JET_SIZE)
         kernel(*state, jet)
         out = np.empty((3, 3))
-        for n, (i, j) in enumerate(_HESSIAN_ENTRIES):
+        for n, (i, j) in enumerate(HESSIAN_ENTRIES):
             out[i, j] = out[j, i] = jet[4 + n]
         return out
 

@@ -143,12 +143,11 @@ class CrawlerScene:
                  content: SceneContent = SceneContent()) -> None:
         self.params = params
         self.content = content
+        lattice = params.robot.lattice
         if params.gait == "global":
-            lattice = params.robot.lattice
             bias = params.robot.compression_drive.shear_bias_force * lattice.length / lattice.energy_scale
             law = shear_biased(law, bias)
         self.law = law
-        lattice = params.robot.lattice
         gamma, dbar = rest_state(law, lattice.compression)
         # the compressive force at rest, dW/du_a = (E / H) dw/deps (N)
         load = float(law.evaluate(lattice.compression, gamma, dbar)[1]) * lattice.energy_scale / lattice.length

@@ -30,6 +30,7 @@ from numba.core.extending import _Intrinsic, intrinsic
 from fe_surrogate.law.force_law import ForceLaw
 
 JET_SIZE = 10  # w, its gradient and the 6 Hessian entries (ee, eg, ed, gg, gd, dd)
+HESSIAN_ENTRIES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # the (i, j) of the jet's out[4:10], in order
 
 
 @intrinsic(prefer_literal=True)

@@ -58,7 +58,7 @@ from fe_surrogate.law.equilibrium import LawPoint
 from fe_surrogate.law.record import design_record
 from fe_surrogate.law.switching_law import MAX_JUMP, root_tol, law_eps_curve, law_state
 from fe_surrogate.law.validation_local import compare_rest_curve
-from fe_surrogate.law.validation_spec import ReportOptions, component_errors, rel_err, rest_state_entry, worst
+from fe_surrogate.law.validation_spec import ReportOptions, rel_err, rest_state_entry, summarise_errors
 
 REFERENCE = ASSETS_DIR / "fe" / "global_switching" / "global_switching.json"
 _MODEL_KEYS = (("mesh", "options"), ("material", "mu_MPa"), ("material", "nu"), ("geometry",))
@@ -184,12 +184,7 @@ def compare_global(law: ForceLaw, ref: dict, options: ReportOptions = ReportOpti
             compare_rest_curve(law, ref["rest_reference"], "symmetric", options, out, entries)
     out["missing"] = [f"{r['state']} {r['compared']} at eps = {r['eps']:g}" for r in out["rest_states"]
                       if r["rel_err"] is None]
-    out["rest_state_rel_err"] = worst([r["rel_err"] for r in out["rest_states"]])
-    (out["rest_state_components"], out["rest_state_rel_err_by_component"],
-     out["rest_state_errors_by_state"]) = component_errors(entries)
-    out["rest_state_component_rel_err"] = worst(list(out["rest_state_rel_err_by_component"].values()))
-    out["switch_force_rel_err"] = worst([r["rel_err"] for r in out["switch_forces"]])
-    out["switch_work_rel_err"] = worst([r["rel_err"] for r in out["switch_work"]])
+    summarise_errors(out, entries)
     return out
 
 

@@ -57,8 +57,7 @@ from fe_surrogate.fem.model import ModelSpec
 from fe_surrogate.law.force_law import ForceLaw, OutOfDomainWarning
 from fe_surrogate.law.record import design_record
 from fe_surrogate.law.switching_law import law_eps_curve, law_state, law_switching, positive_work
-from fe_surrogate.law.validation_spec import (ReportOptions, component_errors, law_half_angle, rel_err,
-                                               rest_state_entry, worst)
+from fe_surrogate.law.validation_spec import ReportOptions, rel_err, rest_state_entry, summarise_errors
 from fe_surrogate.numerics.jsonio import json_default, write_json
 from fe_surrogate.studies.active import ActiveOptions, restrict, symmetric_state, trace_active
 from fe_surrogate.studies.design import Design, DesignOptions, _natural_path, _rest_state, _switching
@@ -303,12 +302,7 @@ def compare(law: ForceLaw, fe: dict, options: ReportOptions = ReportOptions()) -
         out["_law_paths"] = {k: {**v, "F_bar": v["f"] * f_to_F} for k, v in sw["paths"].items()}
         out["_law_points"] = [(eps0, g, d) for c in sw["paths"].values() for g, d in zip(c["gamma"], c["delta_bar"])]
     out["missing"] = [f"{r['state']} at eps = {r['eps']:g}" for r in out["rest_states"] if r["rel_err"] is None]
-    out["rest_state_rel_err"] = worst([r["rel_err"] for r in out["rest_states"]])
-    (out["rest_state_components"], out["rest_state_rel_err_by_component"],
-     out["rest_state_errors_by_state"]) = component_errors(by_state)
-    out["rest_state_component_rel_err"] = worst(list(out["rest_state_rel_err_by_component"].values()))
-    out["switch_force_rel_err"] = worst([r["rel_err"] for r in out["switch_forces"]])
-    out["switch_work_rel_err"] = worst([r["rel_err"] for r in out["switch_work"]])
+    summarise_errors(out, by_state)
     return out
 
 

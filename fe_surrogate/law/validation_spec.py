@@ -161,6 +161,19 @@ def component_errors(states: list[dict]) -> tuple[list[dict], dict, list[dict]]:
     return rows, worst_by, by_state
 
 
+def summarise_errors(out: dict, states: list[dict]) -> None:
+    """The worst errors of a comparison `out` (its "rest_states", "switch_forces" and "switch_work"
+    rows), written into it: rest_state_rel_err, the `component_errors` of `states` (rows, worst by
+    component, by state) and their worst, rest_state_component_rel_err, switch_force_rel_err and
+    switch_work_rel_err."""
+    out["rest_state_rel_err"] = worst([r["rel_err"] for r in out["rest_states"]])
+    (out["rest_state_components"], out["rest_state_rel_err_by_component"],
+     out["rest_state_errors_by_state"]) = component_errors(states)
+    out["rest_state_component_rel_err"] = worst(list(out["rest_state_rel_err_by_component"].values()))
+    out["switch_force_rel_err"] = worst([r["rel_err"] for r in out["switch_forces"]])
+    out["switch_work_rel_err"] = worst([r["rel_err"] for r in out["switch_work"]])
+
+
 def rest_state_entry(law: ForceLaw, state: str, eps: float, fe: dict, law_state: tuple[float, float] | None) -> dict:
     """One state of `component_errors`: FE's components (those of REST_COMPONENTS it has), the law's
     rest state ``law_state`` = (gamma, delta_bar) at eps (None: the law has none) with its compressive
