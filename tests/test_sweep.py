@@ -353,6 +353,26 @@ def test_killed_sweep_process_loses_nothing_and_a_rerun_completes(tmp_path):
 # --------------------------------------------------------------------------- Dask
 
 
+def test_a_warm_start_runs_once_per_process(monkeypatch):
+    """A second client of a cluster registers the warm-start plugin again; warm workers skip the hook."""
+    import types
+
+    from crawler.experiments import cluster
+
+    calls = []
+    module = types.ModuleType("warm_start_probe")
+    module.warm_start = lambda: calls.append(1)
+    module.evaluate = lambda point: {}
+    module.evaluate.__module__ = module.__name__
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    monkeypatch.setattr(cluster, "_WARMED", set())
+    cluster.warm_start(module.evaluate)
+    cluster.warm_start(module.evaluate)
+    assert calls == [1]
+    cluster.warm_start(quadratic)  # a module without a hook is fine, and remembered too
+    assert calls == [1] and quadratic.__module__ in cluster._WARMED
+
+
 @pytest.mark.slow  # cluster start-up and a worker restart: 3 s on an idle machine, 20-30 s on a loaded one
 def test_local_cluster_keeps_results_through_a_raising_and_a_worker_killing_point(tmp_path):
     log, out = tmp_path / "calls", tmp_path / "r.csv"

@@ -1,7 +1,7 @@
 """Speed of the simulator (a benchmark, not a test): the physics step, the env step, sweeps.
 
-Measured in one run on the same scene and the same deterministic controls (the local gait's
-scripted switch cycle, commands held for `frame_skip` substeps), the timed runs interleaved
+Measured in one run on the same scene and the same deterministic controls (the law's local gait,
+`local_gait_for`, commands held for `frame_skip` substeps), the timed runs interleaved
 (A B C A B C ...) `repeats` times; every speed is the median over the repeats and every ratio the
 median of the repeats' own ratios, so a ratio holds when the machine's speed drifts between runs.
 Step costs are CPU time of the stepping thread (`step_clock`), sweeps wall time:
@@ -17,8 +17,9 @@ Step costs are CPU time of the stepping thread (`step_clock`), sweeps wall time:
 * sweeps (`sweep_points` > 0): points of the default evaluator (local gait, one cycle each) run
   serially in this process, on a new LocalCluster one point per task including its start
   (`cluster_points_per_s`), and in batches on a warm LocalCluster (`batched_points_per_s`, the
-  workers started and warmed beforehand in `worker_start_s`); parallel efficiency = batched rate /
-  (workers x serial rate).
+  workers started and warmed beforehand in `worker_start_s`), serial and batched runs interleaved
+  `repeats` times; parallel efficiency = batched rate / (workers x serial rate), the median of the
+  repeats' own ratios.
 
 FE in the loop (`benchmarks/fe_in_the_loop.py`, an FE solve per physics step: minutes to hours) is
 not rerun here: its record (`--json` of that script) is read when given (`fe_record`).
@@ -37,10 +38,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from crawler.experiments.cluster import start_cluster
+from crawler.experiments.cluster import start_cluster, warm_start
 from crawler.experiments.sweep import DEFAULT_EVALUATOR, resolve_evaluator, run_sweep
 from crawler.experiments.sweep_spec import SweepSpec
-from crawler.gaits.definitions import control_table, switch_cycle
+from crawler.gaits.definitions import control_table
+from crawler.gaits.for_law import local_gait_for
 from crawler.robot.mjcf import SceneContent
 from crawler.robot.params import SceneParams
 from crawler.robot.scene import CrawlerScene
@@ -63,7 +65,8 @@ FE_RECORD_KEYS = ("fe_in_the_loop_speedup", "fe_in_the_loop_speedup_vs_reference
 
 @dataclass(frozen=True)
 class SweepBench:
-    """Sweep throughput (points per s) on `points` points, and the warm workers' start (s)."""
+    """Sweep throughput (points per s) on `points` points, and the warm workers' start (s); medians
+    of `repeats` runs but for the one-point-per-task cluster run (once)."""
 
     points: int
     serial_points_per_s: float
@@ -72,6 +75,7 @@ class SweepBench:
     parallel_efficiency: float
     worker_start_s: float
     workers: int = SWEEP_WORKERS
+    repeats: int = 1
 
 
 @dataclass(frozen=True)
@@ -128,7 +132,7 @@ class BenchResult:
             lines.append(f"sweep, {sw.points} points: serial {sw.serial_points_per_s:.3g}/s, LocalCluster one point per task "
                          f"{sw.cluster_points_per_s:.3g}/s, batched on {sw.workers} warm workers "
                          f"{sw.batched_points_per_s:.3g}/s (parallel efficiency {sw.parallel_efficiency:.2f}); "
-                         f"worker start {sw.worker_start_s:.2f} s")
+                         f"worker start {sw.worker_start_s:.2f} s; medians of {sw.repeats} runs")
         if self.fe_in_the_loop_speedup is not None:
             lines.append(f"FE in the loop: the compiled law is {self.fe_in_the_loop_speedup:.3g}x faster (saved record)")
         lines += self.notes
@@ -159,7 +163,8 @@ def run_bench(scene: CrawlerScene, nstep: int = 20_000, frame_skip: int = 10, re
     fe = _fe_record(fe_record)
     model = scene.model
     data = scene.make_data()
-    cycle = control_table(scene.actuator_names, data.ctrl.copy(), switch_cycle(6.0, 6.0), model.opt.timestep)
+    gait = local_gait_for(scene.law, scene.params.robot.lattice)  # the law's own cycle, inside its domain
+    cycle = control_table(scene.actuator_names, data.ctrl.copy(), gait.phases(drive="bellow"), model.opt.timestep)
     commands = np.resize(cycle[::frame_skip], (nstep // frame_skip, model.nu))
     bare_commands = commands.copy()
     bare_commands[:, scene.actuators["bellow"]] = 0.0
@@ -216,7 +221,7 @@ def run_bench(scene: CrawlerScene, nstep: int = 20_000, frame_skip: int = 10, re
         law_eval_ratio=law_us / us["bare"],
         content_step_us={label: us[label] for label in variants},
         content_saving={label: 1.0 - _median_ratio(times[label], times["bare"]) for label in variants},
-        sweep=_sweep_bench(sweep_points) if sweep_points else None,
+        sweep=_sweep_bench(sweep_points, repeats) if sweep_points else None,
         fe_in_the_loop_speedup=fe.get("fe_in_the_loop_speedup") if fe else None,
         fe_in_the_loop=fe,
         notes=notes,
@@ -233,32 +238,37 @@ def _fe_record(path: str | Path | None) -> dict | None:
     return {key: record[key] for key in FE_RECORD_KEYS if key in record}
 
 
-def _sweep_bench(points: int) -> SweepBench:
+def _sweep_bench(points: int, repeats: int) -> SweepBench:
     """Points of the default evaluator (local gait, shipped law, one cycle of 12 s, no warm-up; the
-    pad friction varies) serially, on a new LocalCluster one per task, and batched on warm workers."""
+    pad friction varies): once on a new LocalCluster one point per task, its start included; then
+    `repeats` times, interleaved: serially in this process, a new warm cluster started (timed:
+    `worker_start_s`) and the points batched on it. Medians; the efficiency is the median of the
+    repeats' own batched / (workers x serial) ratios."""
     spec = SweepSpec(grid={"pad_friction": [round(v, 4) for v in np.linspace(0.7, 0.9, points)]},
                      fixed={"n_cycles": 1, "warmup_cycles": 0, "period_s": 12.0})
     evaluate = resolve_evaluator(DEFAULT_EVALUATOR)
+    warm_start(evaluate)  # this process warm too, as the batched workers will be
+
+    def rate(name: str, **where) -> float:
+        start = time.perf_counter()
+        run_sweep(spec, evaluate, out / f"{name}.csv", progress=None, **where)
+        return points / (time.perf_counter() - start)
+
+    serial, batched, starts = [], [], []
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder)
-        run_sweep(SweepSpec(grid={"pad_friction": [0.8]}, fixed=spec.fixed), evaluate, out / "warm.csv", workers=1,
-                  progress=None)  # this process warm too, as the batched workers will be
-        start = time.perf_counter()
-        run_sweep(spec, evaluate, out / "serial.csv", workers=1, progress=None)
-        serial = points / (time.perf_counter() - start)
-        start = time.perf_counter()
-        run_sweep(spec, evaluate, out / "cluster.csv", workers=SWEEP_WORKERS, batch=1, progress=None)
-        cluster = points / (time.perf_counter() - start)
-        with ExitStack() as stack:
-            start = time.perf_counter()
-            client = start_cluster(stack, None, SWEEP_WORKERS, 2, evaluate)
-            worker_start = time.perf_counter() - start
-            start = time.perf_counter()
-            run_sweep(spec, evaluate, out / "batched.csv", scheduler=client.scheduler.address, progress=None)
-            batched = points / (time.perf_counter() - start)
-    return SweepBench(points=points, serial_points_per_s=serial, cluster_points_per_s=cluster,
-                      batched_points_per_s=batched, parallel_efficiency=batched / (SWEEP_WORKERS * serial),
-                      worker_start_s=worker_start)
+        cluster = rate("cluster", workers=SWEEP_WORKERS, batch=1)
+        for k in range(repeats):
+            serial.append(rate(f"serial{k}", workers=1))
+            with ExitStack() as stack:
+                start = time.perf_counter()
+                client = start_cluster(stack, None, SWEEP_WORKERS, 2, evaluate)
+                starts.append(time.perf_counter() - start)
+                batched.append(rate(f"batched{k}", scheduler=client.scheduler.address))
+    return SweepBench(points=points, serial_points_per_s=statistics.median(serial), cluster_points_per_s=cluster,
+                      batched_points_per_s=statistics.median(batched),
+                      parallel_efficiency=_median_ratio(batched, [SWEEP_WORKERS * v for v in serial]),
+                      worker_start_s=statistics.median(starts), repeats=repeats)
 
 
 def _visited_states(scene: CrawlerScene, data, commands: np.ndarray, frame_skip: int) -> np.ndarray:

@@ -11,7 +11,9 @@ core, one thread each) or on an existing scheduler ("tcp://host:port"), several 
 * Warm start. Every worker (also one restarted after a crash) runs the evaluator module's
   `warm_start()` once when it starts, if the module has one (`WarmStart`): for the default
   evaluator it builds the shipped law's scene, loading the compiled lattice kernels from numba's
-  on-disk cache (crawler.robot.callback), so no point pays for compiling them.
+  on-disk cache (crawler.robot.callback), so no point pays for compiling them. Once per process:
+  a second client of the same cluster (a sweep on an existing scheduler) registers the plugin
+  again, and its workers, warm already, skip the hook.
 * Processes, not threads. MuJoCo's `rollout` could step several models in threads (the lattice
   callback is a numba cfunc that runs without the GIL), but the evaluator is Python (gait
   scheduling, the env's reward and ledger), so one process per core with several points per task
@@ -48,12 +50,19 @@ def run_batch(task: Callable[[dict], Row], points: list[dict]) -> list[Row]:
     return [task(point) for point in points]
 
 
+_WARMED: set[str] = set()  # evaluator modules whose warm_start() this process has run
+
+
 def warm_start(evaluate: Callable) -> None:
-    """Call the `warm_start()` of the evaluator's module, if it has one."""
-    module = importlib.import_module(getattr(evaluate, "__module__", None) or "builtins")
-    hook = getattr(module, "warm_start", None)
+    """Call the `warm_start()` of the evaluator's module, if it has one and this process has not
+    called it yet."""
+    name = getattr(evaluate, "__module__", None) or "builtins"
+    if name in _WARMED:
+        return
+    hook = getattr(importlib.import_module(name), "warm_start", None)
     if callable(hook):
         hook()
+    _WARMED.add(name)
 
 
 def _warm_plugin(evaluate: Callable):
