@@ -330,7 +330,7 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
         matrix, offset = observation_map(scene)
         self._obs_matrix = np.concatenate((matrix, offset[:, None]), axis=1)  # acts on [state, 1]
         self._state_parts = (data.qpos, data.qvel, data.act, data.actuator_force)
-        self._observation, self._ledger = np.empty(len(matrix)), np.empty(data.userdata.size)  # read_state's
+        self._sizes = (len(matrix), data.userdata.size)  # of the observation and ledger vectors _read makes
         self._i_top, self._i_bottom = scene.joints["glide_top"].qpos, scene.joints["glide_bottom"].qpos
         self._noise_qpos = np.array([scene.joints[j].qpos for j in ("glide_top", "glide_bottom", "delta")])
         positive = USERDATA["actuator_work_positive"]
@@ -538,15 +538,16 @@ class CrawlerEnv(gym.Env, utils.EzPickle):
 
     def _read(self) -> tuple[np.ndarray, list[float], np.ndarray, bool, float]:
         """(observation, observation as floats, a copy of the ledger vector, all finite, largest joint
-        speed in m/s): one compiled pass (`envs.stepping.read_state`).
+        speed in m/s): one compiled pass (`envs.stepping.read_state`) writing into new arrays, so what
+        a step returned (the snapshot in `info["ledger"]` too) stays as it was when the env steps on.
 
         Finite means the observation and the ledger are finite (observation entries whose sum
         overflows to inf count as not finite: such values have exploded anyway); the joint speeds
         are checked against max_speed (`_instability`).
         """
-        finite, speed = read_state(self._obs_matrix, *self._state_parts, self._userdata, self._observation,
-                                   self._ledger)
-        return self._observation.copy(), self._observation.tolist(), self._ledger.copy(), finite, speed
+        observation, ledger = np.empty(self._sizes[0]), np.empty(self._sizes[1])
+        finite, speed = read_state(self._obs_matrix, *self._state_parts, self._userdata, observation, ledger)
+        return observation, observation.tolist(), ledger, finite, speed
 
     def _works(self, ud: np.ndarray) -> tuple[float, float, float]:
         """(drive positive work, pad positive work, outside evaluations) of a ledger vector."""

@@ -4,7 +4,8 @@
 call costs as much as dozens of float operations, so the work around `mj_step` is two compiled
 calls (numba, cached on disk): `apply_action` (clip and write the controls) and `read_state` (the
 observation in one pass over the MuJoCo state, a copy of the energy ledger, its finiteness and
-the largest joint speed). Neither allocates: they write into arrays the env keeps.
+the largest joint speed). Neither allocates: they write into arrays given (the env's controls;
+the observation and ledger arrays a step returns).
 """
 
 from __future__ import annotations
