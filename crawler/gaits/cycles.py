@@ -26,9 +26,9 @@ TRAJECTORIES = ("ends", "all", "none")  # run_gait's keep_trajectory choices (Ke
 MAX_FAILURES = 20  # failed switches a result describes (the rest are counted): bounded memory
 
 
-def stroke_windows(gait: Gait, dt: float) -> list[tuple[str, int, int, int, str]]:
-    """Per stroke: (held fixture, first row, mode-check row, last row, expected mode), rows within a cycle."""
-    ends = np.concatenate(([0], np.cumsum(gait.phase_steps(dt))))
+def stroke_windows(gait: Gait, ends: np.ndarray) -> list[tuple[str, int, int, int, str]]:
+    """Per stroke: (held fixture, first row, mode-check row, last row, expected mode), rows within a cycle;
+    `ends`: the row of each phase boundary, 0 first (`CycleMetrics.phase_ends`)."""
     windows, phase = [], 0
     for stroke in gait.strokes():
         n = len(stroke.drive) + 2  # release, drive phases, press
@@ -62,11 +62,16 @@ class CycleRows:
         self.modes[0] = self.modes[self.rows - 1]
         self.rows = 1
 
-    def series(self, first_step: int, dt: float) -> dict[str, np.ndarray]:
-        """The rows so far as a SERIES + "mode" + DRIVE_SERIES dict (copies); row 0 is env step `first_step`."""
+    def series(self, first_step: int, dt: float, copy: bool) -> dict[str, np.ndarray]:
+        """The rows so far as a SERIES + "mode" + DRIVE_SERIES dict; row 0 is env step `first_step`.
+
+        copy: the SERIES[1:] and DRIVE_SERIES entries are copies (rows to keep), else views of the
+        buffers, valid until the next `add` or `restart`.
+        """
         k = self.rows
         out = {"t": dt * np.arange(first_step, first_step + k)}
-        out.update((name, self.values[:k, j].copy()) for j, name in enumerate((*_OBS, *DRIVE_SERIES)))
+        out.update((name, self.values[:k, j].copy() if copy else self.values[:k, j])
+                   for j, name in enumerate((*_OBS, *DRIVE_SERIES)))
         out["mode"] = np.array(self.modes[:k])
         return out
 
@@ -80,7 +85,8 @@ class KeptRows:
         self.last: tuple[int, dict[str, np.ndarray]] | None = None
 
     def offer(self, cycle: int, first_step: int, rows: dict[str, np.ndarray]) -> None:
-        """Cycle `cycle` ended with `rows` (row 0 at env step `first_step`): keep them if asked."""
+        """Cycle `cycle` ended with `rows` (row 0 at env step `first_step`; copies, `CycleRows.series`):
+        keep them if asked."""
         if self.keep == "all" or (self.keep == "ends" and cycle == 0):
             self.first.append((first_step, rows))
         elif self.keep == "ends":
@@ -116,8 +122,8 @@ class CycleMetrics:
 
     def __init__(self, gait: Gait, dt: float, warmup: int, positive: np.ndarray, net: np.ndarray) -> None:
         self.gait, self.warmup = gait, warmup
-        self.windows = stroke_windows(gait, dt)
         self.phase_ends = np.concatenate(([0], np.cumsum(gait.phase_steps(dt))))
+        self.windows = stroke_windows(gait, self.phase_ends)
         self.records = {name: array("d") for name in self.RECORDS}
         self.positive, self.net = np.array(positive, dtype=float), np.array(net, dtype=float)
         self.failures: list[str] = []

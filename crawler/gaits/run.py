@@ -402,13 +402,13 @@ def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int
                 break
         if instability:
             break
-        cycle = rows.series(c * n, dt)
+        cycle = rows.series(c * n, dt, copy=keep != "none")  # copies only for `kept` to keep
         metrics.add(c, cycle, ledger.actuator_work_positive[columns], ledger.actuator_work_net[columns], outside)
         kept.offer(c, c * n, cycle)
         rows.restart()
         done = c + 1
     wall_time = time.perf_counter() - start
-    tail = (done * n, rows.series(done * n, dt)) if instability and keep != "none" else None
+    tail = (done * n, rows.series(done * n, dt, copy=False)) if instability and keep != "none" else None
     records = metrics.arrays()
     return GaitResult(
         gait=gait,
