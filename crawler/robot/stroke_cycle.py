@@ -50,24 +50,28 @@ class StrokeCycle:
         return abs(self.gamma[1] - self.gamma[0])
 
 
-def _shear_minimum(law: LatticeLaw, eps: float, gamma: float, dbar: float, tol: float = 1e-13) -> tuple[float, bool]:
-    """(the energy minimum over gamma reached downhill from `gamma` at (eps, dbar), whether it left the start's well)."""
+def _shear_minimum(law: LatticeLaw, eps: float, gamma: float, dbar: float,
+                   tol: float = 1e-13) -> tuple[float, bool, float]:
+    """(the energy minimum over gamma reached downhill from `gamma` at (eps, dbar), whether it left the start's
+    well, the bellow force dw/ddelta_bar there); the law is evaluated once at each state visited."""
     moved = False
+    gradient = law.evaluate(eps, gamma, dbar)
     for _ in range(_NEWTON):
-        w_gamma = float(law.evaluate(eps, gamma, dbar)[2])
+        w_gamma = float(gradient[2])
         curvature = float(np.asarray(law.hessian(eps, gamma, dbar))[1, 1])
         if abs(w_gamma) < tol and curvature > 0.0:
-            return gamma, moved
+            return gamma, moved, float(gradient[3])
         if curvature > 0.0:
             gamma -= float(np.clip(w_gamma / curvature, -1e-2, 1e-2))
+            gradient = law.evaluate(eps, gamma, dbar)
         else:  # no well here: walk downhill until the slope changes sign
             moved = True
             step = -math.copysign(1e-3, w_gamma)
-            while float(law.evaluate(eps, gamma + step, dbar)[2]) * w_gamma > 0.0:
+            while float((gradient := law.evaluate(eps, gamma + step, dbar))[2]) * w_gamma > 0.0:
                 gamma += step
                 if abs(gamma) > 1.0:
                     raise ValueError(f"no energy minimum over gamma at eps={eps}, delta_bar={dbar}")
-            gamma += step
+            gamma += step  # where `gradient` was evaluated
     raise ValueError(f"the shear did not settle at eps={eps}, delta_bar={dbar} (gamma {gamma})")
 
 
@@ -76,11 +80,11 @@ def _stroke(law: LatticeLaw, eps: float, gamma: float, d0: float, d1: float, ste
     openings = np.linspace(d0, d1, steps + 1)
     forces, snaps = [], []
     for dbar in openings:
-        new, left = _shear_minimum(law, eps, gamma, float(dbar))
+        new, left, force = _shear_minimum(law, eps, gamma, float(dbar))
         if left or abs(new - gamma) > 0.02:
             snaps.append(float(dbar))
         gamma = new
-        forces.append(float(law.evaluate(eps, gamma, float(dbar))[3]))
+        forces.append(force)
     f, dd = np.array(forces), np.diff(openings)
     power = 0.5 * (f[1:] + f[:-1]) * dd  # trapezoid per step; f dd > 0: the bellow works on the lattice
     # split each step at a sign change of f, so the positive part is exact for piecewise-linear f
@@ -101,7 +105,7 @@ def displacement_controlled_cycle(law: LatticeLaw, eps: float, gamma_start: floa
     values = (eps, gamma_start, delta_closed, delta_open)
     if not all(isinstance(v, int | float) and math.isfinite(v) for v in values) or not delta_open > delta_closed:
         raise ValueError(f"need finite eps, gamma_start and delta_closed < delta_open, got {values!r}")
-    gamma0, _ = _shear_minimum(law, eps, float(gamma_start), float(delta_closed))
+    gamma0, _, _ = _shear_minimum(law, eps, float(gamma_start), float(delta_closed))
     opened, gamma1, snaps_1 = _stroke(law, eps, gamma0, float(delta_closed), float(delta_open), steps)
     closed, gamma2, snaps_2 = _stroke(law, eps, gamma1, float(delta_open), float(delta_closed), steps)
     return StrokeCycle({"open": opened, "close": closed}, (gamma0, gamma1, gamma2), tuple(snaps_1 + snaps_2))
