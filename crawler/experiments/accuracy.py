@@ -11,8 +11,8 @@ per env step, and is compared with a converged small-step reference:
 * energy: positive actuation work of the cycle, all actuators, from the in-step energy ledger
   (J), and its drive part (central bellow or compression servo). The ledger books Euler,
   implicitfast and RK4 steps (crawler.robot.ledger);
-* speed: simulated seconds per wall second of the physics alone: the cycle's controls, recorded
-  from the env, replayed by `mj_step` in chunks of frame_skip with the lattice callback installed
+* speed: simulated seconds per wall second of the physics alone: the measured cycle's controls,
+  recorded from the env as it ran, replayed by `mj_step` in chunks of frame_skip with the lattice callback installed
   (no env overhead), best of `repeats` rounds in which every run of the case is replayed in turn
   (so a change of the machine's load does not bias their ratios); and its ratio to the
   (speed_baseline) row of the same case.
@@ -281,19 +281,15 @@ def _measure(case: GaitCase, timestep: float, integrator: str, options: Accuracy
         env, _ = gait_env(case.gait, kwargs)
     except ValueError as error:
         return _failed(timestep, integrator, contact, f"rejected: {error}"), None
-    replay = None
+    replay, controls = None, []
+    record = (lambda stepped: controls.append(stepped.data.ctrl.copy())) if timed else None
     try:
         result = run_gait(case.gait, n_cycles=1, env=env, warmup_cycles=options.warmup_cycles,
-                          keep_trajectory="none")  # only the per-cycle stride and energy are read
+                          keep_trajectory="none", on_step=record)  # only the per-cycle stride and energy are read
         if result.instability:
             return _failed(timestep, integrator, contact, f"unstable: {result.instability}"), None
-        if timed:  # the controls the env applied over one cycle from reset
-            env.reset(seed=0)
-            controls = []
-            for action in case.gait.cycle_actions(env.dt):
-                env.step(action)
-                controls.append(env.data.ctrl.copy())
-            replay = _Replay(env, controls)
+        if timed:  # the controls the env applied over the measured (last) cycle
+            replay = _Replay(env, controls[-result.steps_per_cycle:])
     finally:
         if replay is None:
             env.close()

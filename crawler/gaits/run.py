@@ -36,6 +36,7 @@ import dataclasses
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -333,6 +334,7 @@ def run_gait(
     warmup_cycles: int = 1,
     seed: int | None = 0,
     keep_trajectory: str = "ends",
+    on_step: Callable[[CrawlerEnv], None] | None = None,
 ) -> GaitResult:
     """Run `warmup_cycles + n_cycles` cycles of `gait` on a CrawlerEnv from reset.
 
@@ -354,6 +356,8 @@ def run_gait(
             fixed-size metrics stay, ~ 130 bytes); all rows when the run has at most two cycles;
             "all": every step (memory grows with the cycles: for plots of a whole short run);
             "none": no series (an empty dict).
+        on_step: called with the env after every env step (e.g. to record its mjData); it must not change the
+            env's state.
 
     Raises:
         ValueError: bad cycle counts, an unknown keep_trajectory, an env of the other gait kind, a global gait whose
@@ -369,14 +373,14 @@ def run_gait(
     try:
         table = gait.cycle_actions(env.dt)
         _check_env(gait, env, table)
-        return _run(gait, env, table, n_cycles + warmup_cycles, warmup_cycles, seed, keep_trajectory)
+        return _run(gait, env, table, n_cycles + warmup_cycles, warmup_cycles, seed, keep_trajectory, on_step)
     finally:
         if owned:
             env.close()
 
 
 def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int, seed: int | None,
-         keep: str) -> GaitResult:
+         keep: str, on_step: Callable[[CrawlerEnv], None] | None) -> GaitResult:
     obs, info = env.reset(seed=seed)
     ledger = info["ledger"]
     names = ledger.actuator_names
@@ -394,6 +398,8 @@ def _run(gait: Gait, env: CrawlerEnv, table: np.ndarray, total: int, warmup: int
         outside = 0
         for action in table:
             obs, _, terminated, _, info = env.step(action)
+            if on_step is not None:
+                on_step(env)
             ledger = info["ledger"]
             rows.add(obs, str(info["lattice_mode"]), (ledger.actuator_work_positive[d], ledger.actuator_work_net[d]))
             outside += bool(info["law_outside_domain"])
