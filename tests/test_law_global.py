@@ -208,7 +208,7 @@ def test_the_law_residual_at_an_fe_state_predicts_the_state_error(pitchfork_law)
 
     eps, (dg, dd) = 0.06, (2e-3, -3e-3)
     gamma, dbar, _ = _rest(eps)
-    r = law_residual(pitchfork_law, eps, gamma + dg, dbar + dd)
+    r = law_residual(pitchfork_law, LatticeGeometry(**pitchfork_law.metadata["geometry"]), eps, gamma + dg, dbar + dd)
     assert r["shift_gamma"] == pytest.approx(-dg, rel=0.1) and r["shift_delta_bar"] == pytest.approx(-dd, rel=0.1)
     geo = LatticeGeometry()
     _, grad = _analytic(eps, gamma + dg, dbar + dd)

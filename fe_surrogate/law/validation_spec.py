@@ -186,19 +186,19 @@ def rest_state_entry(law: ForceLaw, state: str, eps: float, fe: dict, law_state:
             g, d = (float(x) for x in law_state)
             comps = {"gamma": g, "delta_bar": d,
                      "sigma": float(law.evaluate(eps, g, d).dw_deps) * geo.width / geo.height}
-        residual = law_residual(law, eps, fe["gamma"], fe["delta_bar"])
+        residual = law_residual(law, geo, eps, fe["gamma"], fe["delta_bar"])
     return {"state": state, "eps": float(eps), "fe": {k: fe.get(k) for k in REST_COMPONENTS}, "law": comps,
             "law_residual": residual}
 
 
-def law_residual(law: ForceLaw, eps: float, gamma: float, delta_bar: float) -> dict:
+def law_residual(law: ForceLaw, geo: LatticeGeometry, eps: float, gamma: float, delta_bar: float) -> dict:
     """The law's shear and hole forces at an FE rest state, where FE has none, and the shift of the
     state they cause: F_s/(mu L) = dw/dgamma L/H and F_n/(mu L) = dw/ddelta_bar L/(2r) (per unit depth,
     positive shears forward / opens the hole), and the Newton step -K^-1 (dw/dgamma, dw/ddelta_bar)
     with K the law's Hessian in (gamma, delta_bar): to first order the law's rest state minus FE's
     (None where K is singular).
-    A soft opening mode (small d2w/ddelta_bar^2) turns a small force error into a large delta_bar one."""
-    geo = LatticeGeometry(**law.metadata["geometry"])
+    `geo`: the law's geometry (its metadata's). A soft opening mode (small d2w/ddelta_bar^2) turns a small
+    force error into a large delta_bar one."""
     v = law.evaluate(eps, gamma, delta_bar)
     r = np.array([float(v.dw_dgamma), float(v.dw_ddelta_bar)])
     k = np.asarray(law.hessian(eps, gamma, delta_bar), dtype=float)[1:, 1:]
