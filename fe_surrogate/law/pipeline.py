@@ -39,7 +39,7 @@ from fe_surrogate.law.fit import (FAMILIES, CVRecord, FitOptions, candidate_opti
                         k_fold_errors, parse_size, size_label)
 from fe_surrogate.law.force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION, ForceLaw
 from fe_surrogate.law.sampling import SamplingOptions, branch_checks, sample
-from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference
+from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference, with_rest_reference
 from fe_surrogate.law.validation_local import compare, load_fe_reference
 from fe_surrogate.law.validation_spec import GOALS, SWITCHING_KEYS, VALIDATION, design_by_name, shipped_local_reference
 from fe_surrogate.fem.model import ModelSpec
@@ -190,7 +190,7 @@ def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
         rest = load_fe_reference(local, design, spec, log) if local.is_file() else None
         if rest is None:
             log(f"no direct-FE record of {name}'s symmetric rest states ({local}): they are not compared")
-        return compare_global, {**ref, "rest_reference": rest}
+        return compare_global, with_rest_reference(ref, rest)
     fe = load_fe_reference(path, design, spec, log)
     return None if fe is None else (compare, fe)
 

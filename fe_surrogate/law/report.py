@@ -37,7 +37,8 @@ from typing import Callable, Sequence
 
 from fe_surrogate.law.force_law import ForceLaw
 from fe_surrogate.law.record import REPORT_KEYS, STEP_COMPARISON
-from fe_surrogate.law.validation_global import REFERENCE, global_figure, global_record, load_global_reference
+from fe_surrogate.law.validation_global import (REFERENCE, global_figure, global_record, load_global_reference,
+                                               with_rest_reference)
 from fe_surrogate.law.validation_local import (_cached_fe_reference, local_record, paths_figure,
                                                resolve_eps_active)
 from fe_surrogate.law.validation_spec import (GOALS, VALIDATION, VANISHING_FRACTION, ReportOptions, design_by_name,
@@ -198,7 +199,7 @@ def _global_validation(name: str, law: ForceLaw, path: str | Path | None, out: P
     except ValueError as exc:  # a law that names no FE model (an analytic test law): nothing to compute it on
         rest = None
         log(f"[{name}] symmetric rest states not compared: {exc}")
-    ref = {**ref, "rest_reference": rest}
+    ref = with_rest_reference(ref, rest)
 
     def make_record(law, fe, options):
         return global_record(law, fe, path, options)

@@ -93,6 +93,13 @@ def load_global_reference(path: str | Path, model: dict) -> dict:
     return ref
 
 
+def with_rest_reference(ref: dict, rest: dict | None) -> dict:
+    """The FE global-switching record `ref` (`load_global_reference`) with `rest`, the direct-FE record of the
+    design's symmetric rest states (None: there is none), as "rest_reference", where `compare_global` (step 4
+    of the module docstring) and `fe_summary` read it."""
+    return {**ref, "rest_reference": rest}
+
+
 def law_b1(law: ForceLaw, low: LawPoint, eps_high: float, step: float,
            tol: float = 1e-7) -> tuple[list[LawPoint], LawPoint | None]:
     """The law's B1: the first eps in (low.eps, eps_high] where the unbuckled rest state continued
