@@ -41,7 +41,8 @@ from fe_surrogate.law.force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION
 from fe_surrogate.law.sampling import SamplingOptions, branch_checks, sample
 from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference, with_rest_reference
 from fe_surrogate.law.validation_local import compare, load_fe_reference
-from fe_surrogate.law.validation_spec import GOALS, SWITCHING_KEYS, VALIDATION, design_by_name, shipped_local_reference
+from fe_surrogate.law.validation_spec import (GOALS, SWITCHING_KEYS, VALIDATION, design_by_name, failed_by_missing,
+                                               shipped_local_reference)
 from fe_surrogate.fem.model import ModelSpec
 from fe_surrogate.studies.design import Design
 
@@ -282,9 +283,8 @@ def _switching_errors(samples, candidates, fit_base: FitOptions, law_meta: dict,
     for family, size in candidates:
         law = fit(samples, candidate_options(fit_base, family, size), metadata=law_meta)
         cmp = compare(law, fe)
-        errors[(family, size_label(size))] = {k: cmp[k] for k in SWITCHING_KEYS}
-        if cmp["missing"]:  # a state FE has and the law does not reproduce fails the rest states (as in fit --report)
-            errors[(family, size_label(size))].update(rest_state_rel_err=None, rest_state_component_rel_err=None)
+        failed = failed_by_missing(cmp)  # None there (a failed goal, `goal_ratio`), as in fit --report
+        errors[(family, size_label(size))] = {k: None if k in failed else cmp[k] for k in SWITCHING_KEYS}
         notes = cmp["law_errors"] + ([f"missing: {', '.join(cmp['missing'])}"] if cmp["missing"] else [])
         log(f"[switching] {family} {size_label(size)}: " + ", ".join(f"{k} {_pct(cmp[k])}" for k in SWITCHING_KEYS)
             + "".join(f" ({note})" for note in notes))

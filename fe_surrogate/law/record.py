@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 
 from fe_surrogate.law.force_law import ForceLaw, OutOfDomainWarning
-from fe_surrogate.law.validation_spec import GOALS, SWITCHING_KEYS, ReportOptions
+from fe_surrogate.law.validation_spec import GOALS, SWITCHING_KEYS, ReportOptions, failed_by_missing
 
 # The measured keys of each design's record (relative errors, then µs).
 REPORT_KEYS = ("force_rms_rel", "force_max_rel", "rest_state_rel_err", "rest_state_component_rel_err",
@@ -81,8 +81,8 @@ def design_record(law: ForceLaw, cmp: dict, fe: dict, curves: dict, options: Rep
     e_us = numpy_us if compiled_us is None else compiled_us  # what the simulator calls per physics step
     values = {"force_rms_rel": rms, "force_max_rel": mx, **{k: cmp[k] for k in SWITCHING_KEYS}, "eval_us": e_us}
     passed = {k: (None if values[k] is None else bool(values[k] <= g)) for k, g in GOALS.items()}
-    for k in ("rest_state_rel_err", "rest_state_component_rel_err"):
-        if cmp["missing"] and passed[k]:
+    for k in failed_by_missing(cmp):
+        if passed[k]:
             passed[k] = False  # a state FE has and the law does not
     missing = [k for k in GOALS if values[k] is None]
     passed_all = bool(all(v for k, v in passed.items() if k in GOALS) and not missing)

@@ -174,6 +174,12 @@ def summarise_errors(out: dict, states: list[dict]) -> None:
     out["switch_work_rel_err"] = worst([r["rel_err"] for r in out["switch_work"]])
 
 
+def failed_by_missing(cmp: dict) -> tuple[str, ...]:
+    """The goals a comparison `cmp` fails whatever its errors: both rest-state goals when the law has no
+    stable state where FE has one (cmp["missing"] not empty), else none."""
+    return ("rest_state_rel_err", "rest_state_component_rel_err") if cmp["missing"] else ()
+
+
 def rest_state_entry(law: ForceLaw, state: str, eps: float, fe: dict, law_state: tuple[float, float] | None) -> dict:
     """One state of `component_errors`: FE's components (those of REST_COMPONENTS it has), the law's
     rest state ``law_state`` = (gamma, delta_bar) at eps (None: the law has none) with its compressive
