@@ -76,7 +76,7 @@ def test_load_cycle_snaps_at_a_limit_load_and_books_the_dissipation():
 def test_the_force_controlled_global_gait_crawls_on_the_baseline_law():
     """At a compression a load ramp holds (the baseline law's load ripples on its plateau), the gait switches both
     ways and strides the law's own quasi-static load cycle's stride (crawler.report.laws.law_global_force_cycle)."""
-    high = load_reachable_compression("baseline", 0.0596)
+    high, _ = load_reachable_compression("baseline", 0.0596)
     gait = global_gait_for("baseline", servo_control="force", compression_high=high)
     low_N, high_N = servo_loads("baseline", LatticeParams(), gait.compression_low, high)
     assert (gait.load_low, gait.load_high) == pytest.approx((low_N, high_N)) and gait.hold == 12.0

@@ -114,16 +114,17 @@ def servo_loads(law: Any, lattice: LatticeParams, low: float, high: float, shear
 
 
 def load_reachable_compression(law: Any, target: float, low: float = FITTED_GLOBAL["compression_low"],
-                               end: float = FITTED_GLOBAL["compression_high"], shear_sign: int = 1) -> float:
-    """The compression nearest `target` a load ramp from `low` can hold the law's lattice at (with the robot's shear
-    bias, `robot_tilt`): in the reachable window (crawler.robot.load_control.reachable_windows of the path up
-    to `end`) nearest `target`, the state
+                               end: float = FITTED_GLOBAL["compression_high"],
+                               shear_sign: int = 1) -> tuple[float, list[tuple[float, float]]]:
+    """(the compression nearest `target` a load ramp from `low` can hold the law's lattice at, with the robot's
+    shear bias `robot_tilt`; the reachable windows it was chosen from, crawler.robot.load_control.reachable_windows
+    of the path up to `end`): in the window nearest `target`, the state
     whose load is midway between the window's end loads (the most margin both ways: against stopping short and
     against snapping on past the window's limit load); windows whose loads span less than 4 LOAD_MARGIN are
     skipped."""
     path, _ = cached_compression_path(resolve_law(law), float(low), float(end), int(shear_sign), robot_tilt())
-    spans = []
-    for a, b in reachable_windows(path):
+    spans, windows = [], reachable_windows(path)
+    for a, b in windows:
         inside = (path.eps >= a) & (path.eps <= b)
         lo, hi = float(path.sigma[inside].min()), float(path.sigma[inside].max())
         if a > low and hi - lo > 4.0 * LOAD_MARGIN * hi:  # room for LOAD_MARGIN both ways at the middle
@@ -131,7 +132,7 @@ def load_reachable_compression(law: Any, target: float, low: float = FITTED_GLOB
     if not spans:
         raise ValueError(f"force law {resolve_law(law).name!r}: no compression in ({low}, {end}] a load ramp holds")
     a, b, inside, mid = min(spans, key=lambda w: 0.0 if w[0] <= target <= w[1] else min(abs(target - w[0]), abs(target - w[1])))
-    return float(np.interp(mid, path.sigma[inside], path.eps[inside]))
+    return float(np.interp(mid, path.sigma[inside], path.eps[inside])), windows
 
 
 def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_sign: int = 1, **fields) -> GlobalGait:
@@ -160,8 +161,8 @@ def global_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), shear_si
         fitted = is_fitted_law(law)
         low = fields.get("compression_low", FITTED_GLOBAL["compression_low"] if fitted else GlobalGait.compression_low)
         if "compression_high" not in fields and fitted:  # FITTED_GLOBAL's, or the nearest a load ramp holds
-            fields["compression_high"] = load_reachable_compression(law, FITTED_GLOBAL["compression_high"], low,
-                                                                    shear_sign=shear_sign)
+            fields["compression_high"], _ = load_reachable_compression(law, FITTED_GLOBAL["compression_high"], low,
+                                                                       shear_sign=shear_sign)
         high = fields.get("compression_high", GlobalGait.compression_high)
         loads = dict(zip(("load_low", "load_high"), servo_loads(law, lattice, low, high, shear_sign)))
         fields = {**loads, **fields}

@@ -33,7 +33,7 @@ import numpy as np
 
 from crawler.gaits.accounting import RULE_DEFINITIONS, RULES
 from crawler.gaits.definitions import ACTION_NAMES, Gait
-from crawler.gaits.for_law import FITTED_GLOBAL, global_gait_for, load_reachable_compression, local_gait_for, robot_tilt
+from crawler.gaits.for_law import FITTED_GLOBAL, global_gait_for, load_reachable_compression, local_gait_for
 from crawler.gaits.quasi_static import RAMP_FIELDS, Convergence, convergence_study
 from crawler.gaits.run import GaitResult, run_gait
 from crawler.report import figures as figs
@@ -44,9 +44,7 @@ from crawler.report.laws import (global_gait_law, law_global_cycle, law_global_f
                                  law_local_stroke_cycle)
 from crawler.report.options import ReportOptions
 from crawler.report.section import Section, rel_err, rel_ratio
-from crawler.robot.load_control import cached_compression_path, reachable_windows
 from crawler.robot.params import LatticeParams
-from envs.laws import resolve_law
 
 HEADLINE_RULE = "per_phase"
 CONTROL = {"local": "displacement", "local_force_control": "force", "global": "displacement",
@@ -94,15 +92,13 @@ def report_gaits(law: Any, lattice: LatticeParams, prov: Provenance) -> tuple[di
     gaits = {"local": (local, law), "local_force_control": (force, law),
              "global": (global_gait_for(global_law, compression_high=high), global_law)}
     try:
-        force_high = load_reachable_compression(global_law, high)
+        force_high, reachable = load_reachable_compression(global_law, high)
         gaits["global_force_control"] = (global_gait_for(global_law, servo_control="force", compression_high=force_high),
                                          global_law)
     except ValueError as error:
         notes.append(f"global_force_control: no force-controlled global gait on this law: {error}")
         return gaits, fe, notes
-    windows = ", ".join(f"[{a:.4g}, {b:.4g}]" for a, b in reachable_windows(
-        cached_compression_path(resolve_law(global_law), FITTED_GLOBAL["compression_low"],
-                                FITTED_GLOBAL["compression_high"], 1, robot_tilt())[0]))
+    windows = ", ".join(f"[{a:.4g}, {b:.4g}]" for a, b in reachable)
     notes.append(f"global_force_control: compressed to eps = {force_high:.5g} (the equal-stride compression is "
                  f"{high:.5g}): the compression nearest it that a load ramp holds on the law's path (with the "
                  f"robot's shear bias a load ramp holds the law's lattice at eps in {windows} only)")
