@@ -39,9 +39,10 @@ from fe_surrogate.law.fit import (FAMILIES, CVRecord, FitOptions, candidate_opti
                         k_fold_errors, parse_size, size_label)
 from fe_surrogate.law.force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION, ForceLaw
 from fe_surrogate.law.sampling import SamplingOptions, branch_checks, sample
-from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference
+from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference, with_rest_reference
 from fe_surrogate.law.validation_local import compare, load_fe_reference
-from fe_surrogate.law.validation_spec import GOALS, SWITCHING_KEYS, VALIDATION, design_by_name, shipped_local_reference
+from fe_surrogate.law.validation_spec import (GOALS, SWITCHING_KEYS, VALIDATION, design_by_name, failed_by_missing,
+                                               shipped_local_reference)
 from fe_surrogate.fem.model import ModelSpec
 from fe_surrogate.studies.design import Design
 
@@ -190,7 +191,7 @@ def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
         rest = load_fe_reference(local, design, spec, log) if local.is_file() else None
         if rest is None:
             log(f"no direct-FE record of {name}'s symmetric rest states ({local}): they are not compared")
-        return compare_global, {**ref, "rest_reference": rest}
+        return compare_global, with_rest_reference(ref, rest)
     fe = load_fe_reference(path, design, spec, log)
     return None if fe is None else (compare, fe)
 
@@ -282,9 +283,8 @@ def _switching_errors(samples, candidates, fit_base: FitOptions, law_meta: dict,
     for family, size in candidates:
         law = fit(samples, candidate_options(fit_base, family, size), metadata=law_meta)
         cmp = compare(law, fe)
-        errors[(family, size_label(size))] = {k: cmp[k] for k in SWITCHING_KEYS}
-        if cmp["missing"]:  # a state FE has and the law does not reproduce fails the rest states (as in fit --report)
-            errors[(family, size_label(size))].update(rest_state_rel_err=None, rest_state_component_rel_err=None)
+        failed = failed_by_missing(cmp)  # None there (a failed goal, `goal_ratio`), as in fit --report
+        errors[(family, size_label(size))] = {k: None if k in failed else cmp[k] for k in SWITCHING_KEYS}
         notes = cmp["law_errors"] + ([f"missing: {', '.join(cmp['missing'])}"] if cmp["missing"] else [])
         log(f"[switching] {family} {size_label(size)}: " + ", ".join(f"{k} {_pct(cmp[k])}" for k in SWITCHING_KEYS)
             + "".join(f" ({note})" for note in notes))
