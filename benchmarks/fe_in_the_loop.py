@@ -23,13 +23,19 @@ travel) and bellow work (positive and net) of both runs with their relative diff
     python benchmarks/fe_in_the_loop.py [--steps N] [--json FILE]
 
 It is slow by design: an FE solve per step (chord iterations on a tangent refactorized when they
-stall), about 0.2-1.3 s per step on a 2-core machine. The default 1,500 steps (the 1 s bellow ramp
-and 0.5 s of hold) end while the snapped lattice still rings, so the stroke's stride and work there
-measure how the snap's timing and ringing differ, not the settled stroke (`--steps 5500` runs the
-whole push stroke to rest). Measured on a loaded 2-core machine (1,500 steps, 13,184 DOFs): FE
-1.25 s per step, 8,700x the compiled law step and 660x the law's reference path; the law's
-gradient along the FE trajectory within 0.11 % RMS, 0.32 % max; at the window's end stride
--2.94 mm (law) against -4.15 mm (FE) and bellow work 3.64 mJ against 4.34 mJ.
+stall; where Newton cannot take a step's control increment, the increment is halved), about 0.2-1.3
+s per step on a 2-core machine. The default 750 steps of 2 ms (the shipped record,
+assets/fe/in_the_loop/fe_in_the_loop.json, read by `crawler bench` and the report) are the 1 s bellow
+ramp and 0.5 s of hold, which end while the snapped lattice still rings, so
+the stroke's stride and work there measure how the snap's timing and ringing differ, not the
+settled stroke. Measured (750 steps, 13,184 DOFs, 6.3 Newton iterations per step on a loaded
+machine): FE 0.35 s per step, 7.1e4 times the compiled law step and 7.6e3 times the law's
+reference path; the law's gradient along the FE trajectory within 0.07 % RMS, 0.20 % max of the
+largest FE gradient; at the window's end stride -0.69 mm (law) against -1.54 mm (FE) and positive
+bellow work 1.60 mJ against 1.72 mJ. A longer window (1,500 steps) stops in the hold at (eps, gamma, delta_bar) = (0.06, 0.073, -0.21): with all three reduced coordinates
+prescribed the FE lattice has no equilibrium on the sheet it follows there, even with the control
+increment halved 8 times (a fold of the all-controlled lattice: its relaxed degrees of freedom
+snap), which a potential of the three coordinates cannot represent.
 """
 from __future__ import annotations
 
@@ -56,6 +62,7 @@ from fe_surrogate.numerics.newton import NewtonOptions, chord, newton
 from fe_surrogate.studies.active import transfer
 
 CONTROLS = ("u_a", "u_s", "delta")
+MAX_HALVINGS = 8  # of a control increment Newton cannot take in one go (FELattice._solve)
 
 
 class FELattice:
@@ -75,8 +82,9 @@ class FELattice:
         # the sampling's tolerance (law/sampling.py: newton_rtol x mu L): the law was fitted to such states
         self.newton = NewtonOptions(atol=1e-9 * mu * g.width, rtol=0.0, xtol=1e-9, max_iter=12, max_backtracks=4)
         self.q: np.ndarray | None = None
+        self.controls: np.ndarray | None = None  # (u_a, u_s, delta) of self.q (mm)
         self._factorization = None  # of the tangent at a recent state, for chord iterations
-        self.iterations = self.solves = self.factorizations = 0
+        self.iterations = self.solves = self.factorizations = self.halvings = 0
 
     def _problem(self, controls: np.ndarray, parameter: str = "u_a"):
         state = LatticeState(dict(zip(CONTROLS, map(float, controls))))
@@ -107,30 +115,47 @@ class FELattice:
     def evaluate(self, eps, gamma, delta_bar):
         """(w, dw/deps, dw/dgamma, dw/ddelta_bar, outside=False) at one state, by an FE solve."""
         controls = np.array([eps, gamma, delta_bar], dtype=float) * self.scale
-        problem, lam = self._problem(controls)
-
-        q = None
-        if self._factorization is not None:  # the controls moved little: the last tangent still serves
-            result = chord(lambda x: problem.residual(x, lam), self.q, self._factorization.solve, self.newton,
-                           max_iter=8)
-            q, iterations = (result.x, result.iterations) if result.converged else (None, result.iterations)
-        if q is None:
-            def fun(x):
-                r, jac, _ = problem.linearize(x, lam)
-                return r, jac
-
-            result = newton(fun, self.q, self.newton)
-            if not result.converged:
-                raise RuntimeError(f"FE lattice: no equilibrium at (eps, gamma, delta_bar) = "
-                                   f"({eps:.6g}, {gamma:.6g}, {delta_bar:.6g}): {result.message}")
-            q, iterations, self._factorization = result.x, result.iterations, result.step_factorization
-            self.factorizations += 1
-        self.q, self.solves, self.iterations = q, self.solves + 1, self.iterations + iterations
-        u = problem.displacement(result.x, lam)
+        problem, lam, x = self._solve(controls)
+        u = problem.displacement(x, lam)
         asm, space = self.model.assembler, self.bc.space
         f = asm.internal_force(u)
         grad = np.array([space.reaction(c, f) for c in CONTROLS]) * self.scale / self.energy_scale
         return asm.energy(u) / self.energy_scale, grad[0], grad[1], grad[2], False
+
+    def _solve(self, controls: np.ndarray, depth: int = 0):
+        """(problem, lam, x) of the equilibrium at `controls` (mm), from the last one: chord iterations
+        on the last tangent, else Newton; where Newton fails (a step across a snap moves the controls
+        too far for it), the control increment is halved, up to MAX_HALVINGS times, and the halves
+        solved in turn (a path in the controls from the last state)."""
+        problem, lam = self._problem(controls)
+        if self._factorization is not None:  # the controls moved little: the last tangent still serves
+            result = chord(lambda x: problem.residual(x, lam), self.q, self._factorization.solve, self.newton,
+                           max_iter=8)
+            if result.converged:
+                return self._accept(problem, lam, controls, result)
+
+        def fun(x):
+            r, jac, _ = problem.linearize(x, lam)
+            return r, jac
+
+        result = newton(fun, self.q, self.newton)
+        if result.converged:
+            self._factorization = result.step_factorization
+            self.factorizations += 1
+            return self._accept(problem, lam, controls, result)
+        if self.controls is None or depth >= MAX_HALVINGS:
+            eps, gamma, delta_bar = controls / self.scale
+            raise RuntimeError(f"FE lattice: no equilibrium at (eps, gamma, delta_bar) = "
+                               f"({eps:.6g}, {gamma:.6g}, {delta_bar:.6g}): {result.message}"
+                               f"{f' (control increment halved {depth} times)' if depth else ''}")
+        self.halvings += 1
+        self._solve(0.5 * (self.controls + controls), depth + 1)
+        return self._solve(controls, depth + 1)
+
+    def _accept(self, problem, lam: float, controls: np.ndarray, result):
+        self.q, self.controls = result.x, controls
+        self.solves, self.iterations = self.solves + 1, self.iterations + result.iterations
+        return problem, lam, result.x
 
 
 @dataclass(frozen=True)
@@ -200,7 +225,7 @@ def _rel(a: float, b: float) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=1500, help="physics steps of the stroke run with FE (>= 1)")
+    parser.add_argument("--steps", type=int, default=750, help="physics steps of the stroke run with FE (>= 1)")
     parser.add_argument("--json", default=None, help="write the record here")
     args = parser.parse_args(argv)
     if args.steps < 1:
@@ -232,8 +257,8 @@ def main(argv: list[str] | None = None) -> int:
     record = {
         "law": str(law_file.relative_to(ASSETS_DIR.parent)), "steps": steps,
         "timestep_s": scene.model.opt.timestep, "stroke_s": steps * scene.model.opt.timestep,
-        "fe_dofs": int(fe.model.mesh.n_dofs), "fe_newton_iterations_per_step": fe.iterations / max(fe.solves, 1),
-        "fe_factorizations": fe.factorizations,
+        "fe_dofs": int(fe.model.mesh.n_dofs), "fe_newton_iterations_per_step": fe.iterations / steps,
+        "fe_factorizations": fe.factorizations, "fe_increment_halvings": fe.halvings,
         "fe_reach_s": reach_s, "fe_step_us": fe_us, "law_reference_step_us": law_us,
         "compiled_step_us": compiled_us,
         "fe_in_the_loop_speedup": fe_us / compiled_us, "fe_in_the_loop_speedup_vs_reference": fe_us / law_us,
@@ -248,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
             ("law, compiled callback", compiled_us, 1.0)]
     print(f"push stroke: {steps} steps of {scene.model.opt.timestep * 1e3:g} ms; FE {record['fe_dofs']} DOFs, "
           f"{record['fe_newton_iterations_per_step']:.2f} iterations and "
-          f"{fe.factorizations / steps:.2f} factorizations per step")
+          f"{fe.factorizations / steps:.2f} factorizations per step, {fe.halvings} control increments halved")
     for name, us, ratio in rows:
         print(f"  {name:24s} {us:12.1f} us/step  {ratio:10.1f}x compiled")
     print(f"  law vs FE along the FE trajectory: gradient RMS {record['force_rms_rel']:.2%}, "

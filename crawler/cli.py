@@ -97,11 +97,21 @@ def _bench(args: argparse.Namespace) -> int:
     json_out = output_file(args.json, "--json")
     scene = CrawlerScene(SceneParams() if args.timestep is None else SceneParams(timestep=args.timestep), _law(args.law))
     result = run_bench(scene, nstep=args.steps, frame_skip=args.frame_skip, repeats=args.repeats,
-                       sweep_points=args.sweep_points, fe_record=args.fe_record)
+                       sweep_points=args.sweep_points, fe_record=_fe_record(args.fe_record))
     print(result.table())
     if json_out:
         json_out.write_text(json.dumps(result.as_dict(), indent=2) + "\n")
     return 0
+
+
+def _fe_record(given: str | None) -> str | None:
+    """--fe-record: the given file; by default the shipped record (assets/fe/in_the_loop/), if there is one."""
+    from crawler.report.fe import ASSETS, FE_IN_THE_LOOP
+
+    if given is not None:
+        return given
+    shipped = ASSETS / FE_IN_THE_LOOP
+    return str(shipped) if shipped.is_file() else None
 
 
 def _stability(args: argparse.Namespace) -> int:
@@ -216,7 +226,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--sweep-points", type=int, default=8, metavar="N",
                        help="points of the sweep benchmark, serial, on a LocalCluster and batched (default 8; 0 skips it)")
     bench.add_argument("--fe-record", metavar="FILE", default=None,
-                       help="a saved `python benchmarks/fe_in_the_loop.py --json FILE` record to report")
+                       help="a saved `python benchmarks/fe_in_the_loop.py --json FILE` record to report (default: the "
+                            "shipped one, assets/fe/in_the_loop/fe_in_the_loop.json)")
     bench.add_argument("--timestep", type=_positive(float), default=None,
                        help="physics time step in s (default: the scene's, SceneParams.timestep)")
     bench.set_defaults(handler=_bench)

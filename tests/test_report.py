@@ -434,3 +434,21 @@ def test_run_time_section_reads_a_bench_record(tmp_path):
     assert numbers["bench_lattice_ratio"] == 1.08 and numbers["bench_parallel_efficiency"] == 0.9
     assert numbers["bench_fe_in_the_loop_speedup"] is None
     assert len(sec.data["tables"][0]["rows"]) == len(BENCH_ROWS) + 2
+
+
+def test_run_time_section_has_the_shipped_fe_in_the_loop_row(built):
+    """The run-time-against-error table carries the shipped FE-in-the-loop record as a row, its speed-up
+    and the law's errors against FE as numbers, and names the record's command."""
+    from crawler.report.fe import FE_IN_THE_LOOP
+
+    _, report = built
+    record = json.loads((ASSETS / FE_IN_THE_LOOP).read_text())
+    manifest = json.loads((ASSETS / "fe" / "MANIFEST.json").read_text())["entries"]
+    sec = report["sections"]["sim_accuracy"]
+    numbers = sec["numbers"]
+    assert numbers["fe_in_the_loop_speedup"] == record["fe_in_the_loop_speedup"]
+    assert numbers["fe_in_the_loop_stride_rel_err"] == record["stride_rel_err"]
+    (row,) = [r for r in sec["tables"][0]["rows"] if r[1] == "Euler, FE in the loop"]
+    assert row[7] == pytest.approx(record["timestep_s"] / (1e-6 * record["fe_step_us"]), rel=1e-12)
+    assert row[8] == pytest.approx(numbers["cycle_duration"] * 1e-6 * record["fe_step_us"] / record["timestep_s"])
+    assert any(manifest["fe_in_the_loop"]["command"] in s for s in sec["sources"])

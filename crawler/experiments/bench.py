@@ -134,7 +134,12 @@ class BenchResult:
                          f"{sw.batched_points_per_s:.3g}/s (parallel efficiency {sw.parallel_efficiency:.2f}); "
                          f"worker start {sw.worker_start_s:.2f} s; medians of {sw.repeats} runs")
         if self.fe_in_the_loop_speedup is not None:
-            lines.append(f"FE in the loop: the compiled law is {self.fe_in_the_loop_speedup:.3g}x faster (saved record)")
+            fe = self.fe_in_the_loop or {}
+            errors = ", ".join(f"{label} {fe[key]:+.2%}" for key, label in (
+                ("force_rms_rel", "forces RMS"), ("stride_rel_err", "stroke stride"), ("energy_rel_err", "bellow work"))
+                if isinstance(fe.get(key), (int, float)))
+            lines.append(f"FE in the loop: the compiled law is {self.fe_in_the_loop_speedup:.3g}x faster (saved record, "
+                         f"{fe.get('steps', '?')} steps){'; the law against FE: ' + errors if errors else ''}")
         lines += self.notes
         return "\n".join(lines)
 

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from crawler.report import dynamics as lattice_dynamics
-from crawler.report.fe import ASSETS, Provenance, fe_costs, fe_reference, fe_sections
+from crawler.report.fe import ASSETS, Provenance, fe_costs, fe_in_the_loop, fe_reference, fe_sections
 from crawler.report.gaits import gait_sections
 from crawler.report.laws import LAW_ASSETS, law_label, law_object
 from crawler.report.options import ReportOptions
@@ -137,7 +137,8 @@ def _build(out: Path, law: Any, assets: Path, options: ReportOptions, log: Log) 
             sections.append(_guarded("sim_scene", "The scene", lambda: scene_section(sim_law, out), log))
         sections.append(_guarded("sim_sweep", "Sweep maps", lambda: sweep_section(sim_law, out, options, log), log))
         sections.append(_guarded("sim_accuracy", "Run time against error",
-                                 lambda: accuracy_section(sim_law, out, options, fe, fe_costs(by_key)), log))
+                                 lambda: accuracy_section(sim_law, out, options, fe, fe_costs(by_key),
+                                                          fe_in_the_loop(prov)), log))
     sections.append(dyn := _guarded(lattice_dynamics.KEY, lattice_dynamics.TITLE, lambda: lattice_dynamics.section(out, prov), log))
     sections.insert(0, _headline_section(top))
     fe_energy = by_key["fe_energy"]

@@ -459,6 +459,17 @@ def fe_sections(prov: Provenance, out: Path, lattice: LatticeParams) -> list[Sec
     return sections
 
 
+#: the shipped FE-in-the-loop record (benchmarks/fe_in_the_loop.py --json), relative to assets/
+FE_IN_THE_LOOP = "fe/in_the_loop/fe_in_the_loop.json"
+
+
+def fe_in_the_loop(prov: Provenance) -> tuple[dict, str] | None:
+    """(the shipped FE-in-the-loop record, its source line); None when it is not shipped."""
+    if not prov.path(FE_IN_THE_LOOP).is_file():
+        return None
+    return prov.json(FE_IN_THE_LOOP), f"FE in the loop: assets/{FE_IN_THE_LOOP}: {prov.command(FE_IN_THE_LOOP)}"
+
+
 def fe_costs(sections: Mapping[str, Section]) -> dict[str, float]:
     """FE wall times of the switching computations (s), from the assets."""
     costs = {}

@@ -120,9 +120,10 @@ def _scaled(value: Any, factor: float) -> Any:
 
 
 def accuracy_section(law: Any, out: Path, options: ReportOptions, fe: Mapping[str, Any],
-                     fe_costs: Mapping[str, float]) -> Section:
+                     fe_costs: Mapping[str, float], fe_loop: tuple[Mapping[str, Any], str] | None = None) -> Section:
     """Run time against error: FE reference cost (asset wall times) and the force law's local gait in MuJoCo per
-    time step and integrator (crawler.experiments.accuracy; `crawler accuracy` also runs the global gait)."""
+    time step and integrator (crawler.experiments.accuracy; `crawler accuracy` also runs the global gait), and
+    `fe_loop`, (a benchmarks/fe_in_the_loop.py record, its source line), as the FE-in-the-loop row."""
     sec = Section("sim_accuracy", "Run time against error")
     gait = local_gait_for(law)
     if options.accuracy_period is not None:
@@ -151,6 +152,9 @@ def accuracy_section(law: Any, out: Path, options: ReportOptions, fe: Mapping[st
         if math.isfinite(wall):
             points.append({"label": f"{run.integrator} {1e3 * run.timestep:g} ms", "cost_s": wall,
                            "error": max(abs(row.stride_error), abs(row.energy_error))})
+    if fe_loop is not None:
+        sec.sources.append(fe_loop[1])
+        rows.append(_fe_loop_row(sec, fe_loop[0], case.period))
     sec.data["tables"] = [{"columns": ["h (ms)", "integrator", "contact (ms)", "stride (mm)", "stride err vs reference",
                                        "energy err vs reference", "stride err vs FE", "sim s per wall s",
                                        "wall per cycle (s)", "note"],
@@ -166,6 +170,24 @@ def accuracy_section(law: Any, out: Path, options: ReportOptions, fe: Mapping[st
     if options.bench is not None:
         _bench_rows(sec, options.bench)
     return sec
+
+
+def _fe_loop_row(sec: Section, record: Mapping[str, Any], period: float) -> list:
+    """The table row of an FE-in-the-loop record (an FE solve of the lattice at every physics step of
+    the robot's push stroke, against the law on the same stroke), and its numbers: the run's cost per
+    simulated second and per cycle of `period` s at that cost, the compiled law's speed-up measured in
+    the same run, and the law's errors against it (forces along the FE trajectory relative to the
+    largest FE gradient; the stroke's stride and positive bellow work)."""
+    fe_step_s, timestep = 1e-6 * record["fe_step_us"], record["timestep_s"]
+    for key in ("fe_in_the_loop_speedup", "force_rms_rel", "force_max_rel", "stride_rel_err", "energy_rel_err"):
+        sec.put(key if key.startswith("fe_in") else f"fe_in_the_loop_{key}", record[key])
+    sec.put("fe_in_the_loop_steps", record["steps"])
+    note = (f"FE in the loop: an FE solve ({record['fe_dofs']} DOFs) at every step of {record['steps']} steps of the "
+            f"push stroke (shipped record); the compiled law is {record['fe_in_the_loop_speedup']:.3g}x faster, its "
+            f"forces within {record['force_rms_rel']:.2%} RMS ({record['force_max_rel']:.2%} max), stroke stride "
+            f"{record['stride_rel_err']:+.2%} and bellow work {record['energy_rel_err']:+.2%} of FE's")
+    return [1e3 * timestep, "Euler, FE in the loop", None, None, None, None, None, timestep / fe_step_s,
+            period * fe_step_s / timestep, note]
 
 
 #: what the section takes from a `crawler bench --json` record: (key, label, unit)
