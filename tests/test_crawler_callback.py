@@ -2,6 +2,8 @@
 works in rollout threads, serves only registered models, installs and removes safely."""
 
 import ctypes
+import subprocess
+import sys
 
 import mujoco
 import numpy as np
@@ -115,3 +117,21 @@ def test_install_is_scoped_nested_and_refuses_foreign_callbacks(scene):
             scene.step_reference(scene.make_data())
     finally:
         mujoco.set_mjcb_passive(None)
+
+
+def test_a_new_process_loads_the_callback_from_the_disk_cache():
+    # the cfunc reaches its registry through process symbols, so it holds no per-process constant:
+    # once a process has filled numba's cache, a new one loads it (and its entry) instead of compiling
+    script = (
+        "from crawler.robot.params import SceneParams\n"
+        "from crawler.robot.scene import CrawlerScene\n"
+        "from crawler.robot.testing import AnalyticTestLaw\n"
+        "import mujoco\n"
+        "scene = CrawlerScene(SceneParams(), AnalyticTestLaw().lattice_law())\n"
+        "data = scene.make_data()\n"
+        "scene.step(data, 10)\n"
+        "assert data.userdata[scene._u_nonfinite] == 0.0 and scene.ledger(data).steps == 10\n"
+        "print(scene._callback._cfunc.cache_hits)\n"
+    )
+    runs = [subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True) for _ in range(2)]
+    assert runs[1].stdout.split()[-1] == "1", runs[1].stderr

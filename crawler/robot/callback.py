@@ -16,10 +16,12 @@ threads apply the lattice without a Python round trip. Per call it
    flag set (by a reader such as the env, at the current state) it adds no force and
    clears the flag.
 
-Nothing is allocated per call (scratch on the stack). The per-call body (`make_core`) and
-the law's kernel are cached on disk by numba (their closure identities pinned,
-`fe_surrogate.law.kernel.cached_closure`), so a new process compiles only the small cfunc
-around them.
+Nothing is allocated per call (scratch on the stack). The per-call body (`make_core`), the
+law's kernel and the cfunc itself are cached on disk by numba (their closure identities pinned,
+`fe_surrogate.law.kernel.cached_closure`): the cfunc finds the registry through two process
+symbols named after the kernel, which the JIT linker resolves when the code is loaded
+(`_symbol_address`), so it holds no per-process constant and a new process compiles nothing
+once the cache is filled.
 
 Reading mjData from compiled code: the cfunc gets a raw `mjData*`. The byte
 offsets of the fields it needs are found once per process by matching the
@@ -37,6 +39,7 @@ foreign callback and always restores the previous (empty) one.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -46,8 +49,11 @@ import numba
 import numpy as np
 from mujoco.introspect import ast_nodes as mj_ast
 from mujoco.introspect import structs as mj_structs
+from llvmlite import binding as llvm_binding
+from llvmlite import ir as llvm_ir
 from numba import types
 from numba.core import cgutils
+from numba.core.errors import TypingError
 from numba.core.extending import intrinsic
 
 from crawler.robot.coupling import LatticeCoupling, hysteretic_damping_into
@@ -88,6 +94,25 @@ def _voidptr_from_int(typingctx, address):
         return builder.inttoptr(args[0], cgutils.voidptr_t)
 
     return types.voidptr(address), codegen
+
+
+@intrinsic(prefer_literal=True)
+def _symbol_address(typingctx, name):
+    """The address of the process symbol `name` (a compile-time string) as an unsigned integer: an
+    external reference the JIT linker resolves when the code is loaded (from numba's disk cache
+    too), so the address is not baked into the compiled code. The symbol must be registered
+    (`llvmlite.binding.add_symbol`) before."""
+    if not isinstance(name, types.StringLiteral):
+        raise TypingError("_symbol_address needs a constant symbol name")
+    symbol = name.literal_value
+
+    def codegen(context, builder, signature, args):
+        declared = builder.module.globals.get(symbol)
+        if declared is None:
+            declared = llvm_ir.GlobalVariable(builder.module, llvm_ir.IntType(8), symbol)  # extern, no initializer
+        return builder.ptrtoint(declared, cgutils.intp_t)
+
+    return types.uint64(name), codegen
 
 
 @intrinsic
@@ -451,6 +476,11 @@ def make_entry(core, layout: DataLayout):
 class LatticeCallback:
     """A compiled mjcb_passive applying one force law to registered crawler models.
 
+    The registry (the registered models' addresses and CONSTANTS rows) is one per kernel in a
+    process: the cfunc reaches it through two process symbols named after the kernel's identity
+    (`_symbol_address`), so the cfunc holds no per-process constant and is loaded from numba's disk
+    cache like the rest. Two LatticeCallback of one kernel share it (`lattice_callback` makes one).
+
     Args:
         kernel: numba force-law kernel (see crawler.robot.law.LatticeLaw.kernel).
         layout: mjData field offsets (data_layout).
@@ -459,23 +489,27 @@ class LatticeCallback:
     def __init__(self, kernel, layout: DataLayout) -> None:
         self.kernel = kernel
         self.layout = layout
-        self._addresses = np.zeros(MAX_MODELS, dtype=np.uint64)
-        self._constants = np.zeros((MAX_MODELS, CONSTANTS_SIZE))
         self._core = make_core(kernel)
-        self._cfunc = self._compile()
+        tag = hashlib.sha256(kernel._uuid.encode()).hexdigest()[:16]
+        symbols = f"crawler_lattice_addresses_{tag}", f"crawler_lattice_constants_{tag}"
+        if symbols not in _REGISTRIES:
+            arrays = np.zeros(MAX_MODELS, dtype=np.uint64), np.zeros((MAX_MODELS, CONSTANTS_SIZE))
+            for symbol, array in zip(symbols, arrays):
+                llvm_binding.add_symbol(symbol, array.ctypes.data)  # before any code referring to it loads
+            _REGISTRIES[symbols] = arrays
+        self._addresses, self._constants = _REGISTRIES[symbols]
+        self._cfunc = self._compile(*symbols)
         self.pointer = self._cfunc.ctypes  # what mujoco.set_mjcb_passive receives
 
-    def _compile(self):
-        """The cfunc (m, d): `make_entry`'s entry on this callback's registry (its addresses, the
-        only per-process constants, so all else is compiled once and cached on disk)."""
+    def _compile(self, addresses_symbol: str, constants_symbol: str):
+        """The cfunc (m, d): `make_entry`'s entry on the registry at the two symbols (cached on disk)."""
         entry = make_entry(self._core, self.layout)
-        addresses_at, constants_at = self._addresses.ctypes.data, self._constants.ctypes.data
 
-        @numba.cfunc(types.void(types.voidptr, types.voidptr))
         def passive(m, d):
-            entry(m, d, addresses_at, constants_at)
+            entry(m, d, _symbol_address(addresses_symbol), _symbol_address(constants_symbol))
 
-        return passive
+        return cached_closure(passive, "lattice callback", entry._uuid, addresses_symbol, constants_symbol,
+                              signature=types.void(types.voidptr, types.voidptr), cfunc=True)
 
     def _row(self, model: mujoco.MjModel) -> int:
         rows = np.flatnonzero(self._addresses == np.uint64(model._address))
@@ -541,6 +575,7 @@ class LatticeCallback:
 
 
 _CALLBACKS: dict[object, LatticeCallback] = {}
+_REGISTRIES: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}  # by symbol names: (addresses, constants)
 
 
 def lattice_callback(kernel, model: mujoco.MjModel) -> LatticeCallback:

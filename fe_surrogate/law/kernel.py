@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 from numba import carray, njit, types
+from numba import cfunc as numba_cfunc
 from numba.core import cgutils
 from numba.core.errors import TypingError
 from numba.core.dispatcher import Dispatcher
@@ -69,13 +70,16 @@ def pin_identity(dispatcher, *key):
     return dispatcher
 
 
-def cached_closure(function, *key, signature=None):
+def cached_closure(function, *key, signature=None, cfunc=False):
     """``njit(signature, cache=True)`` of a closure, its identity pinned by `key` (`pin_identity`)
     and its name made unique by it: closures of one source line compiled in different processes
     would otherwise share a symbol name, and two of them loaded from the disk cache into one
-    process would call each other's code."""
+    process would call each other's code. With `cfunc`, ``numba.cfunc(signature, cache=True)``
+    instead (a C callback: nothing closes over it, so its identity is not pinned)."""
     name = f"{function.__name__}_{_digest(key)[:16]}"
     function.__name__ = function.__qualname__ = name
+    if cfunc:
+        return numba_cfunc(signature, cache=True)(function)
     dispatcher = njit(signature, cache=True)(function) if signature is not None else njit(cache=True)(function)
     return pin_identity(dispatcher, *key)
 
