@@ -16,12 +16,13 @@ threads apply the lattice without a Python round trip. Per call it
    flag set (by a reader such as the env, at the current state) it adds no force and
    clears the flag.
 
-Nothing is allocated per call (scratch on the stack). The per-call body (`make_core`), the
-law's kernel and the cfunc itself are cached on disk by numba (their closure identities pinned,
-`fe_surrogate.law.kernel.cached_closure`): the cfunc finds the registry through two process
-symbols named after the kernel, which the JIT linker resolves when the code is loaded
-(`_symbol_address`), so it holds no per-process constant and a new process compiles nothing
-once the cache is filled.
+Nothing is allocated per call (scratch on the stack) and nothing is called: numba inlines the
+body (`make_core`), the law's kernel and the damping matrix into the entry (`cached_closure`
+with inline). The entry, the law's kernel and the cfunc itself are cached on disk by numba
+(their closure identities pinned, `fe_surrogate.law.kernel.cached_closure`): the cfunc finds
+the registry through two process symbols named after the kernel, which the JIT linker resolves
+when the code is loaded (`_symbol_address`), so it holds no per-process constant and a new
+process compiles nothing once the cache is filled.
 
 Reading mjData from compiled code: the cfunc gets a raw `mjData*`. The byte
 offsets of the fields it needs are found once per process by matching the
@@ -303,7 +304,7 @@ def make_core(kernel):
         for i in range(nu):
             ud[s_act + i] += weight * actuator_force[i] * c[c_gear + i]
 
-    accumulate = cached_closure(accumulate, *identity, "accumulate")
+    accumulate = cached_closure(accumulate, *identity, "accumulate", inline=True)
 
     def book(c, ud, qvel, nv, nu, h):
         """Book the step's force sums over the displacement h (v_k + v_{k+1}) / 2 (J) and clear them."""
@@ -338,7 +339,7 @@ def make_core(kernel):
         for k in range(s_start, s_stop):
             ud[k] = 0.0
 
-    book = cached_closure(book, *identity, "book")
+    book = cached_closure(book, *identity, "book", inline=True)
 
     def core(c, ud, time, qpos, qvel, actuator_force, qfrc_constraint, qfrc_bias, qfrc_out):
         nv = int(c[c_nv])
@@ -419,7 +420,7 @@ def make_core(kernel):
         ud[u_out_now] = outside
         ud[u_out] += outside
 
-    return cached_closure(core, *identity, "core")
+    return cached_closure(core, *identity, "core", inline=True)
 
 
 def make_entry(core, layout: DataLayout):

@@ -70,17 +70,20 @@ def pin_identity(dispatcher, *key):
     return dispatcher
 
 
-def cached_closure(function, *key, signature=None, cfunc=False):
+def cached_closure(function, *key, signature=None, cfunc=False, inline=False):
     """``njit(signature, cache=True)`` of a closure, its identity pinned by `key` (`pin_identity`)
     and its name made unique by it: closures of one source line compiled in different processes
     would otherwise share a symbol name, and two of them loaded from the disk cache into one
-    process would call each other's code. With `cfunc`, ``numba.cfunc(signature, cache=True)``
-    instead (a C callback: nothing closes over it, so its identity is not pinned)."""
+    process would call each other's code. `inline`: numba inlines it into its jitted callers (no
+    call, no array arguments passed, no reference counting: the per-step path is one function).
+    With `cfunc`, ``numba.cfunc(signature, cache=True)`` instead (a C callback: nothing closes over
+    it, so its identity is not pinned)."""
     name = f"{function.__name__}_{_digest(key)[:16]}"
     function.__name__ = function.__qualname__ = name
     if cfunc:
         return numba_cfunc(signature, cache=True)(function)
-    dispatcher = njit(signature, cache=True)(function) if signature is not None else njit(cache=True)(function)
+    options = {"cache": True, "inline": "always" if inline else "never"}
+    dispatcher = njit(signature, **options)(function) if signature is not None else njit(**options)(function)
     return pin_identity(dispatcher, *key)
 
 
@@ -152,7 +155,7 @@ def _weighted(jet, phi, o0, o1, o2):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation, occupancy,
                    eps, gamma, dbar, out):
     """w and gradient of one state into ``out[0:4]``, and its Hessian into ``out[4:10]`` when
@@ -274,7 +277,7 @@ def make_kernel(law: ForceLaw):
         return evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation,
                               occupancy, eps, gamma, dbar, out)
 
-    return cached_closure(kernel, "bspline3 kernel", *data)
+    return cached_closure(kernel, "bspline3 kernel", *data, inline=True)
 
 
 def kernel_eval_us(kernel, points: np.ndarray, calls: int = 20000, repeats: int = 7, hessian: bool = False) -> float:
