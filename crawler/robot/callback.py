@@ -17,8 +17,8 @@ threads apply the lattice without a Python round trip. Per call it
    clears the flag.
 
 Nothing is allocated per call (scratch on the stack) and nothing is called: numba inlines the
-body (`make_core`), the law's kernel and the damping matrix into the entry (`cached_closure`
-with inline). The entry, the law's kernel and the cfunc itself are cached on disk by numba
+body (`make_core`), the law's kernel and the damping matrix into the entry and the entry into
+the cfunc (`cached_closure` with inline). The body, the kernel and the cfunc are cached on disk by numba
 (their closure identities pinned, `fe_surrogate.law.kernel.cached_closure`): the cfunc finds
 the registry through two process symbols named after the kernel, which the JIT linker resolves
 when the code is loaded (`_symbol_address`), so it holds no per-process constant and a new
@@ -424,7 +424,7 @@ def make_core(kernel):
 
 
 def make_entry(core, layout: DataLayout):
-    """The callback's body for raw (mjModel*, mjData*) (numba njit, cached on disk): `core` on the
+    """The callback's body for raw (mjModel*, mjData*) (numba njit, inlined into the cfunc): `core` on the
     registered model's row, its lattice force added to qfrc_passive unless userdata["book_only"] is
     set (then cleared: a reader's ledger update at the current state); models not in the registry
     (addresses at `addresses_at`, CONSTANTS rows at `constants_at`) are left untouched."""
@@ -468,10 +468,8 @@ def make_entry(core, layout: DataLayout):
             out,
         )
 
-    # an explicit signature: called with the registry's addresses as compile-time constants, the
-    # entry would otherwise be specialized (and cached) on their values, new in every process
     return cached_closure(entry, "lattice callback entry", core._uuid, *(getattr(lay, f) for f in ("time", *_POINTER_FIELDS)),
-                          signature=types.void(types.voidptr, types.voidptr, types.uint64, types.uint64))
+                          inline=True)
 
 
 class LatticeCallback:
