@@ -240,15 +240,18 @@ def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiff
         ddphi[a] = -2.0 * th * dphi[a] / length
         energy += stiffness[a] * (length * length) * _spring_profile(x)
         spring[a] = stiffness[a] * (d[a] - phi[a])
+    first = carray(stack_pointer(3), (3,), np.float64)  # the first-order terms, for the gradient and the curvature
+    first[0] = _weighted(jet, phi, 1, -1, -1)
+    first[1] = _weighted(jet, phi, -1, 1, -1)
+    first[2] = _weighted(jet, phi, -1, -1, 1)
     out[0] = _weighted(jet, phi, -1, -1, -1) + energy
-    out[1] = _weighted(jet, phi, 1, -1, -1) * dphi[0] + spring[0]
-    out[2] = _weighted(jet, phi, -1, 1, -1) * dphi[1] + spring[1]
-    out[3] = _weighted(jet, phi, -1, -1, 1) * dphi[2] + spring[2]
+    out[1] = first[0] * dphi[0] + spring[0]
+    out[2] = first[1] * dphi[1] + spring[1]
+    out[3] = first[2] * dphi[2] + spring[2]
     if hessian:
         for a in range(3):  # the diagonal: curvature of the saturated first-order term and the spring if crossed
             if phi[a] != 0.0:
-                first = _weighted(jet, phi, 1 if a == 0 else -1, 1 if a == 1 else -1, 1 if a == 2 else -1)
-                curvature = ddphi[a] * first + stiffness[a] * (phi[a] / saturation[a]) ** 2
+                curvature = ddphi[a] * first[a] + stiffness[a] * (phi[a] / saturation[a]) ** 2
             else:
                 curvature = _weighted(jet, phi, 2 if a == 0 else -1, 2 if a == 1 else -1, 2 if a == 2 else -1)
             out[(4, 7, 9)[a]] = curvature

@@ -194,17 +194,18 @@ static int evaluate(const Law* law, const double x[3], double out[JET_SIZE]) {
       energy += stiffness[a] * (length * length) * spring_profile(y);
       spring[a] = stiffness[a] * (d[a] - phi[a]);
     }
+    // the first-order terms, for the gradient and the curvature
+    double first[3] = {weighted(jet, phi, 1, -1, -1), weighted(jet, phi, -1, 1, -1), weighted(jet, phi, -1, -1, 1)};
     out[0] = weighted(jet, phi, -1, -1, -1) + energy;
-    out[1] = weighted(jet, phi, 1, -1, -1) * dphi[0] + spring[0];
-    out[2] = weighted(jet, phi, -1, 1, -1) * dphi[1] + spring[1];
-    out[3] = weighted(jet, phi, -1, -1, 1) * dphi[2] + spring[2];
+    out[1] = first[0] * dphi[0] + spring[0];
+    out[2] = first[1] * dphi[1] + spring[1];
+    out[3] = first[2] * dphi[2] + spring[2];
     static const int diagonal[3] = {4, 7, 9};
     for (int a = 0; a < 3; a++) {  // curvature of the saturated first-order term and the spring if crossed
       double curvature;
       if (phi[a] != 0.0) {
-        double first = weighted(jet, phi, a == 0 ? 1 : -1, a == 1 ? 1 : -1, a == 2 ? 1 : -1);
         double ratio = phi[a] / saturation[a];
-        curvature = ddphi[a] * first + stiffness[a] * (ratio * ratio);
+        curvature = ddphi[a] * first[a] + stiffness[a] * (ratio * ratio);
       } else {
         curvature = weighted(jet, phi, a == 0 ? 2 : -1, a == 1 ? 2 : -1, a == 2 ? 2 : -1);
       }
