@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 from numba import carray, njit, types
+from numba import cfunc as numba_cfunc
 from numba.core import cgutils
 from numba.core.errors import TypingError
 from numba.core.dispatcher import Dispatcher
@@ -69,14 +70,20 @@ def pin_identity(dispatcher, *key):
     return dispatcher
 
 
-def cached_closure(function, *key, signature=None):
+def cached_closure(function, *key, signature=None, cfunc=False, inline=False):
     """``njit(signature, cache=True)`` of a closure, its identity pinned by `key` (`pin_identity`)
     and its name made unique by it: closures of one source line compiled in different processes
     would otherwise share a symbol name, and two of them loaded from the disk cache into one
-    process would call each other's code."""
+    process would call each other's code. `inline`: numba inlines it into its jitted callers (no
+    call, no array arguments passed, no reference counting: the per-step path is one function).
+    With `cfunc`, ``numba.cfunc(signature, cache=True)`` instead (a C callback: nothing closes over
+    it, so its identity is not pinned)."""
     name = f"{function.__name__}_{_digest(key)[:16]}"
     function.__name__ = function.__qualname__ = name
-    dispatcher = njit(signature, cache=True)(function) if signature is not None else njit(cache=True)(function)
+    if cfunc:
+        return numba_cfunc(signature, cache=True)(function)
+    options = {"cache": True, "inline": "always" if inline else "never"}
+    dispatcher = njit(signature, **options)(function) if signature is not None else njit(**options)(function)
     return pin_identity(dispatcher, *key)
 
 
@@ -148,7 +155,7 @@ def _weighted(jet, phi, o0, o1, o2):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation, occupancy,
                    eps, gamma, dbar, out):
     """w and gradient of one state into ``out[0:4]``, and its Hessian into ``out[4:10]`` when
@@ -233,15 +240,18 @@ def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiff
         ddphi[a] = -2.0 * th * dphi[a] / length
         energy += stiffness[a] * (length * length) * _spring_profile(x)
         spring[a] = stiffness[a] * (d[a] - phi[a])
+    first = carray(stack_pointer(3), (3,), np.float64)  # the first-order terms, for the gradient and the curvature
+    first[0] = _weighted(jet, phi, 1, -1, -1)
+    first[1] = _weighted(jet, phi, -1, 1, -1)
+    first[2] = _weighted(jet, phi, -1, -1, 1)
     out[0] = _weighted(jet, phi, -1, -1, -1) + energy
-    out[1] = _weighted(jet, phi, 1, -1, -1) * dphi[0] + spring[0]
-    out[2] = _weighted(jet, phi, -1, 1, -1) * dphi[1] + spring[1]
-    out[3] = _weighted(jet, phi, -1, -1, 1) * dphi[2] + spring[2]
+    out[1] = first[0] * dphi[0] + spring[0]
+    out[2] = first[1] * dphi[1] + spring[1]
+    out[3] = first[2] * dphi[2] + spring[2]
     if hessian:
         for a in range(3):  # the diagonal: curvature of the saturated first-order term and the spring if crossed
             if phi[a] != 0.0:
-                first = _weighted(jet, phi, 1 if a == 0 else -1, 1 if a == 1 else -1, 1 if a == 2 else -1)
-                curvature = ddphi[a] * first + stiffness[a] * (phi[a] / saturation[a]) ** 2
+                curvature = ddphi[a] * first[a] + stiffness[a] * (phi[a] / saturation[a]) ** 2
             else:
                 curvature = _weighted(jet, phi, 2 if a == 0 else -1, 2 if a == 1 else -1, 2 if a == 2 else -1)
             out[(4, 7, 9)[a]] = curvature
@@ -270,7 +280,7 @@ def make_kernel(law: ForceLaw):
         return evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation,
                               occupancy, eps, gamma, dbar, out)
 
-    return cached_closure(kernel, "bspline3 kernel", *data)
+    return cached_closure(kernel, "bspline3 kernel", *data, inline=True)
 
 
 def kernel_eval_us(kernel, points: np.ndarray, calls: int = 20000, repeats: int = 7, hessian: bool = False) -> float:
