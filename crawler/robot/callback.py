@@ -16,9 +16,13 @@ threads apply the lattice without a Python round trip. Per call it
    flag set (by a reader such as the env, at the current state) it adds no force and
    clears the flag.
 
-Nothing is allocated per call (scratch on the stack) and nothing is called: numba inlines the
-body (`make_core`), the law's kernel and the damping matrix into the entry and the entry into
-the cfunc (`cached_closure` with inline). The body, the kernel and the cfunc are cached on disk by numba
+Nothing is allocated per call (scratch on the stack). numba inlines the body (`make_core`), its
+ledger helpers and the law's kernel wrapper into the entry and the entry into the cfunc
+(`cached_closure` with inline); the kernel's state evaluation (`evaluate_state`) and the damping
+matrix (`hysteretic_damping_into`) stay calls: inlined too, they cut the step by about 0.07 us
+(lattice/bare 1.085 instead of 1.107 in `crawler bench`) but made the first compile of a law's
+callback 5x slower (36 s instead of 6 s; the default test suite 687 s instead of 182 s on an
+empty cache). The body, the kernel and the cfunc are cached on disk by numba
 (their closure identities pinned, `fe_surrogate.law.kernel.cached_closure`): the cfunc finds
 the registry through two process symbols named after the kernel, which the JIT linker resolves
 when the code is loaded (`_symbol_address`), so it holds no per-process constant and a new

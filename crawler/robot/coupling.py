@@ -153,7 +153,7 @@ def _rotate(a, v, p, q):
         v[k, p], v[k, q] = c * vkp - s * vkq, s * vkp + c * vkq
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def hysteretic_damping_into(hessian, mass, scales, energy_scale, loss_factor, out):
     """out (3, 3) = c_bar (N s m), the module docstring's C(r) in r-space, s_i C_ij s_j, over the
     coordinates with mass > 0 (the rest 0). hessian: the 6 entries of w_ij in `HESSIAN_ENTRIES` order

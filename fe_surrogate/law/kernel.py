@@ -155,7 +155,7 @@ def _weighted(jet, phi, o0, o1, o2):
     return total
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation, occupancy,
                    eps, gamma, dbar, out):
     """w and gradient of one state into ``out[0:4]``, and its Hessian into ``out[4:10]`` when
