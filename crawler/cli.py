@@ -223,8 +223,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--frame-skip", type=_positive(int), default=10, help="physics steps per mj_step call (default 10)")
     bench.add_argument("--repeats", type=_positive(int), default=5,
                        help="interleaved timed runs; medians reported (default 5)")
-    bench.add_argument("--sweep-points", type=int, default=8, metavar="N",
-                       help="points of the sweep benchmark, serial, on a LocalCluster and batched (default 8; 0 skips it)")
+    bench.add_argument("--sweep-points", type=int, default=32, metavar="N",
+                       help="points of the sweep benchmark (one 12 s cycle each), serial, on a LocalCluster and batched "
+                            "(default 32; 0 skips it)")
     bench.add_argument("--fe-record", metavar="FILE", default=None,
                        help="a saved `python benchmarks/fe_in_the_loop.py --json FILE` record to report (default: the "
                             "shipped one, assets/fe/in_the_loop/fe_in_the_loop.json)")
