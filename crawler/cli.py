@@ -89,7 +89,7 @@ def _first_line(exc: BaseException) -> str:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from crawler.experiments.bench import run_bench
+    from crawler.experiments.bench import run_bench, shipped_fe_record
     from crawler.robot.params import SceneParams
     from crawler.robot.scene import CrawlerScene
 
@@ -97,21 +97,12 @@ def _bench(args: argparse.Namespace) -> int:
     json_out = output_file(args.json, "--json")
     scene = CrawlerScene(SceneParams() if args.timestep is None else SceneParams(timestep=args.timestep), _law(args.law))
     result = run_bench(scene, nstep=args.steps, frame_skip=args.frame_skip, repeats=args.repeats,
-                       sweep_points=args.sweep_points, fe_record=_fe_record(args.fe_record))
+                       sweep_points=args.sweep_points,
+                       fe_record=shipped_fe_record() if args.fe_record is None else args.fe_record)
     print(result.table())
     if json_out:
         json_out.write_text(json.dumps(result.as_dict(), indent=2) + "\n")
     return 0
-
-
-def _fe_record(given: str | None) -> str | None:
-    """--fe-record: the given file; by default the shipped record (assets/fe/in_the_loop/), if there is one."""
-    from crawler.report.fe import ASSETS, FE_IN_THE_LOOP
-
-    if given is not None:
-        return given
-    shipped = ASSETS / FE_IN_THE_LOOP
-    return str(shipped) if shipped.is_file() else None
 
 
 def _stability(args: argparse.Namespace) -> int:

@@ -439,7 +439,7 @@ def test_run_time_section_reads_a_bench_record(tmp_path):
 def test_run_time_section_has_the_shipped_fe_in_the_loop_row(built):
     """The run-time-against-error table carries the shipped FE-in-the-loop record as a row, its speed-up
     and the law's errors against FE as numbers, and names the record's command."""
-    from crawler.report.fe import FE_IN_THE_LOOP
+    from crawler.experiments.bench import FE_IN_THE_LOOP
 
     _, report = built
     record = json.loads((ASSETS / FE_IN_THE_LOOP).read_text())

@@ -47,6 +47,7 @@ from crawler.robot.mjcf import SceneContent
 from crawler.robot.params import SceneParams
 from crawler.robot.scene import CrawlerScene
 from envs.crawler_v0 import CrawlerEnv
+from fe_surrogate.law.force_law import ASSETS_DIR
 from fe_surrogate.law.kernel import kernel_eval_us
 
 #: scene contents compared, by label: the bare step of each against the full scene's
@@ -59,6 +60,8 @@ SWEEP_WORKERS = 2  # the parallel efficiency is measured on two cores
 #: the step costs' clock: CPU time of the stepping thread (equal to wall time on an idle core; on a
 #: shared machine it leaves out the time other processes hold the core). Sweeps are timed on the wall.
 step_clock = time.thread_time
+#: the shipped FE-in-the-loop record (benchmarks/fe_in_the_loop.py --json), relative to assets/
+FE_IN_THE_LOOP = "fe/in_the_loop/fe_in_the_loop.json"
 FE_RECORD_KEYS = ("fe_in_the_loop_speedup", "fe_in_the_loop_speedup_vs_reference", "fe_step_us", "compiled_step_us",
                   "force_rms_rel", "force_max_rel", "stride_rel_err", "energy_rel_err", "steps")
 
@@ -231,6 +234,12 @@ def run_bench(scene: CrawlerScene, nstep: int = 20_000, frame_skip: int = 10, re
         fe_in_the_loop=fe,
         notes=notes,
     )
+
+
+def shipped_fe_record() -> Path | None:
+    """The shipped FE-in-the-loop record (`FE_IN_THE_LOOP`), None when it is not shipped."""
+    path = ASSETS_DIR / FE_IN_THE_LOOP
+    return path if path.is_file() else None
 
 
 def _fe_record(path: str | Path | None) -> dict | None:

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from fe_surrogate.law.force_law import ASSETS_DIR as ASSETS
+from crawler.experiments.bench import FE_IN_THE_LOOP
 from crawler.report import figures as figs
 from crawler.robot.params import LatticeParams
 from crawler.report.section import Section, missing_section
@@ -457,10 +458,6 @@ def fe_sections(prov: Provenance, out: Path, lattice: LatticeParams) -> list[Sec
         except MissingAsset as error:
             sections.append(missing_section(key, title, str(error)))
     return sections
-
-
-#: the shipped FE-in-the-loop record (benchmarks/fe_in_the_loop.py --json), relative to assets/
-FE_IN_THE_LOOP = "fe/in_the_loop/fe_in_the_loop.json"
 
 
 def fe_in_the_loop(prov: Provenance) -> tuple[dict, str] | None:

@@ -75,7 +75,7 @@ def cached_closure(function, *key, signature=None, cfunc=False, inline=False):
     and its name made unique by it: closures of one source line compiled in different processes
     would otherwise share a symbol name, and two of them loaded from the disk cache into one
     process would call each other's code. `inline`: numba inlines it into its jitted callers (no
-    call, no array arguments passed, no reference counting: the per-step path is one function).
+    call, no array arguments passed, no reference counting; it costs compile time in every caller).
     With `cfunc`, ``numba.cfunc(signature, cache=True)`` instead (a C callback: nothing closes over
     it, so its identity is not pinned)."""
     name = f"{function.__name__}_{_digest(key)[:16]}"
