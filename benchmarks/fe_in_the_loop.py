@@ -32,10 +32,11 @@ settled stroke. Measured (750 steps, 13,184 DOFs, 6.3 Newton iterations per step
 machine): FE 0.35 s per step, 7.1e4 times the compiled law step and 7.6e3 times the law's
 reference path; the law's gradient along the FE trajectory within 0.07 % RMS, 0.20 % max of the
 largest FE gradient; at the window's end stride -0.69 mm (law) against -1.54 mm (FE) and positive
-bellow work 1.60 mJ against 1.72 mJ. A longer window (1,500 steps) stops in the hold at (eps, gamma, delta_bar) = (0.06, 0.073, -0.21): with all three reduced coordinates
-prescribed the FE lattice has no equilibrium on the sheet it follows there, even with the control
-increment halved 8 times (a fold of the all-controlled lattice: its relaxed degrees of freedom
-snap), which a potential of the three coordinates cannot represent.
+bellow work 1.60 mJ against 1.72 mJ. A longer window (1,500 steps) stops in the hold at
+(eps, gamma, delta_bar) = (0.06, 0.073, -0.21): with all three reduced coordinates prescribed,
+the FE lattice has no equilibrium on the sheet it follows there, even with the control increment
+halved 8 times (a fold of the all-controlled lattice: its relaxed degrees of freedom snap), which a
+potential of the three coordinates cannot represent.
 """
 from __future__ import annotations
 
