@@ -174,11 +174,15 @@ def _fit(args: argparse.Namespace) -> int:
             chosen = {"candidate": (family, parse_size(label))}
         except ValueError as exc:
             raise UsageError(f"--candidate must be FAMILY:SIZE (e.g. bspline3:12 or bspline3:10x16x12): {exc}") from exc
+    if args.rest_weight is not None:
+        chosen["rest_weight"] = args.rest_weight
+    if args.rest_step is not None:
+        chosen["rest_eps_step"] = args.rest_step
     for name in designs:
         try:
             options = PipelineOptions.for_design(name, **chosen)
         except ValueError as exc:
-            raise UsageError(f"--candidate: {exc}") from exc
+            raise UsageError(f"fit: {exc}") from exc
         run_fit(name, out_dir=work, asset_path=asset, options=options, log=print)
     return 0
 
@@ -280,6 +284,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--candidate", default=None, metavar="FAMILY:SIZE",
                    help="fit this cross-validated candidate (e.g. bspline3:12, or bspline3:10x16x12 for knot "
                         "intervals per axis eps x gamma x delta_bar) instead of the one the held-out errors choose")
+    p.add_argument("--rest-weight", type=float, default=None,
+                   help="weight of each FE sample on the rest curves in the fit, a grid sample's being 1 "
+                        "(default 3000)")
+    p.add_argument("--rest-step", type=float, default=None,
+                   help="strain step of the rest-curve samples (default 0.005; 0: none)")
     p.set_defaults(run=_fit)
 
     p = sub.add_parser("modes", help="vibration modes of the lattice at the gaits' stance states, with the "

@@ -149,6 +149,42 @@ def test_only_stable_samples_enter_the_fit():
     assert np.array_equal(fit(mixed, opts).coefficients, fit(samples.subset(~unstable), opts).coefficients)
 
 
+def test_a_weight_counts_as_that_many_copies_of_a_sample():
+    """Weight k on a sample gives the fit that k copies of it give: its rows scale by sqrt(k). (Compared
+    on energies alone and without smoothing: the copies would also change the sample count and RMS
+    scales that normalise the terms, which the weights by design leave as the samples set them.)"""
+    samples = make_samples(800, 16, skew=0.0)
+    near = make_samples(40, 17)
+    off = dataclasses.replace(near, w=near.w * 1.3, grad=near.grad * 1.3)  # data of another potential
+    opts = box_options(n_intervals=4, smoothing=0.0, gradient_weight=0.0)
+    weighted = samples.joined(dataclasses.replace(off, weight=np.full(len(off), 3.0)))
+    copies = samples.joined(off).joined(off).joined(off)
+    expected = fit(copies, opts).coefficients
+    assert fit(weighted, opts).coefficients == pytest.approx(expected, rel=0, abs=1e-10 * np.abs(expected).max())
+    # the heavier the off-potential samples, the closer the fit follows them
+    errs = []
+    for k in (1.0, 100.0):
+        law = fit(samples.joined(dataclasses.replace(off, weight=np.full(len(off), k))), box_options(n_intervals=4))
+        errs.append(np.abs(law.evaluate(off.eps, off.gamma, off.delta_bar).w - off.w).max())
+    assert errs[1] < errs[0] / 2
+    with pytest.raises(ValueError, match="weight"):
+        dataclasses.replace(off, weight=np.zeros(len(off)))
+    with pytest.raises(ValueError, match="weight"):
+        dataclasses.replace(off, weight=np.ones(3))
+
+
+def test_fixed_samples_are_trained_on_and_never_held_out():
+    samples, fixed = make_samples(2000, 18), make_samples(50, 19)
+    opts = box_options(n_intervals=5)
+    plain = cross_validate(samples, [("bspline3", 5)], holdout_fraction=0.25, options=opts, verbose=False)[0]
+    with_fixed = cross_validate(samples, [("bspline3", 5)], holdout_fraction=0.25, options=opts, verbose=False,
+                                fixed=fixed)[0]
+    assert with_fixed.n_holdout == plain.n_holdout == 500  # the split of `samples` is unchanged
+    assert with_fixed.force_rms != plain.force_rms  # the fits differ: the fixed samples are trained on
+    folds = k_fold_errors(samples, opts, k=4, fixed=fixed)
+    assert folds["n"] == 2000
+
+
 def test_direct_and_lsqr_solvers_agree():
     samples = make_samples(2000, 16)
     direct = fit(samples, box_options(n_intervals=4, smoothing=1e-6))
@@ -237,8 +273,10 @@ def test_samples_round_trip_and_validation(tmp_path):
     samples = dataclasses.replace(samples, stable=np.arange(300) % 3 > 0)
     path = samples.save(tmp_path / "samples.npz")
     back = ForceSamples.load(path)
-    for name in ("eps", "gamma", "delta_bar", "w", "grad", "stable"):
+    for name in ("eps", "gamma", "delta_bar", "w", "grad", "stable", "weight"):
         assert np.array_equal(getattr(back, name), getattr(samples, name)), name
+    weighted = dataclasses.replace(samples, weight=np.linspace(1.0, 2.0, 300))
+    assert np.array_equal(ForceSamples.load(weighted.save(tmp_path / "weighted.npz")).weight, weighted.weight)
     assert back.metadata == samples.metadata
     with pytest.raises(ValueError, match="non-finite"):
         dataclasses.replace(samples, w=np.where(np.arange(300) == 5, np.nan, samples.w))

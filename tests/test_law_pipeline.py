@@ -7,9 +7,9 @@ import warnings
 
 import pytest
 
-from fe_surrogate.law.fit import CVRecord, parse_size, size_label
+from fe_surrogate.law.fit import CVRecord, FitOptions, parse_size, size_label
 from fe_surrogate.law.force_law import FORMAT_VERSION, ForceLaw, OutOfDomainWarning
-from fe_surrogate.law.pipeline import PipelineOptions, choose, design_by_name, goal_ratio, run_fit
+from fe_surrogate.law.pipeline import PipelineOptions, choose, design_by_name, goal_ratio, rest_states, run_fit
 from fe_surrogate.law.sampling import SamplingOptions
 from fe_surrogate.fem.model import ModelSpec
 
@@ -144,3 +144,25 @@ def test_an_fe_reference_of_another_design_or_mesh_is_not_used(tmp_path):
     assert load_fe_reference(path, design, finer, logs.append) is None and "another design or mesh" in logs[-1]
     path.write_text("{")
     assert load_fe_reference(path, design, SPEC, logs.append) is None and "unreadable" in logs[-1]
+
+
+def test_rest_options_and_the_designs_fit_settings():
+    with pytest.raises(ValueError, match="rest_weight"):
+        PipelineOptions(spec=SPEC, rest_weight=0.0)
+    with pytest.raises(ValueError, match="rest-curve step"):
+        PipelineOptions(spec=SPEC, rest_eps_step=0.5)
+    assert PipelineOptions(spec=SPEC, rest_eps_step=0).rest_eps_step == 0  # no rest samples
+    assert PipelineOptions.for_design("baseline", spec=SPEC).fit.smoothing == 2e-12
+    assert PipelineOptions.for_design("robot", spec=SPEC).fit.smoothing == FitOptions().smoothing
+
+
+def test_rest_states_are_read_from_either_kind_of_reference():
+    local = {"eps_active": 0.06, "states": {"EP1": {"gamma": 0.001, "delta_bar": -0.37, "F_bar": 0.0},
+                                            "ES1": {"gamma": 0.14, "delta_bar": -0.15, "F_bar": 0.0}}}
+    assert [(s["name"], s["eps"], s["gamma"]) for s in rest_states(local)] == [("ES1", 0.06, 0.14), ("EP1", 0.06, 0.001)]
+    curve = [{"eps": e, "gamma": g, "delta_bar": -g} for e, g in ((0.05, 0.1), (0.06, 0.14), (0.08, 0.2))]
+    glob = {"states": {"low": {"eps": 0.03, "gamma": 0.0, "delta_bar": -0.04}}, "sheared_curve": curve,
+            "rest_reference": {"eps_active": 0.06, "states": {"EP1": {"gamma": 0.0, "delta_bar": -0.376}}}}
+    assert [(s["name"], s["eps"]) for s in rest_states(glob)] == [("unbuckled", 0.03), ("sheared", 0.06), ("EP1", 0.06)]
+    alone = rest_states({**glob, "rest_reference": None})  # no record of EP1: the sheared curve's first state
+    assert [(s["name"], s["eps"]) for s in alone] == [("unbuckled", 0.03), ("sheared", 0.05)]

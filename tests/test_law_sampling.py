@@ -9,6 +9,7 @@ from scipy.interpolate import CubicSpline
 
 from fe_surrogate.studies.design import baseline_design
 from fe_surrogate.law.sampling import SamplingOptions, branch_checks, loading_path, refine_index, sample
+from fe_surrogate.law.sampling.rest import rest_samples, rest_strains
 from fe_surrogate.law.sampling.sheet import _compression_continuity
 from fe_surrogate.fem.model import ModelSpec
 
@@ -226,3 +227,38 @@ def test_returned_stable_samples_are_single_valued(sampled):
     for k in np.flatnonzero(counts > 1):
         w = st.w[inverse == k]
         assert np.ptp(w) <= 1e-9 * max(np.abs(w).max(), 1e-12)
+
+
+def test_rest_curve_samples_are_free_equilibria_through_the_named_state(tmp_path):
+    """The rest curve through the sheared state (its coordinates from the sheet check) is sampled at
+    strains off the grid; every sample is a free equilibrium (shear and hole reactions zero, the
+    compressive one positive), the curve passes through the named state, and a named state the
+    released seed does not land on gives no samples. The cache is reused, and refused for other states."""
+    design, options = baseline_design(SPEC), replace(OPTIONS, eps_max=0.12, n_eps=4)  # 0.08 inside the range
+    sheared = next(r for r in branch_checks(SPEC, design, options, (0.08,), log=lambda s: None)
+                   if r["state"] == "sheared")
+    state = {"name": "sheared", **{k: sheared[k] for k in ("eps", "gamma", "delta_bar")}}
+    plan = {"model": {"m": 1}, "design": {"d": 1}, "sampling": options.plan()}
+    lines = []
+    got = rest_samples(SPEC, design, options, [state], 0.01, tmp_path, plan, lines.append)
+    assert got is not None and got[1] is None  # on the grid's sheet: no shear lines
+    rest = got[0]
+    assert np.allclose(rest.eps, rest_strains(options.eps_max, 0.01)[-len(rest):])  # 0.005, 0.015, ...
+    assert rest.stable.all() and (rest.grad[:, 0] > 0).all()
+    assert np.abs(rest.grad[:, 1:]).max() < 1e-6 * rest.grad[:, 0].min()
+    at = CubicSpline(rest.eps, np.stack([rest.gamma, rest.delta_bar], axis=1))(state["eps"])
+    assert at == pytest.approx([state["gamma"], state["delta_bar"]], abs=2e-4)
+    again = rest_samples(SPEC, design, options, [state], 0.01, tmp_path, plan, lines.append)
+    assert np.array_equal(again[0].w, rest.w) and "samples from" in lines[-1]
+    wrong = {**state, "name": "misnamed", "gamma": state["gamma"] + 0.02}
+    assert rest_samples(SPEC, design, options, [wrong], 0.01, tmp_path, plan, lines.append) is None
+    assert any("misnamed" in s and "lands" in s for s in lines)
+
+
+def test_rest_strains_avoid_the_validation_strains():
+    eps = rest_strains(0.12, 0.005)
+    assert eps[0] == pytest.approx(0.0025) and eps[-1] < 0.12 and len(eps) == 24
+    for compared in (0.03, 0.05, 0.06, 0.08, 0.0845, 0.1):
+        assert np.abs(eps - compared).min() > 1e-3
+    with pytest.raises(ValueError, match="step"):
+        rest_strains(0.12, 0.0)

@@ -4,11 +4,13 @@ Samples are states (eps, gamma, delta_bar) with the reduced potential w and its
 exact gradient (the three nondimensional reactions) and a stability flag. The
 fit is a weighted linear least-squares problem on values AND gradients,
 
-    minimise  1/n sum_k [ (w_fit - w_k)^2 / s_w^2
-                          + gradient_weight * |grad w_fit - grad_k|^2 / s_g^2 ]
+    minimise  1/n sum_k c_k [ (w_fit - w_k)^2 / s_w^2
+                              + gradient_weight * |grad w_fit - grad_k|^2 / s_g^2 ]
               + smoothing * R(w_fit) / s_w^2,
 
-with s_w = RMS of the sample energies and s_g = RMS of all sample gradient
+with c_k the sample's weight (`ForceSamples.weight`, 1 unless given: the
+pipeline weights its samples on the rest curves, `fe_surrogate.law.sampling.rest`),
+s_w = RMS of the sample energies and s_g = RMS of all sample gradient
 components (the "force scale"), and R the roughness
 
     R(w) = integral over the unit cube of sum_ij (d^2 w / dxi_i dxi_j)^2 dxi,
@@ -70,7 +72,8 @@ class ForceSamples:
     ``eps, gamma, delta_bar, w`` (n,), ``grad`` (n, 3) = (dw/deps, dw/dgamma,
     dw/ddelta_bar), ``stable`` (n,) bool, all dimensionless (see
     `fe_surrogate.law.force_law`); ``metadata`` JSON data (material, geometry,
-    design, mesh, boundary conditions, ...).
+    design, mesh, boundary conditions, ...); ``weight`` (n,) > 0, each sample's
+    weight in the fit (None: 1 for every sample; `fit`).
     """
 
     eps: np.ndarray
@@ -80,6 +83,7 @@ class ForceSamples:
     grad: np.ndarray
     stable: np.ndarray
     metadata: dict = field(default_factory=dict)
+    weight: np.ndarray | None = None
 
     def __post_init__(self):
         n = np.asarray(self.w).shape
@@ -105,6 +109,11 @@ class ForceSamples:
         stable.setflags(write=False)
         object.__setattr__(self, "stable", stable)
         object.__setattr__(self, "metadata", json.loads(json.dumps(self.metadata, allow_nan=False)))
+        weight = np.ones(n) if self.weight is None else np.array(self.weight, dtype=float)
+        if weight.shape != n or not (np.isfinite(weight).all() and (weight > 0).all()):
+            raise ValueError(f"weight must be a positive finite array of shape {n}, got {weight.shape}")
+        weight.setflags(write=False)
+        object.__setattr__(self, "weight", weight)
 
     def __len__(self) -> int:
         return len(self.w)
@@ -117,7 +126,13 @@ class ForceSamples:
     def subset(self, mask: np.ndarray) -> ForceSamples:
         """The samples selected by a boolean mask or index array."""
         return ForceSamples(self.eps[mask], self.gamma[mask], self.delta_bar[mask], self.w[mask],
-                            self.grad[mask], self.stable[mask], self.metadata)
+                            self.grad[mask], self.stable[mask], self.metadata, self.weight[mask])
+
+    def joined(self, other: ForceSamples) -> ForceSamples:
+        """These samples followed by ``other``'s (with their weights; these samples' metadata)."""
+        return ForceSamples(*(np.concatenate([getattr(self, k), getattr(other, k)])
+                              for k in ("eps", "gamma", "delta_bar", "w", "grad", "stable")),
+                            self.metadata, np.concatenate([self.weight, other.weight]))
 
     def save(self, path: str | Path) -> Path:
         """Write an .npz of the arrays plus a JSON header (no pickles)."""
@@ -127,7 +142,7 @@ class ForceSamples:
                   "axes": list(AXES), "metadata": self.metadata}
         with path.open("wb") as handle:
             np.savez(handle, header=np.array(json.dumps(header, allow_nan=False)), eps=self.eps, gamma=self.gamma,
-                     delta_bar=self.delta_bar, w=self.w, grad=self.grad, stable=self.stable)
+                     delta_bar=self.delta_bar, w=self.w, grad=self.grad, stable=self.stable, weight=self.weight)
         return path
 
     @classmethod
@@ -143,7 +158,7 @@ class ForceSamples:
                         f"(format {header.get('format')!r}, version {header.get('version')!r})"
                     )
                 samples = cls(*(data[k] for k in ("eps", "gamma", "delta_bar", "w", "grad", "stable")),
-                              metadata=header["metadata"])
+                              metadata=header["metadata"], weight=data["weight"] if "weight" in data else None)
         except FileNotFoundError:
             raise
         except Exception as exc:  # zip, npz, JSON and validation errors all mean "bad file"
@@ -400,14 +415,15 @@ def fit(samples: ForceSamples, options: FitOptions = FitOptions(), metadata: dic
     lo, hi = _fit_box(points_all, options)
     keep = np.all((points_all >= lo) & (points_all <= hi), axis=1)
     points, w, grad = points_all[keep], samples.w[stable][keep], samples.grad[stable][keep]
+    weight = samples.weight[stable][keep]
     s_w, s_g = float(np.sqrt(np.mean(w**2))), float(np.sqrt(np.mean(grad**2)))
     if s_w == 0.0 or s_g == 0.0:
         raise ValueError("stable samples carry zero energy or zero force: nothing to fit")
 
     basis = _make_basis(options, lo, hi)
     n = len(points)
-    row_weight = np.concatenate([np.full(n, 1.0 / s_w), np.full(3 * n, np.sqrt(options.gradient_weight) / s_g)])
-    row_weight /= np.sqrt(n)
+    root = np.sqrt(weight / n)
+    row_weight = np.concatenate([root / s_w, np.tile(root, 3) * np.sqrt(options.gradient_weight) / s_g])
     transform = _symmetry_map(basis, options.symmetric_in_gamma)
     if options.impose_origin:
         origin_rows = (_design_matrix(basis, np.zeros((1, 3)), _VALUE_AND_GRADIENT) @ transform).toarray()
@@ -504,15 +520,21 @@ def _timings(law: ForceLaw, points: np.ndarray, n_scalar: int, n_batch: int) -> 
     return 1e6 * best, 1e6 * batched
 
 
+def _with(samples: ForceSamples, fixed: ForceSamples | None) -> ForceSamples:
+    return samples if fixed is None else samples.joined(fixed)
+
+
 def k_fold_errors(samples: ForceSamples, options: FitOptions, k: int = 5, seed: int = 0, threshold: float = 0.03,
-                  n_worst: int = 5) -> dict:
+                  n_worst: int = 5, fixed: ForceSamples | None = None) -> dict:
     """Out-of-fold force errors of one candidate (``options``): the stable samples split at random
     (seeded) into k folds, each predicted by the law fitted on the other k - 1, so that every stable
     sample is held out once. Relative to the force scale, as `cross_validate`: "force_rms" and
     "force_max" per component (eps, gamma, delta_bar), "n_above" of "n" samples whose worst
     component exceeds ``threshold``, and the ``n_worst`` worst states with their errors. One
     seeded split (`cross_validate`) sees a fifth of the samples; the worst few lie where a smooth
-    potential cannot follow the FE data, and this says how many and where."""
+    potential cannot follow the FE data, and this says how many and where. ``fixed``: samples in
+    every fold's training set and never held out (the rest curves' samples, which the rest-state
+    comparison with FE validates instead)."""
     stable = np.flatnonzero(samples.stable)
     if not (isinstance(k, int) and 2 <= k <= stable.size):
         raise ValueError(f"k must be an int in [2, {stable.size}] (the stable samples), got {k!r}")
@@ -522,7 +544,7 @@ def k_fold_errors(samples: ForceSamples, options: FitOptions, k: int = 5, seed: 
     errors = np.zeros((len(samples), 3))
     for fold in range(k):
         hold = np.sort(order[fold::k])
-        law = fit(samples.subset(np.setdiff1d(stable, hold)), options)
+        law = fit(_with(samples.subset(np.setdiff1d(stable, hold)), fixed), options)
         errors[hold] = np.abs(_residuals(law, samples.points[hold], samples.w[hold], samples.grad[hold], s_w, s_g)[1])
     e = errors[stable]
     worst = np.argsort(e.max(axis=1))[::-1][:n_worst]
@@ -547,11 +569,12 @@ def format_cv_table(records: list[CVRecord]) -> str:
 
 def cross_validate(samples: ForceSamples, families_and_sizes, holdout_fraction: float = 0.2, seed: int = 0,
                    options: FitOptions = FitOptions(), n_scalar: int = 200, n_batch: int = 100_000,
-                   verbose: bool = True) -> list[CVRecord]:
+                   verbose: bool = True, fixed: ForceSamples | None = None) -> list[CVRecord]:
     """Hold out a seeded random fraction of the stable samples, fit each
     ``(family, size)`` (size: n_intervals for bspline3, an int or one per axis, degree for poly; other
     settings from ``options``) on the rest and measure held-out errors and
-    evaluation cost. Prints the table when ``verbose``."""
+    evaluation cost. Prints the table when ``verbose``. ``fixed``: samples always trained on, never
+    held out (as `k_fold_errors`'s); the split of ``samples`` does not depend on them."""
     if not 0.0 < holdout_fraction < 1.0:
         raise ValueError(f"holdout_fraction must be in (0, 1), got {holdout_fraction}")
     stable = np.flatnonzero(samples.stable)
@@ -565,7 +588,7 @@ def cross_validate(samples: ForceSamples, families_and_sizes, holdout_fraction: 
     s_g = float(np.sqrt(np.mean(samples.grad[stable] ** 2)))
     records = []
     for family, size in families_and_sizes:
-        law = fit(samples.subset(train), candidate_options(options, family, size))
+        law = fit(_with(samples.subset(train), fixed), candidate_options(options, family, size))
         err = _errors(law, points, samples.w[hold], samples.grad[hold], s_w, s_g)
         us_scalar, us_batched = _timings(law, points, n_scalar, n_batch)
         records.append(CVRecord(family, size_label(size), int(law.coefficients.size), err["energy_rms"], err["energy_max"],

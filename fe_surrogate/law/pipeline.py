@@ -3,7 +3,11 @@
 `run_fit(design, ...)` (the `python -m fe_surrogate fit --design NAME` command):
 
 1. FE samples of w(eps, gamma, delta_bar) (`fe_surrogate.law.sampling`; resumable
-   in ``out_dir/samples``), the branch sheet checks;
+   in ``out_dir/samples``), the branch sheet checks; and samples on the rest curves through the
+   named rest states of the design's FE switching reference (`fe_surrogate.law.sampling.rest`, at
+   strains the validations do not use; weight ``rest_weight`` each, trained on in every fit and
+   never held out: the gaits rest in these states, whose shear and hole forces vanish, and a
+   law fitted to the grid's lines alone misplaces them by up to 3 % where the hole is soft);
 2. cross-validation of the candidate (family, size) pairs on a seeded held-out
    fraction of the stable samples; table printed and written to ``out_dir``;
    where the design has a shipped FE switching reference (`switching_reference`:
@@ -35,10 +39,13 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from fe_surrogate.law.fit import (FAMILIES, CVRecord, FitOptions, candidate_options, cross_validate, fit, format_cv_table,
                         k_fold_errors, parse_size, size_label)
 from fe_surrogate.law.force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION, ForceLaw
 from fe_surrogate.law.sampling import SamplingOptions, branch_checks, sample
+from fe_surrogate.law.sampling.rest import rest_samples, rest_strains
 from fe_surrogate.law.validation_global import REFERENCE, compare_global, load_global_reference, with_rest_reference
 from fe_surrogate.law.validation_local import compare, load_fe_reference
 from fe_surrogate.law.validation_spec import (GOALS, SWITCHING_KEYS, VALIDATION, design_by_name, failed_by_missing,
@@ -78,6 +85,13 @@ DESIGN_SAMPLING = {
     "baseline": {"compression_continuity": True},
 }
 
+# Fit settings per design (`FitOptions` fields over the defaults). The baseline's smoothing, chosen by
+# its held-out errors with the rest-curve samples (bspline3 10x20x14, rest weight 3000; held-out
+# force max of the force scale): 3.23 % at 1e-12 (the default), 2.73 % at 2e-12, 2.74 % at 3e-12,
+# 3.18 % at 5e-12; the worst held-out sample is the box's corner (eps, gamma, delta_bar) =
+# (0.12, 0.3, -0.7) throughout, and the rest states and B1 do not move (0.54-0.55 %, 1.32 %).
+DESIGN_FIT = {"baseline": {"smoothing": 2e-12}}
+
 
 @dataclass(frozen=True)
 class PipelineOptions:
@@ -92,6 +106,11 @@ class PipelineOptions:
     candidates, to fit instead of the one `choose` picks; None: by `choose`.
     use_switching: compare every candidate with the design's shipped FE
     switching reference, when there is one (module docstring).
+    rest_eps_step: strain step of the rest-curve samples (`fe_surrogate.law.sampling.rest.rest_strains`;
+    0: none). They need the switching reference (its named rest states seed the curves).
+    rest_weight: each rest-curve sample's weight in the fit (`fe_surrogate.law.fit.ForceSamples.weight`;
+    a grid sample's is 1). Measured on the baseline (bspline3 10x20x14): the sheared states' worst
+    component error 3.2 % (no rest samples), 1.8 % (weight 100), 0.9 % (1000), 0.2 % (10^4).
     k_folds: the chosen candidate's out-of-fold errors over that many folds
     (`force_fit.k_fold_errors`, in the law's metadata; 0: none). They do not
     decide the choice.
@@ -109,6 +128,8 @@ class PipelineOptions:
     candidate: tuple[str, int | tuple[int, int, int]] | None = None
     use_switching: bool = True
     k_folds: int = 5
+    rest_eps_step: float = 0.005
+    rest_weight: float = 3e3
 
     def __post_init__(self):
         if self.spec.bc != "bonded":
@@ -127,6 +148,10 @@ class PipelineOptions:
                              f"{self.force_rms_goal}, {self.force_max_goal}")
         if self.candidate is not None and tuple(self.candidate) not in self.candidates:
             raise ValueError(f"candidate {self.candidate!r} is not one of the candidates {self.candidates}")
+        if not (math.isfinite(self.rest_weight) and self.rest_weight > 0):
+            raise ValueError(f"rest_weight must be finite and > 0, got {self.rest_weight}")
+        if self.rest_eps_step != 0:
+            rest_strains(self.sampling.eps_max, self.rest_eps_step)  # raises on a bad step
         if not (isinstance(self.k_folds, int) and (self.k_folds == 0 or self.k_folds >= 2)):
             raise ValueError(f"k_folds must be 0 (none) or an int >= 2, got {self.k_folds!r}")
         if any(not 0 < e <= self.sampling.eps_max for e in self.check_eps):
@@ -135,9 +160,12 @@ class PipelineOptions:
     @classmethod
     def for_design(cls, name: str, **kw) -> "PipelineOptions":
         """The options `fit --design NAME` uses: the default grid with the design's refinement
-        lines and sample selection (DESIGN_SAMPLING; the defaults for an unlisted design); kw as the constructor's."""
+        lines and sample selection (DESIGN_SAMPLING) and its fit settings (DESIGN_FIT; the defaults
+        for an unlisted design); kw as the constructor's."""
         sampling = kw.pop("sampling", SamplingOptions())
-        return cls(sampling=replace(sampling, **DESIGN_SAMPLING.get(name, {})), **kw)
+        fit_options = kw.pop("fit", FitOptions())
+        return cls(sampling=replace(sampling, **DESIGN_SAMPLING.get(name, {})),
+                   fit=replace(fit_options, **DESIGN_FIT.get(name, {})), **kw)
 
 
 def goal_ratio(record: CVRecord, rms_goal: float, max_goal: float, switching: dict | None = None,
@@ -196,6 +224,24 @@ def switching_reference(name: str, design: Design, spec: ModelSpec, model: dict,
     return None if fe is None else (compare, fe)
 
 
+def rest_states(fe: dict) -> list[dict]:
+    """The named rest states ({"name", "eps", "gamma", "delta_bar"}) of an FE switching reference
+    (`switching_reference`) that seed the rest-curve samples: EP1 and ES1 of a local reference at its
+    eps_active; of a global one, its unbuckled state (eps_low), its sheared curve's state at the rest
+    record's eps_active (else its first) and that record's EP1."""
+    def named(name, eps, state):
+        return {"name": name, "eps": float(eps), "gamma": float(state["gamma"]), "delta_bar": float(state["delta_bar"])}
+
+    if "sheared_curve" not in fe:
+        return [named(k, fe["eps_active"], fe["states"][k]) for k in ("ES1", "EP1")]
+    rest = fe.get("rest_reference")
+    eps0 = fe["sheared_curve"][0]["eps"] if rest is None else rest["eps_active"]
+    sheared = min(fe["sheared_curve"], key=lambda c: abs(c["eps"] - eps0))
+    low = fe["states"]["low"]
+    return [named("unbuckled", low["eps"], low), named("sheared", sheared["eps"], sheared)] + (
+        [] if rest is None else [named("EP1", rest["eps_active"], rest["states"]["EP1"])])
+
+
 def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = None,
             asset_path: str | Path | None = None, options: PipelineOptions = PipelineOptions(),
             log: Log = print) -> dict:
@@ -222,12 +268,23 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
     law_meta = {"design": name, "design_record": design.name, "nudge": meta["design"]["nudge"],
                 "material": meta["model"]["material"], "geometry": meta["model"]["geometry"],
                 "fe_mesh": meta["model"]["mesh"], "bc": meta["bc"]}
-    records = cross_validate(samples, options.candidates, holdout_fraction=options.holdout_fraction,
-                             seed=options.seed, options=fit_base, verbose=False)
     reference = (switching_reference(name, design, options.spec, meta["model"], log)
                  if options.use_switching else None)
+    rest, rest_meta = None, None
+    if reference is not None and options.rest_eps_step:
+        found = rest_samples(options.spec, design, options.sampling, rest_states(reference[1]), options.rest_eps_step,
+                             out / "samples", meta, log)
+        if found is not None:
+            rest = replace(found[0], weight=np.full(len(found[0]), options.rest_weight))
+            rest = rest if found[1] is None else rest.joined(found[1])
+            rest_meta = {"n_states": len(found[0]), "n_shear_line_samples": 0 if found[1] is None else len(found[1]),
+                         "weight": options.rest_weight, "eps_step": options.rest_eps_step,
+                         "states": found[0].metadata["rest_curves"]["states"]}
+    records = cross_validate(samples, options.candidates, holdout_fraction=options.holdout_fraction,
+                             seed=options.seed, options=fit_base, verbose=False, fixed=rest)
+    trained = samples if rest is None else samples.joined(rest)
     switching = (None if reference is None
-                 else _switching_errors(samples, options.candidates, fit_base, law_meta, *reference, log))
+                 else _switching_errors(trained, options.candidates, fit_base, law_meta, *reference, log))
     table = format_cv_table(records) + ("" if switching is None else "\n" + _switching_table(switching))
     log(table)
     best, meets = choose(records, options.force_rms_goal, options.force_max_goal, switching)
@@ -247,19 +304,20 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
 
     held_out = asdict(best)
     chosen = candidate_options(fit_base, best.family, parse_size(best.size))
-    k_fold = (k_fold_errors(samples, chosen, options.k_folds, options.seed, options.force_max_goal)
+    k_fold = (k_fold_errors(samples, chosen, options.k_folds, options.seed, options.force_max_goal, fixed=rest)
               if options.k_folds else None)
     if k_fold is not None:
         log(f"{options.k_folds}-fold out-of-fold errors of {best.family} {best.size}: force RMS "
             f"{max(k_fold['force_rms']):.2%}, max {max(k_fold['force_max']):.2%} of the force scale; "
             f"{k_fold['n_above']} of {k_fold['n']} samples above {options.force_max_goal:.0%}, the worst at "
             + ", ".join(f"({', '.join(f'{v:.3g}' for v in w['state'])})" for w in k_fold["worst"][:3]))
-    law = fit(samples, chosen, metadata={
+    law = fit(trained, chosen, metadata={
         **law_meta, "held_out_errors": held_out, "k_fold_errors": k_fold, "switching_errors": switched or None,
+        "rest_curve_samples": rest_meta,
         "goal_met": meets,
         "sheet_checks": checks, "build_command": command, "format_version": FORMAT_VERSION})
     law.save(asset)
-    summary = {"design": name, "asset": str(asset), "n_samples": len(samples),
+    summary = {"design": name, "asset": str(asset), "n_samples": len(samples), "rest_curve_samples": rest_meta,
                "n_stable": int(samples.stable.sum()), "sampling_seconds_this_run": t_sample,
                "task_seconds_per_sample": meta["diagnostics"]["task_seconds_per_sample"],
                "diagnostics": meta["diagnostics"], "sheet_checks": checks,

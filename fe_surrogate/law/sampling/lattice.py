@@ -63,25 +63,30 @@ class Sampler:
 
     def record(self, branch: Branch, problem: LatticeProblem, line: int, targets) -> dict[str, np.ndarray]:
         """Sample columns of every point of a branch before contact."""
-        asm, space = self.model.assembler, self.bc.space
         touching = np.flatnonzero(branch.monitor["contact_gap"] <= 0.0)
         keep = np.arange(touching[0] if touching.size else len(branch))
-        eps, gamma, dbar, w = (np.empty(keep.size) for _ in range(4))
+        state, w = np.empty((keep.size, 3)), np.empty(keep.size)
         grad = np.empty((keep.size, 3))
         for k in keep:
             controls = problem.state_at(branch.lam[k]).controls
-            u = problem.displacement(branch.x[k], branch.lam[k])
-            f = asm.internal_force(u)
-            eps[k], gamma[k] = controls["u_a"] / self.H, controls["u_s"] / self.H
-            dbar[k] = controls["delta"] / self.two_r
-            w[k] = asm.energy(u) / self.energy_scale
-            grad[k] = [space.reaction(c, f) * self.control_scale[c] / self.energy_scale
-                       for c in ("u_a", "u_s", "delta")]
+            state[k], w[k], grad[k] = self.reduced(problem.displacement(branch.x[k], branch.lam[k]), controls)
+        eps, gamma, dbar = state.T
         nneg = branch.n_negative[keep]
         return {"eps": eps, "gamma": gamma, "delta_bar": dbar, "w": w, "grad": grad,
                 "stable": nneg == 0, "n_negative": nneg.astype(np.int64),
                 "on_grid": np.isin(branch.lam[keep], np.asarray(list(targets), dtype=float)),
                 "line": np.full(keep.size, line, dtype=np.int64)}
+
+    def reduced(self, u: np.ndarray, controls: dict) -> tuple[np.ndarray, float, np.ndarray]:
+        """The sample of a displacement u (mm) with the all-controlled BC's controls (mm): the
+        state (eps, gamma, delta_bar), w = E/(mu L^2) and its gradient (dw/deps, dw/dgamma,
+        dw/ddelta_bar) from the exact reactions of the three controls."""
+        asm, space = self.model.assembler, self.bc.space
+        f = asm.internal_force(u)
+        state = np.array([controls["u_a"] / self.H, controls["u_s"] / self.H, controls["delta"] / self.two_r])
+        grad = np.array([space.reaction(c, f) * self.control_scale[c] / self.energy_scale
+                         for c in ("u_a", "u_s", "delta")])
+        return state, float(asm.energy(u) / self.energy_scale), grad
 
     def line_summary(self, branch: Branch, problem: LatticeProblem) -> dict:
         """Folds, stability changes, stop reason and work-energy mismatch of a line."""
@@ -128,6 +133,24 @@ def spine(sampler: Sampler, log: Log) -> list[tuple[dict, np.ndarray]]:
                                f"(residual {residual:.3g} N/mm)")
         seeds.append((dict(dst.state.controls), dst.displacement(q, lam)))
     return seeds
+
+
+def grid_route(sampler: Sampler, controls: dict, u: np.ndarray, target: dict) -> tuple[np.ndarray, bool]:
+    """The all-controlled state at the controls ``target`` (mm) reached from a spine state
+    (controls, u) along the grid's own route: the shear swept first, then the opening, each
+    line stopping at its first fold. Returns the displacement where the route ends and whether
+    it reached ``target``."""
+    x = restrict(sampler.bc, u, controls)
+    reached, problem, lam = True, None, 0.0
+    for parameter in ("u_s", "delta"):
+        if not reached or target[parameter] == controls[parameter]:
+            continue
+        branch, problem = sampler.sweep(parameter, controls, x, target[parameter], ())
+        x, lam, reached = branch.x[-1], branch.lam[-1], branch.lam[-1] == target[parameter]
+        controls = {**controls, parameter: target[parameter]}
+    if problem is None:
+        problem, lam = sampler.problem("delta", controls), controls["delta"]
+    return problem.displacement(x, lam), bool(reached)
 
 
 def signed_gamma_grid(options: SamplingOptions, both_ways: bool) -> np.ndarray:

@@ -27,9 +27,9 @@ import numpy as np
 
 from fe_surrogate.fem.lattice_problem import LatticeState
 from fe_surrogate.fem.model import ModelSpec
-from fe_surrogate.law.sampling.lattice import Log, Sampler, spine
+from fe_surrogate.law.sampling.lattice import Log, Sampler, grid_route, spine
 from fe_surrogate.law.sampling.options import SamplingOptions, refine_column_row
-from fe_surrogate.studies.active import n_negative, restrict, transfer
+from fe_surrogate.studies.active import n_negative, transfer
 from fe_surrogate.studies.design import Design
 from fe_surrogate.studies.landscape import LandscapeOptions, Tracer, find_symmetric_state, first_critical_point, \
     trace_fundamental, trace_sheared
@@ -175,18 +175,7 @@ def branch_checks(spec: ModelSpec, design: Design, options: SamplingOptions, eps
         key = round(target["u_a"] / H, 9)
         if key not in seeds:
             continue
-        controls, u0 = seeds[key]
-        x = restrict(sampler.bc, u0, controls)
-        reached, p, lam = True, None, 0.0
-        for parameter in ("u_s", "delta"):  # the grid's route
-            if not reached or target[parameter] == controls[parameter]:
-                continue
-            b, p = sampler.sweep(parameter, controls, x, target[parameter], ())
-            x, lam, reached = b.x[-1], b.lam[-1], b.lam[-1] == target[parameter]
-            controls = {**controls, parameter: target[parameter]}
-        if p is None:
-            p, lam = sampler.problem("delta", controls), controls["delta"]
-        u = p.displacement(x, lam)
+        u, reached = grid_route(sampler, *seeds[key], target)
         rel = float(np.linalg.norm(u - u_t) / np.linalg.norm(u_t))
         rec = {"state": name, "eps": target["u_a"] / H, "gamma": target["u_s"] / H,
                "delta_bar": target["delta"] / two_r, "n_negative_all_controlled": n_negative(dst, q_t, lam_t),
