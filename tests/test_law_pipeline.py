@@ -9,7 +9,8 @@ import pytest
 
 from fe_surrogate.law.fit import CVRecord, FitOptions, parse_size, size_label
 from fe_surrogate.law.force_law import FORMAT_VERSION, ForceLaw, OutOfDomainWarning
-from fe_surrogate.law.pipeline import PipelineOptions, choose, design_by_name, goal_ratio, rest_states, run_fit
+from fe_surrogate.law.pipeline import (PipelineOptions, choose, design_by_name, goal_ratio, rest_states, run_fit,
+                                       within_samples)
 from fe_surrogate.law.sampling import SamplingOptions
 from fe_surrogate.fem.model import ModelSpec
 
@@ -166,3 +167,22 @@ def test_rest_states_are_read_from_either_kind_of_reference():
     assert [(s["name"], s["eps"]) for s in rest_states(glob)] == [("unbuckled", 0.03), ("sheared", 0.06), ("EP1", 0.06)]
     alone = rest_states({**glob, "rest_reference": None})  # no record of EP1: the sheared curve's first state
     assert [(s["name"], s["eps"]) for s in alone] == [("unbuckled", 0.03), ("sheared", 0.05)]
+
+
+def test_extra_samples_outside_the_grid_samples_box_are_not_used():
+    import numpy as np
+
+    from fe_surrogate.law.fit import ForceSamples
+
+    def samples(points):
+        points = np.asarray(points, dtype=float)
+        return ForceSamples(*points.T, np.zeros(len(points)), np.zeros((len(points), 3)), np.ones(len(points), bool))
+
+    grid = samples([[0.0, 0.0, -0.5], [0.11, 0.3, 0.2], [0.05, 0.1, 0.0]])  # gamma >= 0: a mirror-symmetric design
+    extra = samples([[0.05, -1e-16, -0.3], [0.1175, 0.2, -0.1], [0.05, 0.31, 0.0]])
+    logs = []
+    kept = within_samples(extra, grid, FitOptions(symmetric_in_gamma=True), logs.append)
+    assert kept.eps.tolist() == [0.05]  # the symmetric box takes -1e-16; eps 0.1175 and gamma 0.31 lie outside
+    assert "2 of 3 samples outside" in logs[0]
+    assert within_samples(extra.subset([1]), grid, FitOptions(symmetric_in_gamma=True), logs.append) is None
+    assert within_samples(None, grid, FitOptions(), logs.append) is None

@@ -245,7 +245,8 @@ class FitOptions:
 # --------------------------------------------------------------------------- fit
 
 
-def _fit_box(points: np.ndarray, options: FitOptions) -> tuple[np.ndarray, np.ndarray]:
+def fit_box(points: np.ndarray, options: FitOptions) -> tuple[np.ndarray, np.ndarray]:
+    """The box (lo, hi) of the law `fit` fits to the stable states ``points`` (n, 3) with ``options``."""
     if options.box is not None:
         lo, hi = (np.array(b) for b in options.box)
         if options.impose_origin and not np.all((lo <= 0) & (hi >= 0)):
@@ -412,7 +413,7 @@ def fit(samples: ForceSamples, options: FitOptions = FitOptions(), metadata: dic
     points_all = samples.points[stable]
     if len(points_all) == 0:
         raise ValueError("no stable samples to fit")
-    lo, hi = _fit_box(points_all, options)
+    lo, hi = fit_box(points_all, options)
     keep = np.all((points_all >= lo) & (points_all <= hi), axis=1)
     points, w, grad = points_all[keep], samples.w[stable][keep], samples.grad[stable][keep]
     weight = samples.weight[stable][keep]

@@ -41,8 +41,8 @@ from typing import Callable
 
 import numpy as np
 
-from fe_surrogate.law.fit import (FAMILIES, CVRecord, FitOptions, candidate_options, cross_validate, fit, format_cv_table,
-                        k_fold_errors, parse_size, size_label)
+from fe_surrogate.law.fit import (FAMILIES, CVRecord, FitOptions, ForceSamples, candidate_options, cross_validate,
+                                  fit, fit_box, format_cv_table, k_fold_errors, parse_size, size_label)
 from fe_surrogate.law.force_law import ASSETS_DIR, BUILD_COMMAND, FORMAT_VERSION, ForceLaw
 from fe_surrogate.law.sampling import SamplingOptions, branch_checks, sample
 from fe_surrogate.law.sampling.rest import rest_samples, rest_strains
@@ -242,6 +242,21 @@ def rest_states(fe: dict) -> list[dict]:
         [] if rest is None else [named("EP1", rest["eps_active"], rest["states"]["EP1"])])
 
 
+def within_samples(extra: ForceSamples | None, samples: ForceSamples, options: FitOptions,
+                   log: Log) -> ForceSamples | None:
+    """``extra`` without its states outside the box a law fitted to the stable ``samples`` with
+    ``options`` has (`fe_surrogate.law.fit.fit_box`; logged): the law's box and knots stay those of
+    the grid's samples (a rest curve reaching beyond the strains the grid sampled would otherwise
+    stretch them)."""
+    if extra is None:
+        return None
+    lo, hi = fit_box(samples.points[samples.stable], options)
+    inside = np.all((extra.points >= lo) & (extra.points <= hi), axis=1)
+    if not inside.all():
+        log(f"[rest curves] {int((~inside).sum())} of {len(extra)} samples outside the grid samples' box: not used")
+    return extra.subset(inside) if inside.any() else None
+
+
 def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = None,
             asset_path: str | Path | None = None, options: PipelineOptions = PipelineOptions(),
             log: Log = print) -> dict:
@@ -274,7 +289,8 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
     if reference is not None and options.rest_eps_step:
         found = rest_samples(options.spec, design, options.sampling, rest_states(reference[1]), options.rest_eps_step,
                              out / "samples", meta, log)
-        if found is not None:
+        found = None if found is None else [within_samples(f, samples, fit_base, log) for f in found]
+        if found is not None and found[0] is not None:
             rest = replace(found[0], weight=np.full(len(found[0]), options.rest_weight))
             rest = rest if found[1] is None else rest.joined(found[1])
             rest_meta = {"n_states": len(found[0]), "n_shear_line_samples": 0 if found[1] is None else len(found[1]),
