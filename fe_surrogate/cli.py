@@ -286,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
                         "intervals per axis eps x gamma x delta_bar) instead of the one the held-out errors choose")
     p.add_argument("--rest-weight", type=float, default=None,
                    help="weight of each FE sample on the rest curves in the fit, a grid sample's being 1 "
-                        "(default 3000)")
+                        "(default: the design's, 1000 for the robot, 3000 for the baseline)")
     p.add_argument("--rest-step", type=float, default=None,
                    help="strain step of the rest-curve samples (default 0.005; 0: none)")
     p.set_defaults(run=_fit)

@@ -188,10 +188,13 @@ def test_a_failing_gait_says_why():
 
 
 def test_a_push_past_the_opposite_barrier_snaps_to_the_wrong_side_and_says_so():
-    gait = local_gait_for("robot", push_force=3.5)
-    summary = run_gait(gait, n_cycles=1, env={"law": "robot"}, warmup_cycles=0).summary()
+    """Five times the law's own push (its switching force with margin) carries the lattice past the
+    sheared state's barrier, and the summary says which switch failed, when and with what drive."""
+    push = 5.0 * local_gait_for("robot").push_force
+    summary = run_gait(local_gait_for("robot", push_force=push), n_cycles=1, env={"law": "robot"},
+                       warmup_cycles=0).summary()
     assert not summary["switches_ok"]
-    assert "push 3.5 N" in summary["failure_reason"] and "t=" in summary["failure_reason"]
+    assert f"push {push:.4g} N" in summary["failure_reason"] and "t=" in summary["failure_reason"]
 
 
 def test_aitken_limit_is_exact_on_a_power_law_and_refuses_slow_or_sign_changing_decay():

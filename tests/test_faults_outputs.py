@@ -112,7 +112,7 @@ def test_a_corrupt_law_coefficient_is_refused_at_load_naming_it(tmp_path, factor
 
     data = json.loads((ASSETS_DIR / "force_law_robot.json").read_text())
     values = data["coefficients"]["values"]
-    k = 1000
+    k = max(range(len(values)), key=lambda i: abs(values[i]))  # x1e3 takes the largest far past the bound
     values[k] = values[k] * factor if factor is not None else value
     path = tmp_path / "law.json"
     path.write_text(json.dumps(data, allow_nan=True))

@@ -154,13 +154,18 @@ def test_rest_options_and_the_designs_fit_settings():
         PipelineOptions(spec=SPEC, rest_eps_step=0.5)
     assert PipelineOptions(spec=SPEC, rest_eps_step=0).rest_eps_step == 0  # no rest samples
     assert PipelineOptions.for_design("baseline", spec=SPEC).fit.smoothing == 2e-12
-    assert PipelineOptions.for_design("robot", spec=SPEC).fit.smoothing == FitOptions().smoothing
+    robot = PipelineOptions.for_design("robot", spec=SPEC)
+    assert robot.fit.smoothing == FitOptions().smoothing and (robot.rest_weight, robot.rest_path_load) == (1e3, 0.02)
+    assert PipelineOptions.for_design("robot", spec=SPEC, rest_weight=5.0).rest_weight == 5.0  # kw win
+    with pytest.raises(ValueError, match="rest_path_load"):
+        PipelineOptions(spec=SPEC, rest_path_load=-1.0)
 
 
 def test_rest_states_are_read_from_either_kind_of_reference():
     local = {"eps_active": 0.06, "states": {"EP1": {"gamma": 0.001, "delta_bar": -0.37, "F_bar": 0.0},
                                             "ES1": {"gamma": 0.14, "delta_bar": -0.15, "F_bar": 0.0}}}
-    assert [(s["name"], s["eps"], s["gamma"]) for s in rest_states(local)] == [("ES1", 0.06, 0.14), ("EP1", 0.06, 0.001)]
+    named = [(s["name"], s["eps"], s["gamma"]) for s in rest_states(local)]
+    assert named == [("ES1", 0.06, 0.14), ("EP1", 0.06, 0.001)]
     curve = [{"eps": e, "gamma": g, "delta_bar": -g} for e, g in ((0.05, 0.1), (0.06, 0.14), (0.08, 0.2))]
     glob = {"states": {"low": {"eps": 0.03, "gamma": 0.0, "delta_bar": -0.04}}, "sheared_curve": curve,
             "rest_reference": {"eps_active": 0.06, "states": {"EP1": {"gamma": 0.0, "delta_bar": -0.376}}}}

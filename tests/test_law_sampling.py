@@ -250,6 +250,14 @@ def test_rest_curve_samples_are_free_equilibria_through_the_named_state(tmp_path
     assert at == pytest.approx([state["gamma"], state["delta_bar"]], abs=2e-4)
     again = rest_samples(SPEC, design, options, [state], 0.01, tmp_path, plan, lines.append)
     assert np.array_equal(again[0].w, rest.w) and "samples from" in lines[-1]
+    with_paths = rest_samples(SPEC, design, options, [state], 0.01, tmp_path, plan, lines.append, path_load=0.02)[0]
+    on_paths = np.abs(with_paths.grad[:, 2]) > 1e-6 * with_paths.grad[:, 0].max()  # the hole loaded
+    assert on_paths.sum() == len(with_paths) - len(rest) > 0
+    assert np.array_equal(with_paths.w[~on_paths], rest.w)  # the rest states, then the paths
+    assert np.unique(with_paths.eps[on_paths]) == pytest.approx([0.075, 0.085])  # the strains next to 0.08
+    assert np.abs(with_paths.grad[:, 1]).max() < 1e-6 * with_paths.grad[:, 0].min()  # shear free on the paths
+    hole_force = with_paths.grad[on_paths, 2] / (2 * SPEC.geometry.r) * SPEC.geometry.width  # F_n/(mu L)
+    assert np.abs(hole_force).max() <= 0.02 + 1e-9
     wrong = {**state, "name": "misnamed", "gamma": state["gamma"] + 0.02}
     assert rest_samples(SPEC, design, options, [wrong], 0.01, tmp_path, plan, lines.append) is None
     assert any("misnamed" in s and "lands" in s for s in lines)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from crawler.gaits.definitions import GlobalGait
-from crawler.gaits.for_law import global_gait_for, load_reachable_compression, servo_loads
+from crawler.gaits.for_law import FITTED_GLOBAL_FORCE_HOLD, global_gait_for, load_reachable_compression, servo_loads
 from crawler.gaits.run import run_gait
 from crawler.report.laws import law_global_force_cycle
 from crawler.robot.load_control import CompressionPath, load_cycle, reachable_windows
@@ -79,7 +79,7 @@ def test_the_force_controlled_global_gait_crawls_on_the_baseline_law():
     high, _ = load_reachable_compression("baseline", 0.0596)
     gait = global_gait_for("baseline", servo_control="force", compression_high=high)
     low_N, high_N = servo_loads("baseline", LatticeParams(), gait.compression_low, high)
-    assert (gait.load_low, gait.load_high) == pytest.approx((low_N, high_N)) and gait.hold == 12.0
+    assert (gait.load_low, gait.load_high) == pytest.approx((low_N, high_N)) and gait.hold == FITTED_GLOBAL_FORCE_HOLD
     summary = run_gait(gait, n_cycles=1, warmup_cycles=0, env={"law": "baseline"}).summary()
     assert summary["switches_ok"] and summary["steps_outside_domain"] == 0, summary["failure_reason"]
     record, _ = law_global_force_cycle("baseline", LatticeParams(), gait)

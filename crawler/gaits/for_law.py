@@ -69,10 +69,12 @@ def local_gait_for(law: Any, lattice: LatticeParams = LatticeParams(), **fields)
 FITTED_GLOBAL = {"compression_low": 0.03, "compression_high": 0.0845, "ramp_up": 4.0, "ramp_down": 4.0, "hold": 4.0}
 
 
-#: GlobalGait hold (s) of fitted laws in force control: under a load ramp the baseline law's lattice snaps along
-#: its flat post-buckling plateau (a ripple of the fit) at ~99 % of the ramp and creeps to rest in ~8 s; with the
-#: 4 s hold of displacement control the pads press mid-creep (stride and energy then grow with the ramp time).
-FITTED_GLOBAL_FORCE_HOLD = 12.0
+#: GlobalGait hold (s) of fitted laws in force control: under a constant load the baseline law's lattice creeps
+#: along its flat post-buckling plateau (the load rises by under 0.5 % from B1 to eps 0.06, as in FE) to rest,
+#: with a time constant of about 4.4 s at its default force-controlled compression (eps 0.0485). Measured on the
+#: law's own quasi-static load cycle (crawler.report.laws.law_global_force_cycle): the stride is 11.5 % short
+#: with a 12 s hold, 0.8 % with 24 s, 0.01 % with 48 s; 36 s keeps it within about 0.1 %.
+FITTED_GLOBAL_FORCE_HOLD = 36.0
 
 MIN_GLOBAL_STRIDE_GAMMA = 0.01  # a law's quasi-static global stride (in H) below which global_gait_for refuses it
 

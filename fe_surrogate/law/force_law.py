@@ -238,7 +238,7 @@ def _spring_profile(x: np.ndarray) -> np.ndarray:
 
 #: A fitted law's coefficients stay within this multiple of its samples' energy scale (metadata.fit.energy_scale,
 #: the RMS of w over the samples): a spline's coefficients are of the order of the values it fits (the shipped
-#: laws: at most 4.4x). Past it a coefficient is corrupt (a law file edited by hand, a bit flip, a unit slip).
+#: laws: at most 5.8x). Past it a coefficient is corrupt (a law file edited by hand, a bit flip, a unit slip).
 MAX_COEFFICIENT_RATIO = 100.0
 
 

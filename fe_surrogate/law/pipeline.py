@@ -91,6 +91,16 @@ DESIGN_SAMPLING = {
 # 3.18 % at 5e-12; the worst held-out sample is the box's corner (eps, gamma, delta_bar) =
 # (0.12, 0.3, -0.7) throughout, and the rest states and B1 do not move (0.54-0.55 %, 1.32 %).
 DESIGN_FIT = {"baseline": {"smoothing": 2e-12}}
+# Rest-curve samples per design (`PipelineOptions` fields over the defaults): the robot switches by its
+# bellow, so its opening-load paths are sampled too (up to F_n = 0.02 mu L, five times its switching
+# forces). Measured (bspline3, held-out force max of the force scale / worst rest-state component /
+# switching forces / switch work; goals 3 / 1 / 3 / 3 %): robot 10x16x12 with the paths, weight 300:
+# 2.30 / 0.29 / 2.88 / 1.45 %; 600: 2.29 / 0.19 / 1.53 / 0.20 %; 1000: 2.28 / 0.18 / 0.59 / 1.51 %; 3000:
+# 2.27 / 0.16 / 0.81 / 3.89 %; without the paths, 10x16x14 at weight 1000: 4.1 / 0.86 / 6.0 / 4.3 % (the
+# rest states alone bend the shallow fold of the return switch NLP1, whose force is 1.4 % of the force
+# scale). Baseline 10x20x14: weight 1000: 3.17 / 0.89 / 1.15 / 0.00 %; 3000: 2.73 / 0.54 / 1.32 / 0.00 %
+# (smoothing 2e-12); 10^4: 4.5 / 0.84 / 1.6 / 0.00 % (smoothing 1e-12).
+DESIGN_REST = {"robot": {"rest_weight": 1e3, "rest_path_load": 0.02}, "baseline": {"rest_weight": 3e3}}
 
 
 @dataclass(frozen=True)
@@ -109,8 +119,9 @@ class PipelineOptions:
     rest_eps_step: strain step of the rest-curve samples (`fe_surrogate.law.sampling.rest.rest_strains`;
     0: none). They need the switching reference (its named rest states seed the curves).
     rest_weight: each rest-curve sample's weight in the fit (`fe_surrogate.law.fit.ForceSamples.weight`;
-    a grid sample's is 1). Measured on the baseline (bspline3 10x20x14): the sheared states' worst
-    component error 3.2 % (no rest samples), 1.8 % (weight 100), 0.9 % (1000), 0.2 % (10^4).
+    a grid sample's is 1; the designs' in DESIGN_REST, with what it was chosen by).
+    rest_path_load: the opening load F_n/(mu L) up to which the rest curves' opening-load paths are
+    sampled next to the named states' strain (`fe_surrogate.law.sampling.rest.rest_curve`; 0: none).
     k_folds: the chosen candidate's out-of-fold errors over that many folds
     (`force_fit.k_fold_errors`, in the law's metadata; 0: none). They do not
     decide the choice.
@@ -129,7 +140,8 @@ class PipelineOptions:
     use_switching: bool = True
     k_folds: int = 5
     rest_eps_step: float = 0.005
-    rest_weight: float = 3e3
+    rest_weight: float = 1e3
+    rest_path_load: float = 0.0
 
     def __post_init__(self):
         if self.spec.bc != "bonded":
@@ -150,6 +162,8 @@ class PipelineOptions:
             raise ValueError(f"candidate {self.candidate!r} is not one of the candidates {self.candidates}")
         if not (math.isfinite(self.rest_weight) and self.rest_weight > 0):
             raise ValueError(f"rest_weight must be finite and > 0, got {self.rest_weight}")
+        if not (math.isfinite(self.rest_path_load) and self.rest_path_load >= 0):
+            raise ValueError(f"rest_path_load must be finite and >= 0, got {self.rest_path_load}")
         if self.rest_eps_step != 0:
             rest_strains(self.sampling.eps_max, self.rest_eps_step)  # raises on a bad step
         if not (isinstance(self.k_folds, int) and (self.k_folds == 0 or self.k_folds >= 2)):
@@ -160,12 +174,12 @@ class PipelineOptions:
     @classmethod
     def for_design(cls, name: str, **kw) -> "PipelineOptions":
         """The options `fit --design NAME` uses: the default grid with the design's refinement
-        lines and sample selection (DESIGN_SAMPLING) and its fit settings (DESIGN_FIT; the defaults
-        for an unlisted design); kw as the constructor's."""
+        lines and sample selection (DESIGN_SAMPLING), its fit settings (DESIGN_FIT) and its rest-curve
+        samples (DESIGN_REST; the defaults for an unlisted design); kw as the constructor's (they win)."""
         sampling = kw.pop("sampling", SamplingOptions())
         fit_options = kw.pop("fit", FitOptions())
         return cls(sampling=replace(sampling, **DESIGN_SAMPLING.get(name, {})),
-                   fit=replace(fit_options, **DESIGN_FIT.get(name, {})), **kw)
+                   fit=replace(fit_options, **DESIGN_FIT.get(name, {})), **{**DESIGN_REST.get(name, {}), **kw})
 
 
 def goal_ratio(record: CVRecord, rms_goal: float, max_goal: float, switching: dict | None = None,
@@ -288,13 +302,14 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
     rest, rest_meta = None, None
     if reference is not None and options.rest_eps_step:
         found = rest_samples(options.spec, design, options.sampling, rest_states(reference[1]), options.rest_eps_step,
-                             out / "samples", meta, log)
+                             out / "samples", meta, log, options.rest_path_load)
         found = None if found is None else [within_samples(f, samples, fit_base, log) for f in found]
         if found is not None and found[0] is not None:
             rest = replace(found[0], weight=np.full(len(found[0]), options.rest_weight))
             rest = rest if found[1] is None else rest.joined(found[1])
             rest_meta = {"n_states": len(found[0]), "n_shear_line_samples": 0 if found[1] is None else len(found[1]),
                          "weight": options.rest_weight, "eps_step": options.rest_eps_step,
+                         "path_load": options.rest_path_load,
                          "states": found[0].metadata["rest_curves"]["states"]}
     records = cross_validate(samples, options.candidates, holdout_fraction=options.holdout_fraction,
                              seed=options.seed, options=fit_base, verbose=False, fixed=rest)

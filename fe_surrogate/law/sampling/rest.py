@@ -15,7 +15,12 @@ for a hole-force error of about 2e-5 mu L). Here the rest curves themselves are 
    and is logged;
 2. the rest curve: continuation in u_a from the seed both ways (stopping at its first fold,
    within the grid's strains), with samples at ``eps_values``;
-3. each state is moved to the all-controlled BC and recorded as the grid's samples are
+3. for a design whose gait switches by the bellow (the robot), the opening-load paths with the shear
+   free at the two sampled strains next to the named state's, each way from the rest state up to its
+   first fold (`force_path`: the switching points NB1 and NLP1 are such folds; the gait's switches
+   run along these paths, and a law that knows only the rest states misplaces the shallow fold of
+   the return switch);
+4. each state is moved to the all-controlled BC and recorded as the grid's samples are
    (`lattice.Sampler.reduced`); its shear and hole reactions are zero to the corrector's
    tolerance (checked).
 
@@ -82,14 +87,33 @@ def seed(sampler: Sampler, seeds: dict, state: dict, log: Log) -> tuple[np.ndarr
     return problem.displacement(q, lam), False
 
 
+def force_path(sampler: Sampler, problem, x: np.ndarray, u_a: float, f_max: float) -> list[tuple]:
+    """The samples (state, w, gradient, n_negative) of the free-shear paths of the opening load from the rest
+    state x of the free ``problem`` at compression u_a (mm): F_n swept from 0 to +-f_max (N/mm) by
+    continuation, each way up to its first fold (the switching points: NB1 opening a symmetric state,
+    NLP1 closing a sheared one), stable states before any contact only."""
+    path = sampler.model.problem("F_n", LatticeState({"u_a": u_a}, {"F_n": 0.0}), bc=problem.bc)
+    rows = []
+    for end in (f_max, -f_max):
+        branch = continuation(path, x, 0.0, sampler.line_options(0.0, end, ()))
+        for k in range(1, len(branch)):
+            if branch.n_negative[k] != 0 or branch.monitor["contact_gap"][k] <= 0.0:
+                continue
+            dst, q, lam = transfer(path, branch.x[k], branch.lam[k], sampler.bc, "delta")
+            rows.append((*sampler.reduced(dst.displacement(q, lam), dst.state.controls), n_negative(dst, q, lam)))
+    return rows
+
+
 def rest_curve(sampler: Sampler, u: np.ndarray, state: dict, eps_values: Sequence[float], shear_span: float,
-               log: Log) -> tuple[dict, dict | None] | None:
+               log: Log, path_load: float = 0.0) -> tuple[dict, dict | None] | None:
     """Samples (the columns of `lattice.COLUMNS`) of the rest curve through the named FE rest state
     ``state`` (as `seed`'s) from the displacement u at its strain (module docstring), and with
     ``shear_span`` > 0 the samples of a shear line from each of its states over that span (all
     controlled, eps and delta_bar held, up to its first fold: the shear stiffness about the rest
-    states, for a curve on a sheet the grid does not sample; None for 0). None (logged) when u,
-    released, lands elsewhere than the state or the curve has no stable state at ``eps_values``."""
+    states, for a curve on a sheet the grid does not sample; None for 0). With ``path_load`` > 0 (F_n/(mu L)),
+    the curve's samples also hold those of its opening-load paths (`force_path`, up to that load) at the
+    two strains of ``eps_values`` next to the state's, one each side. None (logged) when u, released,
+    lands elsewhere than the state or the curve has no stable state at ``eps_values``."""
     H, two_r, model = sampler.H, sampler.two_r, sampler.model
     name, eps0 = state["name"], float(state["eps"])
     t0 = time.perf_counter()
@@ -106,7 +130,11 @@ def rest_curve(sampler: Sampler, u: np.ndarray, state: dict, eps_values: Sequenc
         log(f"[rest curves] {name} at eps = {eps0:g}: released, the seed lands {miss:.3g} away (another "
             "state); no rest samples")
         return None
-    rows, shear = [], []
+    eps_sorted = np.sort(np.asarray(eps_values, dtype=float))
+    side = np.searchsorted(eps_sorted, eps0)
+    path_strains = {round(float(e), 9) for e in eps_sorted[max(side - 1, 0):side + 1]} if path_load > 0 else set()
+    f_max = path_load * sampler.spec.material.mu * model.width
+    rows, paths, shear = [], [], []
     for end in ends:
         branch = continuation(problem, x0, eps0 * H, sampler.line_options(eps0 * H, end, targets))
         for p in branch.points("target"):
@@ -116,6 +144,8 @@ def rest_curve(sampler: Sampler, u: np.ndarray, state: dict, eps_values: Sequenc
             u_rest = dst.displacement(q, lam)
             s, w, grad = sampler.reduced(u_rest, dst.state.controls)
             rows.append((s, w, grad, n_negative(dst, q, lam)))
+            if round(p.lam / H, 9) in path_strains:
+                paths += force_path(sampler, problem, p.x, p.lam, f_max)
             if shear_span > 0:
                 controls = dict(dst.state.controls)
                 branch_s, problem_s = sampler.sweep("u_s", controls, restrict(sampler.bc, u_rest, controls),
@@ -132,8 +162,11 @@ def rest_curve(sampler: Sampler, u: np.ndarray, state: dict, eps_values: Sequenc
                            f"(corrector tolerance {sampler.newton.atol:.3g})")
     neighbourhood = concat_columns(shear) if shear else None
     log(f"[rest curves] {name}: {len(rows)} states at eps {state_cols[0, 0]:.4g} to {state_cols[-1, 0]:.4g}"
+        + (f", {len(paths)} of its opening-load paths" if paths else "")
         + ("" if neighbourhood is None else f", {int(neighbourhood['stable'].sum())} stable samples of shear lines")
         + f" ({time.perf_counter() - t0:.1f} s)")
+    rows += paths
+    state_cols, w, grad, nneg = (np.array(c) for c in zip(*rows))
     columns = {"eps": state_cols[:, 0], "gamma": state_cols[:, 1], "delta_bar": state_cols[:, 2], "w": w,
                "grad": grad, "stable": nneg == 0, "n_negative": nneg.astype(np.int64),
                "on_grid": np.zeros(len(rows), bool), "line": np.full(len(rows), -1, dtype=np.int64)}
@@ -146,14 +179,17 @@ def _as_samples(cols: dict, metadata: dict) -> ForceSamples:
 
 
 def rest_samples(spec: ModelSpec, design: Design, options: SamplingOptions, states: Sequence[dict], step: float,
-                 folder: Path, plan: dict, log: Log) -> tuple[ForceSamples, ForceSamples | None] | None:
+                 folder: Path, plan: dict, log: Log,
+                 path_load: float = 0.0) -> tuple[ForceSamples, ForceSamples | None] | None:
     """The samples of the rest curves through ``states`` (`seed`, `rest_curve`) at `rest_strains`
     (eps_max, step), and those of the shear lines about the curves that do not lie on the grid's
     sheet (span: one grid step in gamma; None if every curve does), weight 1. Cached in ``folder``
-    (REST_FILE, SHEAR_FILE) while the states, the step and the grid samples' ``plan`` (their
-    metadata's model, design and sampling) are the same. None when no curve gives samples."""
+    (REST_FILE, SHEAR_FILE) while the states, the step, ``path_load`` (`rest_curve`: the rest samples
+    then hold the opening-load paths too) and the grid samples' ``plan`` (their metadata's model,
+    design and sampling) are the same. None when no curve gives samples."""
     key = json.loads(json.dumps({"states": [{k: s[k] for k in ("name", "eps", "gamma", "delta_bar")} for s in states],
-                                 "step": step, **{k: plan[k] for k in ("model", "design", "sampling")}},
+                                 "step": step, "path_load": path_load,
+                                 **{k: plan[k] for k in ("model", "design", "sampling")}},
                                 allow_nan=False))
     paths = folder / REST_FILE, folder / SHEAR_FILE
     if paths[0].is_file():
@@ -169,7 +205,8 @@ def rest_samples(spec: ModelSpec, design: Design, options: SamplingOptions, stat
     curves, lines = [], []
     for state in states:
         start = seed(sampler, seeds, state, log)
-        got = None if start is None else rest_curve(sampler, start[0], state, eps_values, 0.0 if start[1] else span, log)
+        got = None if start is None else rest_curve(sampler, start[0], state, eps_values, 0.0 if start[1] else span,
+                                                    log, path_load)
         if got is not None:
             curves.append(got[0])
             lines += [] if got[1] is None else [got[1]]

@@ -109,12 +109,16 @@ def check_plan(folder: Path, plan: dict) -> None:
 
 def _chunk_matches(task: tuple, result: dict) -> bool:
     """Whether a finished chunk is this task's: always for grid lines (their plan is checked);
-    a refinement chunk records the shear it swept from and to (the refinement may change)."""
+    a refinement chunk records the shear it swept from and to (the refinement may change). The seed's
+    controls (mm) are compared to 1e-9 relative, not bit for bit: the spine that gives them is traced
+    again in every run and may differ in its last bits (12 of the robot's 30 refinement lines were
+    recomputed on a rerun with an exact comparison)."""
     if task[0] != "refine":
         return True
     seg = result.get("segment", {})
     seed = seg.get("seed_controls", {})
-    return seg.get("gamma") == task[5] and all(seed.get(k) == task[2][k] for k in ("u_a", "u_s", "delta"))
+    return seg.get("gamma") == task[5] and all(
+        k in seed and abs(seed[k] - task[2][k]) <= 1e-9 * max(1.0, abs(task[2][k])) for k in ("u_a", "u_s", "delta"))
 
 
 def run_stage(name: str, tasks: list, folder: Path, spec, design, options, log: Log) -> dict[int, dict]:
