@@ -28,11 +28,12 @@ s per step on a 2-core machine. The default 750 steps of 2 ms (the shipped recor
 assets/fe/in_the_loop/fe_in_the_loop.json, read by `crawler bench` and the report) are the 1 s bellow
 ramp and 0.5 s of hold, which end while the snapped lattice still rings, so
 the stroke's stride and work there measure how the snap's timing and ringing differ, not the
-settled stroke. Measured (750 steps, 13,184 DOFs, 6.3 Newton iterations per step on a loaded
-machine): FE 0.35 s per step, 7.1e4 times the compiled law step and 7.6e3 times the law's
-reference path; the law's gradient along the FE trajectory within 0.07 % RMS, 0.20 % max of the
-largest FE gradient; at the window's end stride -0.69 mm (law) against -1.54 mm (FE) and positive
-bellow work 1.60 mJ against 1.72 mJ. A longer window (1,500 steps) stops in the hold at
+settled stroke. Measured with the shipped robot law (750 steps, 13,184 DOFs, 6.2 Newton iterations
+per step on a loaded machine): FE 0.32 s per step, 7.8e4 times the compiled law step and 2.6e3 times
+the law's reference path; the law's gradient along the FE trajectory within 0.03 % RMS, 0.08 % max
+of the largest FE gradient; at the window's end stride -1.12 mm (law) against -1.47 mm (FE) and
+positive bellow work 1.66 mJ against 1.68 mJ (the previous law, fitted without the rest curves:
+0.07 % and 0.20 %, stride -0.69 against -1.54 mm, work 1.60 against 1.72 mJ). A longer window (1,500 steps) stops in the hold at
 (eps, gamma, delta_bar) = (0.06, 0.073, -0.21): with all three reduced coordinates prescribed,
 the FE lattice has no equilibrium on the sheet it follows there, even with the control increment
 halved 8 times (a fold of the all-controlled lattice: its relaxed degrees of freedom snap), which a

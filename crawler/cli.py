@@ -215,7 +215,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=_positive(int), default=5,
                        help="interleaved timed runs; medians reported (default 5)")
     bench.add_argument("--sweep-points", type=int, default=32, metavar="N",
-                       help="points of the sweep benchmark (one 12 s cycle each), serial, on a LocalCluster and batched "
+                       help="points of the sweep benchmark (one gait cycle each), serial, on a LocalCluster and batched "
                             "(default 32; 0 skips it)")
     bench.add_argument("--fe-record", metavar="FILE", default=None,
                        help="a saved `python benchmarks/fe_in_the_loop.py --json FILE` record to report (default: the "

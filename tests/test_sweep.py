@@ -235,11 +235,11 @@ def test_the_lock_file_is_removed_when_the_sweep_ends(tmp_path):
 @pytest.mark.slow  # the shipped robot law's kernel compiles (20-80 s) and two gait cycles run
 def test_cli_period_sweep_with_the_default_evaluator(tmp_path, capsys):
     out = tmp_path / "r.csv"
-    argv = ["sweep", "--grid", "period_s=12,20", "--fixed", "n_cycles=1", "warmup_cycles=0", "--serial", "--quiet",
+    argv = ["sweep", "--grid", "period_s=16,22", "--fixed", "n_cycles=1", "warmup_cycles=0", "--serial", "--quiet",
             "--out", str(out)]
     assert main(argv) == 0, capsys.readouterr().err
     rows = list(ResultsTable.open(out).rows.values())
-    assert [(r["period_s"], r["result.period_s"], r["status"]) for r in rows] == [(12, 12.0, "ok"), (20, 20.0, "ok")]
+    assert [(r["period_s"], r["result.period_s"], r["status"]) for r in rows] == [(16, 16.0, "ok"), (22, 22.0, "ok")]
     assert all(r["stride_m"] > 0 for r in rows)
 
 

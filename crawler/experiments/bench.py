@@ -253,13 +253,13 @@ def _fe_record(path: str | Path | None) -> dict | None:
 
 
 def _sweep_bench(points: int, repeats: int) -> SweepBench:
-    """Points of the default evaluator (local gait, shipped law, one cycle of 12 s, no warm-up; the
-    pad friction varies): once on a new LocalCluster one point per task, its start included; then
+    """Points of the default evaluator (local gait, shipped law, one cycle at the gait's own period, no
+    warm-up; the pad friction varies): once on a new LocalCluster one point per task, its start included; then
     `repeats` times, interleaved: serially in this process, a new warm cluster started (timed:
     `worker_start_s`) and the points batched on it. Medians; the efficiency is the median of the
     repeats' own batched / (workers x serial) ratios."""
     spec = SweepSpec(grid={"pad_friction": [round(v, 4) for v in np.linspace(0.7, 0.9, points)]},
-                     fixed={"n_cycles": 1, "warmup_cycles": 0, "period_s": 12.0})
+                     fixed={"n_cycles": 1, "warmup_cycles": 0})
     evaluate = resolve_evaluator(DEFAULT_EVALUATOR)
     warm_start(evaluate)  # this process warm too, as the batched workers will be
 

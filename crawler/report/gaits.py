@@ -12,9 +12,9 @@ Gaits (report.json "gaits"):
 * `global_force_control`: the global gait with a force-controlled servo (a prescribed compressive load, the law's
   loads at the gait's compressions, crawler.gaits.for_law.servo_loads). On the baseline law's flat post-buckling
   plateau a load ramp cannot hold every compression (the law's load ripples there: it snaps at constant load past
-  the compressions where the load falls), so this gait is compressed to the compression nearest the equal-stride
-  one that a load ramp holds (crawler.gaits.for_law.load_reachable_compression): not at equal stride, and not in
-  the ratios.
+  the compressions where the load falls), so this gait is compressed to the middle (in load) of the range of
+  compressions a load ramp holds nearest the equal-stride one (crawler.gaits.for_law.load_reachable_compression):
+  not at equal stride, and not in the ratios.
 
 Each record carries the drive's energy per cycle at the default rate by the three accounting rules
 (`energy_per_cycle_J`), the quasi-static limit of the headline rule from the convergence study
@@ -100,8 +100,9 @@ def report_gaits(law: Any, lattice: LatticeParams, prov: Provenance) -> tuple[di
         return gaits, fe, notes
     windows = ", ".join(f"[{a:.4g}, {b:.4g}]" for a, b in reachable)
     notes.append(f"global_force_control: compressed to eps = {force_high:.5g} (the equal-stride compression is "
-                 f"{high:.5g}): the compression nearest it that a load ramp holds on the law's path (with the "
-                 f"robot's shear bias a load ramp holds the law's lattice at eps in {windows} only)")
+                 f"{high:.5g}): the middle, in load, of the range of compressions a load ramp holds nearest it on "
+                 f"the law's path (with the robot's shear bias a load ramp holds the law's lattice at eps in "
+                 f"{windows} only)")
     if global_record is not None:
         try:
             fe["global_force_control"] = global_force_rules(global_record, lattice, force_high)

@@ -155,14 +155,27 @@ def _weighted(jet, phi, o0, o1, o2):
     return total
 
 
+# The per-axis vectors of `fe_surrogate.law.force_law.KernelData` packed into one array (`pack_axes`) at
+# these offsets: an argument each would cost the kernel's call six more array structs.
+ORIGIN, INV_SPACING, LO, HI, STIFFNESS, SATURATION = 0, 3, 6, 9, 12, 15
+AXES_SIZE = 18
+
+
+def pack_axes(data) -> np.ndarray:
+    """The per-axis vectors of a `KernelData` (origin, inverse spacing, box, outside stiffness,
+    saturation length) as one float64 array, at `ORIGIN`... `SATURATION`."""
+    return np.ascontiguousarray(np.concatenate([data.origin, data.inv_spacing, data.lo, data.hi, data.outside_stiffness,
+                                                data.saturation]), dtype=np.float64)
+
+
 @njit(cache=True)
-def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation, occupancy,
-                   eps, gamma, dbar, out):
+def evaluate_state(coefficients, axes, occupancy, eps, gamma, dbar, out):
     """w and gradient of one state into ``out[0:4]``, and its Hessian into ``out[4:10]`` when
     ``out`` has `JET_SIZE` entries (the module's kernel contract); returns True if outside the domain.
 
-    Arguments after ``occupancy`` are the state; the others are the fields of
-    `fe_surrogate.law.force_law.KernelData`. Raises ValueError on non-finite input.
+    ``coefficients`` (n + 3 per axis for n knot intervals) and ``occupancy`` are those of
+    `fe_surrogate.law.force_law.KernelData`, ``axes`` its per-axis vectors packed by `pack_axes`;
+    (eps, gamma, dbar) the state. Raises ValueError on non-finite input.
     """
     if not (math.isfinite(eps) and math.isfinite(gamma) and math.isfinite(dbar)):
         raise ValueError("force-law kernel evaluated at a non-finite state")
@@ -173,28 +186,28 @@ def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiff
     in_box = True
     for a in range(3):
         x = p[a]
-        p[a] = min(max(x, lo[a]), hi[a])
+        p[a] = min(max(x, axes[LO + a]), axes[HI + a])
         d[a] = x - p[a]
         if d[a] != 0.0:
             in_box = False
     outside = not in_box
     if in_box:
-        c0 = int(math.floor((eps - lo[0]) / (hi[0] - lo[0]) * occupancy.shape[0]))
-        c1 = int(math.floor((gamma - lo[1]) / (hi[1] - lo[1]) * occupancy.shape[1]))
-        c2 = int(math.floor((dbar - lo[2]) / (hi[2] - lo[2]) * occupancy.shape[2]))
+        c0 = int(math.floor((eps - axes[LO]) / (axes[HI] - axes[LO]) * occupancy.shape[0]))
+        c1 = int(math.floor((gamma - axes[LO + 1]) / (axes[HI + 1] - axes[LO + 1]) * occupancy.shape[1]))
+        c2 = int(math.floor((dbar - axes[LO + 2]) / (axes[HI + 2] - axes[LO + 2]) * occupancy.shape[2]))
         c0 = min(max(c0, 0), occupancy.shape[0] - 1)
         c1 = min(max(c1, 0), occupancy.shape[1] - 1)
         c2 = min(max(c2, 0), occupancy.shape[2] - 1)
         outside = occupancy[c0, c1, c2] == 0
 
     table = carray(stack_pointer(36), (3, 3, 4), np.float64)  # [axis, order, basis function]
-    s0 = _span(p[0], origin[0], inv_spacing[0], n_intervals[0], table[0])
-    s1 = _span(p[1], origin[1], inv_spacing[1], n_intervals[1], table[1])
-    s2 = _span(p[2], origin[2], inv_spacing[2], n_intervals[2], table[2])
+    s0 = _span(p[0], axes[ORIGIN], axes[INV_SPACING], coefficients.shape[0] - 3, table[0])
+    s1 = _span(p[1], axes[ORIGIN + 1], axes[INV_SPACING + 1], coefficients.shape[1] - 3, table[1])
+    s2 = _span(p[2], axes[ORIGIN + 2], axes[INV_SPACING + 2], coefficients.shape[2] - 3, table[2])
     # jet[a, b, c] = d^(a, b, c) w at p, orders 0..2 (always: cheaper than a branch on the Hessian),
     # contracted over axis 2, then 1, then 0.
+    # (The sums start at their first term, not at 0.0 + it: the same value, without clearing the scratch.)
     t12 = carray(stack_pointer(36), (4, 3, 3), np.float64)
-    t12[:] = 0.0
     for i in range(4):
         for j in range(4):
             k0 = k1 = k2 = 0.0
@@ -205,17 +218,24 @@ def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiff
                 k2 += coef * table[2, 2, k]
             for ob in range(3):
                 tb = table[1, ob, j]
-                t12[i, ob, 0] += tb * k0
-                t12[i, ob, 1] += tb * k1
-                t12[i, ob, 2] += tb * k2
+                if j == 0:
+                    t12[i, ob, 0] = tb * k0
+                    t12[i, ob, 1] = tb * k1
+                    t12[i, ob, 2] = tb * k2
+                else:
+                    t12[i, ob, 0] += tb * k0
+                    t12[i, ob, 1] += tb * k1
+                    t12[i, ob, 2] += tb * k2
     jet = carray(stack_pointer(27), (3, 3, 3), np.float64)
-    jet[:] = 0.0
     for oa in range(3):
         for i in range(4):
             ta = table[0, oa, i]
             for ob in range(3):
                 for oc in range(3):
-                    jet[oa, ob, oc] += ta * t12[i, ob, oc]
+                    if i == 0:
+                        jet[oa, ob, oc] = ta * t12[i, ob, oc]
+                    else:
+                        jet[oa, ob, oc] += ta * t12[i, ob, oc]
     if in_box:
         out[0] = jet[0, 0, 0]
         out[1] = jet[1, 0, 0]
@@ -232,14 +252,15 @@ def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiff
     spring = carray(stack_pointer(3), (3,), np.float64)
     energy = 0.0
     for a in range(3):
-        length = saturation[a]
+        length = axes[SATURATION + a]
+        stiff = axes[STIFFNESS + a]
         x = d[a] / length
         th = math.tanh(x)
         phi[a] = length * th
         dphi[a] = 1.0 - th * th
         ddphi[a] = -2.0 * th * dphi[a] / length
-        energy += stiffness[a] * (length * length) * _spring_profile(x)
-        spring[a] = stiffness[a] * (d[a] - phi[a])
+        energy += stiff * (length * length) * _spring_profile(x)
+        spring[a] = stiff * (d[a] - phi[a])
     first = carray(stack_pointer(3), (3,), np.float64)  # the first-order terms, for the gradient and the curvature
     first[0] = _weighted(jet, phi, 1, -1, -1)
     first[1] = _weighted(jet, phi, -1, 1, -1)
@@ -251,7 +272,7 @@ def evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiff
     if hessian:
         for a in range(3):  # the diagonal: curvature of the saturated first-order term and the spring if crossed
             if phi[a] != 0.0:
-                curvature = ddphi[a] * first[a] + stiffness[a] * (phi[a] / saturation[a]) ** 2
+                curvature = ddphi[a] * first[a] + axes[STIFFNESS + a] * (phi[a] / axes[SATURATION + a]) ** 2
             else:
                 curvature = _weighted(jet, phi, 2 if a == 0 else -1, 2 if a == 1 else -1, 2 if a == 2 else -1)
             out[(4, 7, 9)[a]] = curvature
@@ -274,13 +295,12 @@ def make_kernel(law: ForceLaw):
     law loads it instead of compiling it.
     """
     data = law.kernel_data()
-    coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation, occupancy = data
+    coefficients, axes, occupancy = data.coefficients, pack_axes(data), data.occupancy
 
     def kernel(eps, gamma, dbar, out):
-        return evaluate_state(coefficients, origin, inv_spacing, n_intervals, lo, hi, stiffness, saturation,
-                              occupancy, eps, gamma, dbar, out)
+        return evaluate_state(coefficients, axes, occupancy, eps, gamma, dbar, out)
 
-    return cached_closure(kernel, "bspline3 kernel", *data, inline=True)
+    return cached_closure(kernel, "bspline3 kernel", coefficients, axes, occupancy, inline=True)
 
 
 def kernel_eval_us(kernel, points: np.ndarray, calls: int = 20000, repeats: int = 7, hessian: bool = False) -> float:
