@@ -24,8 +24,8 @@ matrix (`hysteretic_damping_into`) stay calls: inlined too, they cut the step by
 callback 5x slower (36 s instead of 6 s; the default test suite 687 s instead of 182 s on an
 empty cache). The state evaluation takes the law's per-axis vectors packed in one array
 (`fe_surrogate.law.kernel.pack_axes`) and starts its sums at their first term: lattice/bare
-1.100 (median of 6 runs, 1.095-1.109) against 1.121 (1.110-1.128) before, same laws, same
-machine, interleaved. The body, the kernel and the cfunc are cached on disk by numba
+1.099 (median of 9 runs, 1.095-1.109) against 1.121 (6 runs, 1.110-1.128) before, same laws,
+same machine. The body, the kernel and the cfunc are cached on disk by numba
 (their closure identities pinned, `fe_surrogate.law.kernel.cached_closure`): the cfunc finds
 the registry through two process symbols named after the kernel, which the JIT linker resolves
 when the code is loaded (`_symbol_address`), so it holds no per-process constant and a new

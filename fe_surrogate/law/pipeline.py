@@ -98,8 +98,9 @@ DESIGN_FIT = {"baseline": {"smoothing": 2e-12}}
 # 2.30 / 0.29 / 2.88 / 1.45 %; 600: 2.29 / 0.19 / 1.53 / 0.20 %; 1000: 2.28 / 0.18 / 0.59 / 1.51 %; 3000:
 # 2.27 / 0.16 / 0.81 / 3.89 %; without the paths, 10x16x14 at weight 1000: 4.1 / 0.86 / 6.0 / 4.3 % (the
 # rest states alone bend the shallow fold of the return switch NLP1, whose force is 1.4 % of the force
-# scale). Baseline 10x20x14: weight 1000: 3.17 / 0.89 / 1.15 / 0.00 %; 3000: 2.73 / 0.54 / 1.32 / 0.00 %
-# (smoothing 2e-12); 10^4: 4.5 / 0.84 / 1.6 / 0.00 % (smoothing 1e-12).
+# scale); the shipped 12x20x12 at weight 1000: 2.72 / 0.36 / 0.18 / 1.49 %. Baseline 10x20x14: weight
+# 1000: 3.17 / 0.89 / 1.15 / 0.00 % (smoothing 1e-12); 3000: 2.73 / 0.54 / 1.32 / 0.00 % (smoothing 2e-12); 10^4: 4.5 /
+# 0.84 / 1.6 / 0.00 % (smoothing 1e-12).
 DESIGN_REST = {"robot": {"rest_weight": 1e3, "rest_path_load": 0.02}, "baseline": {"rest_weight": 3e3}}
 
 
