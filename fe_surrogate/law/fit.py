@@ -123,6 +123,13 @@ class ForceSamples:
         """States (n, 3): columns eps, gamma, delta_bar."""
         return np.stack([self.eps, self.gamma, self.delta_bar], axis=1)
 
+    @classmethod
+    def from_columns(cls, columns: dict, metadata: dict) -> ForceSamples:
+        """The samples of sample columns ("eps", "gamma", "delta_bar", "w", "grad", "stable", as the
+        FE sampling writes them), weight 1."""
+        return cls(columns["eps"], columns["gamma"], columns["delta_bar"], columns["w"], columns["grad"],
+                   columns["stable"].astype(bool), metadata)
+
     def subset(self, mask: np.ndarray) -> ForceSamples:
         """The samples selected by a boolean mask or index array."""
         return ForceSamples(self.eps[mask], self.gamma[mask], self.delta_bar[mask], self.w[mask],

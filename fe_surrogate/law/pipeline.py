@@ -272,6 +272,26 @@ def within_samples(extra: ForceSamples | None, samples: ForceSamples, options: F
     return extra.subset(inside) if inside.any() else None
 
 
+def _rest_training(design: Design, samples: ForceSamples, fe: dict, fit_base: FitOptions, options: PipelineOptions,
+                   folder: Path, log: Log) -> tuple[ForceSamples | None, dict | None]:
+    """The rest-curve samples (`fe_surrogate.law.sampling.rest.rest_samples`, seeded by the FE switching
+    reference ``fe``, cached in ``folder``) inside the grid ``samples``' box (`within_samples`) that every
+    fit trains on: the rest states and paths weighted ``options.rest_weight``, the shear lines 1; and
+    their record for the law's metadata. (None, None) when there are none."""
+    if not options.rest_eps_step:
+        return None, None
+    found = rest_samples(options.spec, design, options.sampling, rest_states(fe), options.rest_eps_step, folder,
+                         samples.metadata, log, options.rest_path_load)
+    states, shear = (None, None) if found is None else (within_samples(f, samples, fit_base, log) for f in found)
+    if states is None:
+        return None, None
+    rest = replace(states, weight=np.full(len(states), options.rest_weight))
+    return (rest if shear is None else rest.joined(shear)), {
+        "n_states": len(states), "n_shear_line_samples": 0 if shear is None else len(shear),
+        "weight": options.rest_weight, "eps_step": options.rest_eps_step, "path_load": options.rest_path_load,
+        "states": states.metadata["rest_curves"]["states"]}
+
+
 def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = None,
             asset_path: str | Path | None = None, options: PipelineOptions = PipelineOptions(),
             log: Log = print) -> dict:
@@ -300,18 +320,8 @@ def run_fit(design: str | Design = "baseline", *, out_dir: str | Path | None = N
                 "fe_mesh": meta["model"]["mesh"], "bc": meta["bc"]}
     reference = (switching_reference(name, design, options.spec, meta["model"], log)
                  if options.use_switching else None)
-    rest, rest_meta = None, None
-    if reference is not None and options.rest_eps_step:
-        found = rest_samples(options.spec, design, options.sampling, rest_states(reference[1]), options.rest_eps_step,
-                             out / "samples", meta, log, options.rest_path_load)
-        found = None if found is None else [within_samples(f, samples, fit_base, log) for f in found]
-        if found is not None and found[0] is not None:
-            rest = replace(found[0], weight=np.full(len(found[0]), options.rest_weight))
-            rest = rest if found[1] is None else rest.joined(found[1])
-            rest_meta = {"n_states": len(found[0]), "n_shear_line_samples": 0 if found[1] is None else len(found[1]),
-                         "weight": options.rest_weight, "eps_step": options.rest_eps_step,
-                         "path_load": options.rest_path_load,
-                         "states": found[0].metadata["rest_curves"]["states"]}
+    rest, rest_meta = (None, None) if reference is None else _rest_training(
+        design, samples, reference[1], fit_base, options, out / "samples", log)
     records = cross_validate(samples, options.candidates, holdout_fraction=options.holdout_fraction,
                              seed=options.seed, options=fit_base, verbose=False, fixed=rest)
     trained = samples if rest is None else samples.joined(rest)

@@ -67,8 +67,7 @@ def sample(spec: ModelSpec, design: Design, options: SamplingOptions, folder: st
         f"{diagnostics['stable_samples_off_the_loading_sheet']} stable ones of other sheets dropped, "
         f"{int(cols['on_grid'].sum())} on the grid) in {time.perf_counter() - t_start:.1f} s this run")
     metadata = {**plan, "diagnostics": diagnostics}
-    return ForceSamples(cols["eps"], cols["gamma"], cols["delta_bar"], cols["w"], cols["grad"],
-                        cols["stable"].astype(bool), metadata)
+    return ForceSamples.from_columns(cols, metadata)
 
 
 def _refine_tasks(options: SamplingOptions, seeds: list, gamma_results: dict, gammas: np.ndarray, H: float,

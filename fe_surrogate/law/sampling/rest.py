@@ -87,6 +87,14 @@ def seed(sampler: Sampler, seeds: dict, state: dict, log: Log) -> tuple[np.ndarr
     return problem.displacement(q, lam), False
 
 
+def _recorded(sampler: Sampler, problem, x: np.ndarray, lam: float) -> tuple[tuple, np.ndarray, dict]:
+    """The equilibrium (x, lam) of a free ``problem`` moved to the all-controlled BC and recorded as the
+    grid's samples are: ((state, w, gradient, n_negative), its displacement, its controls)."""
+    dst, q, lam = transfer(problem, x, lam, sampler.bc, "delta")
+    u = dst.displacement(q, lam)
+    return (*sampler.reduced(u, dst.state.controls), n_negative(dst, q, lam)), u, dict(dst.state.controls)
+
+
 def force_path(sampler: Sampler, problem, x: np.ndarray, u_a: float, f_max: float) -> list[tuple]:
     """The samples (state, w, gradient, n_negative) of the free-shear paths of the opening load from the rest
     state x of the free ``problem`` at compression u_a (mm): F_n swept from 0 to +-f_max (N/mm) by
@@ -99,8 +107,7 @@ def force_path(sampler: Sampler, problem, x: np.ndarray, u_a: float, f_max: floa
         for k in range(1, len(branch)):
             if branch.n_negative[k] != 0 or branch.monitor["contact_gap"][k] <= 0.0:
                 continue
-            dst, q, lam = transfer(path, branch.x[k], branch.lam[k], sampler.bc, "delta")
-            rows.append((*sampler.reduced(dst.displacement(q, lam), dst.state.controls), n_negative(dst, q, lam)))
+            rows.append(_recorded(sampler, path, branch.x[k], branch.lam[k])[0])
     return rows
 
 
@@ -140,14 +147,11 @@ def rest_curve(sampler: Sampler, u: np.ndarray, state: dict, eps_values: Sequenc
         for p in branch.points("target"):
             if branch.n_negative[p.index] != 0 or branch.monitor["contact_gap"][p.index] <= 0.0:
                 continue
-            dst, q, lam = transfer(problem, p.x, p.lam, sampler.bc, "delta")
-            u_rest = dst.displacement(q, lam)
-            s, w, grad = sampler.reduced(u_rest, dst.state.controls)
-            rows.append((s, w, grad, n_negative(dst, q, lam)))
+            row, u_rest, controls = _recorded(sampler, problem, p.x, p.lam)
+            rows.append(row)
             if round(p.lam / H, 9) in path_strains:
                 paths += force_path(sampler, problem, p.x, p.lam, f_max)
             if shear_span > 0:
-                controls = dict(dst.state.controls)
                 branch_s, problem_s = sampler.sweep("u_s", controls, restrict(sampler.bc, u_rest, controls),
                                                     controls["u_s"] + shear_span * H, ())
                 shear.append({k: v[1:] for k, v in sampler.record(branch_s, problem_s, -2, ()).items()})
@@ -155,13 +159,13 @@ def rest_curve(sampler: Sampler, u: np.ndarray, state: dict, eps_values: Sequenc
         log(f"[rest curves] {name}: no stable state at the rest strains")
         return None
     rows.sort(key=lambda r: r[0][0])
-    state_cols, w, grad, nneg = (np.array(c) for c in zip(*rows))
-    free = max(np.abs(grad[:, 1]).max() / H, np.abs(grad[:, 2]).max() / two_r) * sampler.energy_scale
+    rest_grad = np.array([r[2] for r in rows])
+    free = max(np.abs(rest_grad[:, 1]).max() / H, np.abs(rest_grad[:, 2]).max() / two_r) * sampler.energy_scale
     if free > 10 * sampler.newton.atol:
         raise RuntimeError(f"rest curve of {name}: shear or hole reaction {free:.3g} N/mm at a rest state "
                            f"(corrector tolerance {sampler.newton.atol:.3g})")
     neighbourhood = concat_columns(shear) if shear else None
-    log(f"[rest curves] {name}: {len(rows)} states at eps {state_cols[0, 0]:.4g} to {state_cols[-1, 0]:.4g}"
+    log(f"[rest curves] {name}: {len(rows)} states at eps {rows[0][0][0]:.4g} to {rows[-1][0][0]:.4g}"
         + (f", {len(paths)} of its opening-load paths" if paths else "")
         + ("" if neighbourhood is None else f", {int(neighbourhood['stable'].sum())} stable samples of shear lines")
         + f" ({time.perf_counter() - t0:.1f} s)")
@@ -171,11 +175,6 @@ def rest_curve(sampler: Sampler, u: np.ndarray, state: dict, eps_values: Sequenc
                "grad": grad, "stable": nneg == 0, "n_negative": nneg.astype(np.int64),
                "on_grid": np.zeros(len(rows), bool), "line": np.full(len(rows), -1, dtype=np.int64)}
     return columns, neighbourhood
-
-
-def _as_samples(cols: dict, metadata: dict) -> ForceSamples:
-    return ForceSamples(cols["eps"], cols["gamma"], cols["delta_bar"], cols["w"], cols["grad"],
-                        cols["stable"].astype(bool), metadata)
 
 
 def rest_samples(spec: ModelSpec, design: Design, options: SamplingOptions, states: Sequence[dict], step: float,
@@ -212,8 +211,8 @@ def rest_samples(spec: ModelSpec, design: Design, options: SamplingOptions, stat
             lines += [] if got[1] is None else [got[1]]
     if not curves:
         return None
-    rest = _as_samples(concat_columns(curves), {"rest_curves": key})
-    shear = _as_samples(concat_columns(lines), {"rest_curves": key}) if lines else None
+    rest = ForceSamples.from_columns(concat_columns(curves), {"rest_curves": key})
+    shear = ForceSamples.from_columns(concat_columns(lines), {"rest_curves": key}) if lines else None
     folder.mkdir(parents=True, exist_ok=True)
     paths[1].unlink(missing_ok=True)
     for samples, path in ((shear, paths[1]), (rest, paths[0])):  # the rest file last: it marks the pair complete
